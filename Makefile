@@ -1,0 +1,45 @@
+# imu_planar_odom developer entry points. Every target sets up .venv by itself.
+PYTHON ?= python3
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+OUT    ?= out
+
+.PHONY: help venv test lint demo benchmark colcon-check clean
+
+help:
+	@echo "make demo       run the tracker node on a synthetic phone recording (sets up .venv)"
+	@echo "make test       run the test suite: unit, node, lint (sets up .venv)"
+	@echo "make venv       create .venv with the pinned ROS 2 Jazzy wheels, install the package"
+	@echo "make benchmark  print per-sample cost ratios (benchmarks/)"
+	@echo "make colcon-check  colcon build into a temp dir; check the ros2-run executables"
+
+venv: $(STAMP)
+
+# Re-run only when the pins or the package metadata change.
+$(STAMP): requirements.txt setup.py setup.cfg package.xml
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
+	@# setup.cfg puts console scripts in lib/imu_planar_odom (where `ros2 run` looks); link them
+	@# into .venv/bin too so `.venv/bin/tracker` works without a ROS install.
+	@for s in $(VENV)/lib/imu_planar_odom/*; do ln -sf ../lib/imu_planar_odom/$$(basename $$s) $(VENV)/bin/; done
+	@touch $@
+
+test: $(STAMP)
+	$(PY) -m pytest -q test
+
+lint: $(STAMP)
+	$(PY) -m pytest -q -m "linter" test
+
+demo: $(STAMP)
+	$(VENV)/bin/demo --out $(OUT)/demo
+
+benchmark: $(STAMP)
+	$(PY) benchmarks/bench_step.py
+
+colcon-check: $(STAMP)
+	bash .ci/colcon_check
+
+clean:
+	rm -rf build install log $(OUT) .pytest_cache

@@ -1,0 +1,69 @@
+"""
+``tracker``: the planar IMU odometry node (``ros2 run imu_planar_odom tracker``).
+
+``main`` follows the Jazzy examples of ros2/examples: ``rclpy.init``, spin, and on
+KeyboardInterrupt or ExternalShutdownException a quiet exit through ``rclpy.try_shutdown``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from imu_planar_odom.ros.params import help_table
+
+DESCRIPTION = """\
+Planar odometry from a smartphone IMU lying face-up (Umek & Kos, Algorithms 1 and 2).
+
+Subscribes  imu   sensor_msgs/Imu      phone frame: x right edge, y top edge, z out of the
+                                       screen; m/s^2 (+9.81 on z face-up), rad/s
+Publishes   odom  nav_msgs/Odometry    per integrated sample, odom -> base_link
+            path  nav_msgs/Path        every path_period s
+Service     ~/reset std_srvs/Trigger   calibrate again, pose back to the origin
+
+Keep the phone still for rest_duration s at start: the biases are averaged there.
+"""
+
+EPILOG = """\
+parameters (set with --ros-args -p NAME:=VALUE, or --params-file config/tracker.yaml):
+{table}
+
+example:
+  ros2 run imu_planar_odom tracker --ros-args -r imu:=/phone/imu -p algorithm:=1
+"""
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the node until Ctrl-C; return 0, or 2 with one ``error:`` line on bad parameters."""
+    args = sys.argv if argv is None else argv
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.utilities import remove_ros_args
+
+    parser = argparse.ArgumentParser(
+        prog='tracker', description=DESCRIPTION, epilog=EPILOG.format(table=help_table()),
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.parse_args(remove_ros_args(args)[1:])
+
+    from imu_planar_odom.ros.errors import StartupError
+    from imu_planar_odom.ros.node import TrackerNode
+
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = TrackerNode()
+        rclpy.spin(node)
+    except StartupError as err:
+        print(f'error: {err}', file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

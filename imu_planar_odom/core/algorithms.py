@@ -1,0 +1,217 @@
+"""
+The two planar dead-reckoning algorithms of Umek and Kos, per sample and over arrays.
+
+Inputs are bias-corrected body quantities (base_link: x forward, y left, z up): forward and
+leftward specific force a_fwd, a_left in m/s², and yaw rate w_z in rad/s about +z. Time steps
+``dt`` are in s (from the stamps, never a nominal rate). Positions are in m in ``odom``; the
+heading alpha is the yaw of base_link in odom, counter-clockwise from odom +x, unwrapped.
+Complex numbers stand for planar vectors: ``x + i·y``.
+
+Algorithm 1 (accelerometer a_fwd + gyroscope w_z, eqs. 2-3, 6-7)::
+
+    v[n]     = v[n-1] + dt·a_fwd[n]              signed speed along base_link +x
+    alpha[n] = alpha[n-1] + dt·w_z[n]
+    r[n]     = r[n-1] + dt·v[n]·e^{i·alpha[n]}
+    d[n]     = d[n-1] + dt·|v[n]|
+
+Algorithm 2 (accelerometer only, eqs. 4-7)::
+
+    V[n]     = V[n-1] + dt·(a_fwd[n] + i·a_left[n])·e^{i·alpha[n-1]}
+    alpha[n] = arg V[n] if |V[n]| > min_speed else alpha[n-1]
+    r[n]     = r[n-1] + dt·V[n]
+    d[n]     = d[n-1] + dt·|V[n]|
+
+``(a_fwd + i·a_left)·e^{i·alpha}`` is the paper's Rot(alpha - pi/2) applied to (a_x, a_y) for a
+phone with +y forward. Algorithm 2 cannot represent reversing: its speed is |V| >= 0 and its
+heading is the direction of travel, so driving backwards reads as turning around.
+"""
+
+from __future__ import annotations
+
+import cmath
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class PlanarState:
+    """
+    Planar pose and velocity after one sample.
+
+    :param x: position along odom +x, m.
+    :param y: position along odom +y, m.
+    :param yaw: heading alpha, rad, counter-clockwise from odom +x, unwrapped.
+    :param v: speed along base_link +x, m/s (signed for Algorithm 1, >= 0 for Algorithm 2).
+    :param yaw_rate: heading rate, rad/s about +z (bias-corrected w_z for Algorithm 1; the
+        change of alpha over dt for Algorithm 2).
+    :param d: path length travelled, m (eq. 7).
+    """
+
+    x: float = 0.0
+    y: float = 0.0
+    yaw: float = 0.0
+    v: float = 0.0
+    yaw_rate: float = 0.0
+    d: float = 0.0
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """
+    Arrays of :class:`PlanarState` fields, one row per input sample (same units).
+
+    :param x: (N,) m, odom.
+    :param y: (N,) m, odom.
+    :param yaw: (N,) rad, unwrapped.
+    :param v: (N,) m/s.
+    :param yaw_rate: (N,) rad/s.
+    :param d: (N,) m.
+    """
+
+    x: np.ndarray
+    y: np.ndarray
+    yaw: np.ndarray
+    v: np.ndarray
+    yaw_rate: np.ndarray
+    d: np.ndarray
+
+
+class Algorithm1:
+    """Accelerometer + gyroscope dead reckoning (eqs. 2-3, 6-7), one sample at a time."""
+
+    number = 1
+
+    def __init__(self, start: PlanarState | None = None) -> None:
+        """Start at ``start`` (default: the origin, heading 0, at rest)."""
+        s = start or PlanarState()
+        self._x, self._y, self._yaw, self._v, self._d = s.x, s.y, s.yaw, s.v, s.d
+        self._rate = s.yaw_rate
+
+    def step(self, dt: float, a_fwd: float, a_left: float, w_z: float) -> PlanarState:
+        """
+        Integrate one sample; ``a_left`` is unused by this algorithm.
+
+        :param dt: time since the previous sample, s.
+        :param a_fwd: bias-corrected forward specific force, m/s².
+        :param a_left: unused (kept so both algorithms share one signature), m/s².
+        :param w_z: bias-corrected yaw rate, rad/s about +z.
+        :returns: the state after the sample.
+        """
+        v = self._v + dt * a_fwd
+        yaw = self._yaw + dt * w_z
+        step = dt * v
+        x = self._x + step * math.cos(yaw)
+        y = self._y + step * math.sin(yaw)
+        d = self._d + dt * abs(v)
+        self._x, self._y, self._yaw, self._v, self._d, self._rate = x, y, yaw, v, d, w_z
+        return PlanarState(x=x, y=y, yaw=yaw, v=v, yaw_rate=w_z, d=d)
+
+    @staticmethod
+    def batch(dt: np.ndarray, a_fwd: np.ndarray, a_left: np.ndarray, w_z: np.ndarray,
+              start: PlanarState | None = None, min_speed: float = 0.0) -> BatchResult:
+        """
+        Vectorised twin of :meth:`step` over arrays (same units; ``a_left`` unused).
+
+        ``dt[k] = 0`` integrates nothing at row k (a gap). ``min_speed`` is unused.
+        """
+        s = start or PlanarState()
+        v = s.v + np.cumsum(dt * a_fwd)
+        yaw = s.yaw + np.cumsum(dt * w_z)
+        step = dt * v
+        x = s.x + np.cumsum(step * np.cos(yaw))
+        y = s.y + np.cumsum(step * np.sin(yaw))
+        d = s.d + np.cumsum(dt * np.abs(v))
+        return BatchResult(x=x, y=y, yaw=yaw, v=v, yaw_rate=np.asarray(w_z, float).copy(), d=d)
+
+
+class Algorithm2:
+    """Accelerometer-only dead reckoning (eqs. 4-7), heading from the velocity direction."""
+
+    number = 2
+
+    def __init__(self, start: PlanarState | None = None, min_speed: float = 0.01) -> None:
+        """
+        Start at ``start`` (default: origin, at rest), velocity ``v·e^{i·yaw}``.
+
+        :param min_speed: below this |V| (m/s) the heading is held, since arg V is noise.
+        """
+        s = start or PlanarState()
+        self._r = complex(s.x, s.y)
+        self._vel = s.v * cmath.exp(1j * s.yaw)
+        self._yaw, self._d = s.yaw, s.d
+        self._min_speed = min_speed
+
+    def step(self, dt: float, a_fwd: float, a_left: float, w_z: float) -> PlanarState:
+        """
+        Integrate one sample; ``w_z`` is unused by this algorithm.
+
+        :param dt: time since the previous sample, s.
+        :param a_fwd: bias-corrected forward specific force, m/s².
+        :param a_left: bias-corrected leftward specific force, m/s².
+        :param w_z: unused (the heading comes from the velocity), rad/s.
+        :returns: the state after the sample.
+        """
+        yaw0 = self._yaw
+        vel = self._vel + dt * complex(a_fwd, a_left) * complex(math.cos(yaw0), math.sin(yaw0))
+        speed = abs(vel)
+        yaw = yaw0
+        if speed > self._min_speed:
+            yaw = yaw0 + _wrap(math.atan2(vel.imag, vel.real) - yaw0)
+        r = self._r + dt * vel
+        d = self._d + dt * speed
+        rate = (yaw - yaw0) / dt if dt > 0 else 0.0
+        self._vel, self._yaw, self._r, self._d = vel, yaw, r, d
+        return PlanarState(x=r.real, y=r.imag, yaw=yaw, v=speed, yaw_rate=rate, d=d)
+
+    @staticmethod
+    def batch(dt: np.ndarray, a_fwd: np.ndarray, a_left: np.ndarray, w_z: np.ndarray,
+              start: PlanarState | None = None, min_speed: float = 0.01) -> BatchResult:
+        """
+        Twin of :meth:`step` over arrays (same units; ``w_z`` unused).
+
+        The heading feeds back into the next rotation, so the recursion runs as a loop over
+        plain floats; positions and path length are then cumulative sums.
+        """
+        s = start or PlanarState()
+        n = dt.shape[0]
+        vel_re = np.empty(n)
+        vel_im = np.empty(n)
+        yaw = np.empty(n)
+        vr, vi = s.v * math.cos(s.yaw), s.v * math.sin(s.yaw)
+        alpha = s.yaw
+        cos, sin, atan2, hypot = math.cos, math.sin, math.atan2, math.hypot
+        for k, (h, af, al) in enumerate(zip(dt.tolist(), a_fwd.tolist(), a_left.tolist())):
+            c, sn = cos(alpha), sin(alpha)
+            vr += h * (af * c - al * sn)
+            vi += h * (af * sn + al * c)
+            if hypot(vr, vi) > min_speed:
+                alpha += _wrap(atan2(vi, vr) - alpha)
+            vel_re[k], vel_im[k], yaw[k] = vr, vi, alpha
+        speed = np.hypot(vel_re, vel_im)
+        x = s.x + np.cumsum(dt * vel_re)
+        y = s.y + np.cumsum(dt * vel_im)
+        d = s.d + np.cumsum(dt * speed)
+        prev = np.concatenate([[s.yaw], yaw[:-1]])
+        with np.errstate(invalid='ignore', divide='ignore'):
+            rate = np.where(dt > 0, (yaw - prev) / np.where(dt > 0, dt, 1.0), 0.0)
+        return BatchResult(x=x, y=y, yaw=yaw, v=speed, yaw_rate=rate, d=d)
+
+
+ALGORITHMS = {1: Algorithm1, 2: Algorithm2}
+
+
+def make_algorithm(number: int, start: PlanarState | None = None,
+                   min_speed: float = 0.01) -> Algorithm1 | Algorithm2:
+    """Return a fresh integrator for algorithm ``number`` (1 or 2)."""
+    if number == 1:
+        return Algorithm1(start)
+    if number == 2:
+        return Algorithm2(start, min_speed=min_speed)
+    raise ValueError(f'algorithm must be 1 or 2, got {number!r}')
+
+
+def _wrap(angle: float) -> float:
+    """Return ``angle`` wrapped into [-pi, pi), rad."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi

@@ -1,0 +1,231 @@
+"""
+Rest-window bias estimation (the paper's "averaging signals in the resting time interval").
+
+The biases are the means of a_fwd, a_left (m/s², base_link) and w_z (rad/s, about +z) over the
+first window of ``rest_duration`` seconds in which the phone is still: every accelerometer axis
+has a standard deviation <= ``rest_accel_std_max`` and every gyroscope axis
+<= ``rest_gyro_std_max``.
+A window that is not still slides on sample by sample; calibration never averages motion.
+
+The same decision is available streaming (:class:`RestWindowEstimator`, used by the node) and
+over arrays (:func:`find_rest_window`, used offline); both report a :class:`RestBias`.
+This module is one replaceable piece: the pipeline only needs a :class:`RestBias`.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+import math
+
+from imu_planar_odom.core.config import TrackerConfig
+from imu_planar_odom.core.errors import FaceDownError
+from imu_planar_odom.core.frames import axis_map
+import numpy as np
+
+
+@dataclass(frozen=True)
+class RestBias:
+    """
+    Biases and noise measured over a rest window.
+
+    :param a_fwd: forward accelerometer bias Δa_fwd, m/s² (base_link +x).
+    :param a_left: leftward accelerometer bias Δa_left, m/s² (base_link +y).
+    :param w_z: gyroscope bias Δω_z, rad/s, about +z.
+    :param a_fwd_se: standard error of :attr:`a_fwd`, m/s².
+    :param a_left_se: standard error of :attr:`a_left`, m/s².
+    :param w_z_se: standard error of :attr:`w_z`, rad/s.
+    :param accel_std: per-sample noise (standard deviation) of a_x, a_y, a_z, m/s², phone frame.
+    :param gyro_std: per-sample noise of w_x, w_y, w_z, rad/s, phone frame.
+    :param accel_mean: mean a_x, a_y, a_z over the window, m/s², phone frame.
+    :param tilt_deg: atan2(|mean a_xy|, mean a_z), deg: 0 when the phone lies level.
+    :param tilt_exceeded: ``tilt_deg`` is above ``max_tilt_deg``: planar results will suffer.
+    :param samples: number of samples averaged.
+    :param start_ns: stamp of the window's first sample, ns.
+    :param end_ns: stamp of the window's last sample, ns; integration starts here.
+    """
+
+    a_fwd: float
+    a_left: float
+    w_z: float
+    a_fwd_se: float
+    a_left_se: float
+    w_z_se: float
+    accel_std: tuple[float, float, float]
+    gyro_std: tuple[float, float, float]
+    accel_mean: tuple[float, float, float]
+    tilt_deg: float
+    tilt_exceeded: bool
+    samples: int
+    start_ns: int
+    end_ns: int
+
+    @property
+    def a_fwd_std(self) -> float:
+        """Per-sample noise of a_fwd, m/s² (the phone axis named by ``forward_axis``)."""
+        return float(math.hypot(*self.accel_std[:2]) / math.sqrt(2.0))
+
+    def describe(self) -> str:
+        """Return a one-line summary with units, for logs."""
+        return (f'bias a_fwd={self.a_fwd:+.5f}±{self.a_fwd_se:.5f} m/s², '
+                f'a_left={self.a_left:+.5f}±{self.a_left_se:.5f} m/s², '
+                f'w_z={self.w_z:+.6f}±{self.w_z_se:.6f} rad/s; tilt {self.tilt_deg:.2f} deg; '
+                f'noise accel {max(self.accel_std):.4f} m/s², gyro {max(self.gyro_std):.5f} '
+                f'rad/s; {self.samples} samples over '
+                f'{(self.end_ns - self.start_ns) * 1e-9:.3f} s')
+
+
+def bias_from_window(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
+                     cfg: TrackerConfig) -> RestBias:
+    """
+    Return the :class:`RestBias` of one still window.
+
+    :param stamp_ns: (n,) int64 stamps, ns.
+    :param accel: (n, 3) specific force, m/s², phone frame.
+    :param gyro: (n, 3) rate, rad/s, phone frame.
+    :raises FaceDownError: the mean a_z is negative (screen down).
+    """
+    n = accel.shape[0]
+    a_mean = accel.mean(axis=0)
+    g_mean = gyro.mean(axis=0)
+    a_std = accel.std(axis=0, ddof=1)
+    g_std = gyro.std(axis=0, ddof=1)
+    tilt = math.degrees(math.atan2(math.hypot(a_mean[0], a_mean[1]), a_mean[2]))
+    if a_mean[2] < 0.0:
+        raise FaceDownError(
+            f'phone is face-down: mean a_z = {a_mean[2]:+.2f} m/s² over the rest window '
+            f'(tilt {tilt:.0f} deg); lay it screen-up (a_z ≈ +9.8 m/s²)')
+    amap = axis_map(cfg.forward_axis)
+    b_fwd, b_left = amap.to_body(float(a_mean[0]), float(a_mean[1]))
+    se_a = a_std / math.sqrt(n)
+    # a_fwd and a_left are each one phone axis (possibly negated): same standard error.
+    se_fwd, se_left = amap.to_body(float(se_a[0]), float(se_a[1]))
+    return RestBias(
+        a_fwd=b_fwd, a_left=b_left, w_z=float(g_mean[2]),
+        a_fwd_se=abs(se_fwd), a_left_se=abs(se_left), w_z_se=float(g_std[2] / math.sqrt(n)),
+        accel_std=(float(a_std[0]), float(a_std[1]), float(a_std[2])),
+        gyro_std=(float(g_std[0]), float(g_std[1]), float(g_std[2])),
+        accel_mean=(float(a_mean[0]), float(a_mean[1]), float(a_mean[2])),
+        tilt_deg=tilt, tilt_exceeded=tilt > cfg.max_tilt_deg, samples=n,
+        start_ns=int(stamp_ns[0]), end_ns=int(stamp_ns[-1]))
+
+
+class RestWindowEstimator:
+    """
+    Streaming rest-window detector: feed samples, get a :class:`RestBias` once still.
+
+    The window holds the fewest latest samples spanning at least ``rest_duration``; its
+    stillness is judged from running sums (constant cost per sample), its biases from the
+    samples themselves (once, at completion).
+    """
+
+    def __init__(self, cfg: TrackerConfig) -> None:
+        """Create an empty estimator for ``cfg``."""
+        self._cfg = cfg
+        self._span_ns = cfg.rest_duration_ns
+        self._acc_var_max = cfg.rest_accel_std_max ** 2
+        self._gyr_var_max = cfg.rest_gyro_std_max ** 2
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every sample (after a refusal, a time jump or ``~/reset``)."""
+        self._win: deque[tuple[int, float, float, float, float, float, float]] = deque()
+        self._shift: tuple[float, ...] | None = None
+        self._s1 = [0.0] * 6
+        self._s2 = [0.0] * 6
+
+    @property
+    def window_samples(self) -> int:
+        """Return the number of samples in the current window."""
+        return len(self._win)
+
+    def add(self, stamp_ns: int, ax: float, ay: float, az: float,
+            wx: float, wy: float, wz: float) -> RestBias | None:
+        """
+        Add one sample (m/s² and rad/s, phone frame); return the biases once the window is still.
+
+        :raises FaceDownError: a still window shows the phone face-down; the window is cleared.
+        """
+        sample = (stamp_ns, ax, ay, az, wx, wy, wz)
+        if self._shift is None:
+            self._shift = sample[1:]
+        shift = self._shift
+        s1, s2 = self._s1, self._s2
+        for k in range(6):
+            d = sample[k + 1] - shift[k]
+            s1[k] += d
+            s2[k] += d * d
+        win = self._win
+        win.append(sample)
+        span = self._span_ns
+        while len(win) > 2 and stamp_ns - win[1][0] >= span:
+            old = win.popleft()
+            for k in range(6):
+                d = old[k + 1] - shift[k]
+                s1[k] -= d
+                s2[k] -= d * d
+        n = len(win)
+        if n < 2 or stamp_ns - win[0][0] < span:
+            return None
+        for k in range(6):
+            var = (s2[k] - s1[k] * s1[k] / n) / (n - 1)
+            if var > (self._acc_var_max if k < 3 else self._gyr_var_max):
+                return None
+        arr = np.array(win, dtype=np.float64)
+        stamps = np.fromiter((s[0] for s in win), dtype=np.int64, count=n)
+        try:
+            return bias_from_window(stamps, arr[:, 1:4], arr[:, 4:7], self._cfg)
+        except FaceDownError:
+            self.reset()
+            raise
+
+
+def find_rest_window(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
+                     cfg: TrackerConfig, start: int = 0
+                     ) -> tuple[int, RestBias | None, list[str]]:
+    """
+    Find the first still window at or after ``start``: the batch twin of the estimator.
+
+    Decides exactly like :class:`RestWindowEstimator` fed the same samples, with cumulative
+    sums over the whole array instead of running sums.
+
+    :param stamp_ns: (N,) int64 strictly increasing stamps, ns.
+    :param accel: (N, 3) m/s², phone frame.
+    :param gyro: (N, 3) rad/s, phone frame.
+    :returns: (index of the window's last sample, its biases, face-down refusal messages);
+        (N, None, refusals) when no still window exists.
+    """
+    refusals: list[str] = []
+    n_all = stamp_ns.shape[0]
+    span = cfg.rest_duration_ns
+    limits = np.array([cfg.rest_accel_std_max ** 2] * 3 + [cfg.rest_gyro_std_max ** 2] * 3)
+    while start < n_all:
+        data = np.concatenate([accel[start:], gyro[start:]], axis=1)
+        shifted = data - data[0]
+        zero = np.zeros((1, 6))
+        c1 = np.concatenate([zero, np.cumsum(shifted, axis=0)])
+        c2 = np.concatenate([zero, np.cumsum(shifted * shifted, axis=0)])
+        t = stamp_ns[start:]
+        idx = np.arange(t.shape[0])
+        # Window of sample i: from the latest s with t[i] - t[s] >= span (at most i - 1).
+        s = np.searchsorted(t, t - span, side='right') - 1
+        s = np.minimum(s, idx - 1)
+        complete = s >= 0
+        s = np.maximum(s, 0)
+        n = (idx - s + 1).astype(np.float64)
+        s1 = c1[idx + 1] - c1[s]
+        s2 = c2[idx + 1] - c2[s]
+        with np.errstate(invalid='ignore', divide='ignore'):
+            var = (s2 - s1 * s1 / n[:, None]) / (n[:, None] - 1)
+        still = complete & np.all(var <= limits, axis=1)
+        hits = np.flatnonzero(still)
+        if hits.size == 0:
+            return n_all, None, refusals
+        i = int(hits[0])
+        a, b = start + int(s[i]), start + i + 1
+        try:
+            return b - 1, bias_from_window(stamp_ns[a:b], accel[a:b], gyro[a:b], cfg), refusals
+        except FaceDownError as err:
+            refusals.append(str(err))
+            start = b
+    return n_all, None, refusals

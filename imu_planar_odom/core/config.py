@@ -1,0 +1,108 @@
+"""
+:class:`TrackerConfig`: every setting of the core pipeline, with its unit and range.
+
+The node declares one ROS parameter per field (same name, same default, same range), and the
+offline tools take the same values from the command line, so both run the same numbers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+import math
+
+from imu_planar_odom.core.errors import ConfigError
+from imu_planar_odom.core.frames import FORWARD_AXES
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """
+    Settings of the calibration and integration pipeline.
+
+    :param algorithm: 1 = accelerometer a_fwd + gyro w_z (eqs. 2-3), 2 = accelerometer only
+        (eqs. 4-7).
+    :param forward_axis: phone axis that points forward (base_link +x): ``+y`` (the paper's 1_y),
+        ``-y``, ``+x``, ``-x``.
+    :param rest_duration: length of the rest window averaged for the biases, s.
+    :param rest_accel_std_max: largest standard deviation of any accelerometer axis, m/s², for
+        the window to count as still.
+    :param rest_gyro_std_max: largest standard deviation of any gyroscope axis, rad/s, for the
+        window to count as still.
+    :param max_tilt_deg: tilt atan2(|mean a_xy|, mean a_z) above which calibration warns, deg.
+    :param min_speed: Algorithm 2 keeps the previous heading while |V| <= this, m/s.
+    :param max_dt: a gap between stamps longer than this is not integrated across, s.
+    :param time_jump_reset: a stamp earlier than the previous one by more than this restarts
+        calibration from scratch (a looping bag), s.
+    :param initial_yaw: heading alpha[0] of base_link in odom, rad, counter-clockwise from +x.
+    """
+
+    algorithm: int = 1
+    forward_axis: str = '+y'
+    rest_duration: float = 1.0
+    rest_accel_std_max: float = 0.15
+    rest_gyro_std_max: float = 0.03
+    max_tilt_deg: float = 5.0
+    min_speed: float = 0.01
+    max_dt: float = 0.5
+    time_jump_reset: float = 1.0
+    initial_yaw: float = 0.0
+
+    def __post_init__(self) -> None:
+        """Validate every field; raise :class:`ConfigError` naming the first bad one."""
+        for f in fields(self):
+            problem = check_value(f.name, getattr(self, f.name))
+            if problem:
+                raise ConfigError(problem)
+
+    @property
+    def rest_duration_ns(self) -> int:
+        """:attr:`rest_duration` in integer nanoseconds."""
+        return int(round(self.rest_duration * 1e9))
+
+    @property
+    def max_dt_ns(self) -> int:
+        """:attr:`max_dt` in integer nanoseconds."""
+        return int(round(self.max_dt * 1e9))
+
+    @property
+    def time_jump_reset_ns(self) -> int:
+        """:attr:`time_jump_reset` in integer nanoseconds."""
+        return int(round(self.time_jump_reset * 1e9))
+
+
+# (low, high, unit) for the float fields; both ends inclusive.
+RANGES: dict[str, tuple[float, float, str]] = {
+    'rest_duration': (0.05, 600.0, 's'),
+    'rest_accel_std_max': (1e-6, 10.0, 'm/s²'),
+    'rest_gyro_std_max': (1e-6, 10.0, 'rad/s'),
+    'max_tilt_deg': (0.0, 90.0, 'deg'),
+    'min_speed': (0.0, 100.0, 'm/s'),
+    'max_dt': (1e-4, 60.0, 's'),
+    'time_jump_reset': (1e-3, 3600.0, 's'),
+    'initial_yaw': (-math.pi, math.pi, 'rad'),
+}
+
+
+def check_value(name: str, value: object) -> str | None:
+    """
+    Return why ``value`` is not valid for field ``name``, or ``None`` when it is.
+
+    Shared by :class:`TrackerConfig` and the node's parameter callback, so a value refused at
+    start-up is refused live with the same sentence.
+    """
+    if name == 'algorithm':
+        if isinstance(value, bool) or value not in (1, 2):
+            return f'algorithm must be 1 (accel + gyro) or 2 (accel only), got {value!r}'
+        return None
+    if name == 'forward_axis':
+        if value not in FORWARD_AXES:
+            return f'forward_axis must be one of {", ".join(FORWARD_AXES)}, got {value!r}'
+        return None
+    if name in RANGES:
+        low, high, unit = RANGES[name]
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return f'{name} must be a number in {unit}, got {value!r}'
+        if not math.isfinite(value) or not low <= value <= high:
+            return f'{name} must be in [{low:g}, {high:g}] {unit}, got {value!r}'
+        return None
+    return f'unknown setting {name!r}'

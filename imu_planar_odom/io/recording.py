@@ -1,0 +1,69 @@
+"""
+An IMU recording as arrays: the one type every reader returns and every writer takes.
+
+Frames and units follow ROS (REP-103) and ``sensor_msgs/Imu``: the phone (IMU) frame has x to
+the right edge, y to the top edge, z out of the screen; specific force in m/s² (+9.81 on z lying
+face-up at rest); angular rate in rad/s, right-handed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ImuRecording:
+    """
+    Accelerometer and gyroscope samples merged onto one time base.
+
+    :param stamp_ns: int64, shape (N,), strictly increasing, UTC epoch nanoseconds.
+    :param accel: float64, shape (N, 3), specific force in m/s², phone frame, +9.81 on z
+        face-up at rest.
+    :param gyro: float64, shape (N, 3), angular rate in rad/s, phone frame, right-handed.
+    :param source_format: the app the data came from: ``sensorlogger``, ``phyphox``,
+        ``sensorlog``, ``matlab``, ``generic`` or ``bag``.
+    :param time_base: one human sentence: which sensor's clock the samples are on and why, and
+        how relative times were anchored (export's absolute start, ``--start-time`` or the file's
+        modification time).
+    :param sources: the files that were read.
+    :param notes: further facts worth printing in a summary (sign flips, gaps, dropped rows).
+    """
+
+    stamp_ns: np.ndarray
+    accel: np.ndarray
+    gyro: np.ndarray
+    source_format: str
+    time_base: str = ''
+    sources: tuple[str, ...] = ()
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+    def __post_init__(self) -> None:
+        """Check shapes and dtypes once, so consumers can rely on them."""
+        n = self.stamp_ns.shape[0]
+        if self.stamp_ns.ndim != 1 or self.stamp_ns.dtype != np.int64:
+            raise ValueError(f'stamp_ns must be int64 of shape (N,), got {self.stamp_ns.dtype} '
+                             f'{self.stamp_ns.shape}')
+        for name in ('accel', 'gyro'):
+            arr = getattr(self, name)
+            if arr.shape != (n, 3) or arr.dtype != np.float64:
+                raise ValueError(f'{name} must be float64 of shape ({n}, 3), got {arr.dtype} '
+                                 f'{arr.shape}')
+
+    def __len__(self) -> int:
+        """Return the number of samples."""
+        return int(self.stamp_ns.shape[0])
+
+    @property
+    def duration_s(self) -> float:
+        """Time from the first to the last sample, s."""
+        if len(self) < 2:
+            return 0.0
+        return float(self.stamp_ns[-1] - self.stamp_ns[0]) * 1e-9
+
+    @property
+    def rate_hz(self) -> float:
+        """Mean sample rate, Hz (0 for fewer than two samples)."""
+        d = self.duration_s
+        return (len(self) - 1) / d if d > 0 else 0.0

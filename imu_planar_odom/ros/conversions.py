@@ -1,0 +1,88 @@
+"""Conversions between messages and the core's plain numbers (the only place that knows both)."""
+
+from __future__ import annotations
+
+import math
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseStamped, Quaternion
+from imu_planar_odom.core.algorithms import PlanarState
+from imu_planar_odom.core.covariance import UNOBSERVED_VARIANCE
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import Imu
+
+
+def stamp_to_ns(stamp: Time) -> int:
+    """Return a ``builtin_interfaces/Time`` as integer nanoseconds."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def ns_to_stamp(stamp_ns: int, out: Time | None = None) -> Time:
+    """Return integer nanoseconds as a ``builtin_interfaces/Time`` (filled into ``out``)."""
+    t = out if out is not None else Time()
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    t.sec, t.nanosec = sec, nsec
+    return t
+
+
+def imu_values(msg: Imu) -> tuple[int, float, float, float, float, float, float]:
+    """Return (stamp ns, a_x, a_y, a_z in m/s², w_x, w_y, w_z in rad/s), phone frame."""
+    a = msg.linear_acceleration
+    w = msg.angular_velocity
+    return stamp_to_ns(msg.header.stamp), a.x, a.y, a.z, w.x, w.y, w.z
+
+
+def yaw_to_quaternion(yaw: float, out: Quaternion | None = None) -> Quaternion:
+    """Return the rotation of ``yaw`` rad about +z as a unit quaternion."""
+    q = out if out is not None else Quaternion()
+    q.x, q.y = 0.0, 0.0
+    q.z, q.w = math.sin(0.5 * yaw), math.cos(0.5 * yaw)
+    return q
+
+
+def quaternion_to_yaw(q: Quaternion) -> float:
+    """Return the yaw (rad, about +z, in (-pi, pi]) of a quaternion."""
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def new_odometry(odom_frame: str, base_frame: str) -> Odometry:
+    """Return an Odometry message with frames and the constant covariance entries set."""
+    msg = Odometry()
+    msg.header.frame_id = odom_frame
+    msg.child_frame_id = base_frame
+    for cov in (msg.pose.covariance, msg.twist.covariance):
+        cov[14] = cov[21] = cov[28] = UNOBSERVED_VARIANCE  # z, roll, pitch (or vz, wx, wy)
+    msg.twist.covariance[7] = UNOBSERVED_VARIANCE  # lateral speed is not estimated
+    return msg
+
+
+def fill_odometry(msg: Odometry, stamp_ns: int, s: PlanarState, var_xy: float, var_yaw: float,
+                  var_v: float) -> Odometry:
+    """
+    Write one pose into ``msg`` (reused between samples to keep per-sample cost flat).
+
+    Pose in the odom frame (x, y in m; yaw as a quaternion about +z); twist in the child frame
+    (linear.x = speed in m/s, angular.z = yaw rate in rad/s). Covariances are row-major 6x6 over
+    (x, y, z, roll, pitch, yaw): see :mod:`imu_planar_odom.core.covariance`.
+    """
+    ns_to_stamp(stamp_ns, msg.header.stamp)
+    pose = msg.pose.pose
+    pose.position.x, pose.position.y = s.x, s.y
+    yaw_to_quaternion(s.yaw, pose.orientation)
+    msg.twist.twist.linear.x = s.v
+    msg.twist.twist.angular.z = s.yaw_rate
+    cov = msg.pose.covariance
+    cov[0] = cov[7] = var_xy
+    cov[35] = var_yaw
+    msg.twist.covariance[0] = var_v
+    return msg
+
+
+def pose_stamped(frame_id: str, stamp_ns: int, s: PlanarState) -> PoseStamped:
+    """Return the pose of ``s`` as a new PoseStamped in ``frame_id``."""
+    p = PoseStamped()
+    p.header.frame_id = frame_id
+    ns_to_stamp(stamp_ns, p.header.stamp)
+    p.pose.position.x, p.pose.position.y = s.x, s.y
+    yaw_to_quaternion(s.yaw, p.pose.orientation)
+    return p

@@ -1,0 +1,264 @@
+"""
+The ``tracker`` node: ``sensor_msgs/Imu`` in, ``nav_msgs/Odometry`` and ``nav_msgs/Path`` out.
+
+Topics (relative, remap as usual):
+
+- ``imu`` (sub, sensor_msgs/Imu): phone-frame specific force (m/s², +9.81 on z face-up) and
+  rate (rad/s). QoS from ``imu_qos``: ``sensor_data`` (best effort, keep last ``imu_depth``) or
+  ``reliable`` (reliable, keep all: lossless replay).
+- ``odom`` (pub, nav_msgs/Odometry): one per integrated sample, stamped with the IMU stamp,
+  ``odom_frame`` -> ``base_frame``.
+- ``path`` (pub, nav_msgs/Path): every ``path_period`` s, decimated and capped.
+- ``~/reset`` (srv, std_srvs/Trigger): back to calibration, pose to the origin.
+
+All numerics live in :class:`imu_planar_odom.core.tracker.PlanarTracker`; this class only
+translates messages and parameters.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from imu_planar_odom.core.config import TrackerConfig
+from imu_planar_odom.core.errors import ConfigError
+from imu_planar_odom.core.tracker import PlanarTracker, Status, Update
+from imu_planar_odom.ros.conversions import (fill_odometry, imu_values, new_odometry,
+                                             pose_stamped)
+from imu_planar_odom.ros.errors import StartupError
+from imu_planar_odom.ros.params import BY_NAME, check_param, PARAMS, ParamSpec
+from nav_msgs.msg import Odometry, Path
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                              ParameterException)
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
+from sensor_msgs.msg import Imu
+from std_srvs.srv import Trigger
+
+_THROTTLE_S = 5.0
+
+
+def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """Return the ROS descriptor of one parameter: description, unit, range, read-only."""
+    unit = f' [{spec.unit}]' if spec.unit else ''
+    choices = f' One of: {", ".join(spec.choices)}.' if spec.choices else ''
+    d = ParameterDescriptor(description=f'{spec.description}{unit}.{choices}',
+                            read_only=spec.read_only)
+    if spec.low is not None and not isinstance(spec.default, bool):
+        if isinstance(spec.default, int):
+            d.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high),
+                                            step=1)]
+        else:
+            d.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
+                                                         to_value=float(spec.high), step=0.0)]
+    return d
+
+
+class TrackerNode(Node):
+    """Planar IMU odometry node; see the module docstring for its interface."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        """
+        Declare parameters, validate them, and create the interfaces.
+
+        :param kwargs: passed to :class:`rclpy.node.Node` (``context``,
+            ``parameter_overrides``, ...).
+        :raises StartupError: a parameter is invalid, or ``publish_tf`` without tf2_ros.
+        """
+        super().__init__('tracker', **kwargs)
+        self._values: dict[str, Any] = {}
+        for spec in PARAMS:
+            try:
+                value = self.declare_parameter(spec.name, spec.default,
+                                               _descriptor(spec)).value
+            except (InvalidParameterTypeException, InvalidParameterValueException,
+                    ParameterException) as err:
+                raise StartupError(f'parameter {spec.name}: {_one_line(err)}') from err
+            problem = check_param(spec.name, value)
+            if problem:
+                raise StartupError(f'parameter {problem}')
+            self._values[spec.name] = value
+        try:
+            self._tracker = PlanarTracker(self._core_config(self._values))
+        except ConfigError as err:
+            raise StartupError(str(err)) from err
+        self._tf = self._make_tf_broadcaster() if self._values['publish_tf'] else None
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._odom_msg = new_odometry(self._values['odom_frame'], self._values['base_frame'])
+        self._odom_pub = self.create_publisher(Odometry, 'odom', 50)
+        self._path_pub = self.create_publisher(Path, 'path', 5)
+        self._sub = self.create_subscription(Imu, 'imu', self._on_imu, self._imu_qos())
+        self._reset_srv = self.create_service(Trigger, '~/reset', self._on_reset)
+        self._path_poses: list = []
+        self._path_last: tuple[float, float] | None = None
+        self._path_dirty = False
+        self._path_timer = self.create_timer(self._values['path_period'], self._publish_path)
+        self.get_logger().info(
+            f'calibrating: keep the phone still and face-up for '
+            f'{self._values["rest_duration"]:g} s (algorithm {self._values["algorithm"]}, '
+            f'forward_axis {self._values["forward_axis"]})')
+
+    # -- configuration ---------------------------------------------------------------------
+
+    @staticmethod
+    def _core_config(values: dict[str, Any]) -> TrackerConfig:
+        """Return the :class:`TrackerConfig` made of the core parameters in ``values``."""
+        return TrackerConfig(**{p.name: values[p.name] for p in PARAMS if p.core})
+
+    def _imu_qos(self) -> QoSProfile:
+        """Return the subscription QoS chosen by ``imu_qos`` and ``imu_depth``."""
+        if self._values['imu_qos'] == 'reliable':
+            return QoSProfile(history=QoSHistoryPolicy.KEEP_ALL,
+                              reliability=QoSReliabilityPolicy.RELIABLE,
+                              durability=QoSDurabilityPolicy.VOLATILE)
+        qos = QoSProfile(**{k: getattr(qos_profile_sensor_data, k)
+                            for k in ('history', 'reliability', 'durability')},
+                         depth=self._values['imu_depth'])
+        return qos
+
+    def _make_tf_broadcaster(self) -> Any:
+        """Return a tf2_ros broadcaster, imported lazily (there is no tf2 wheel on PyPI)."""
+        try:
+            from tf2_ros import TransformBroadcaster
+        except ImportError as err:
+            raise StartupError('publish_tf is true but tf2_ros is not installed: install '
+                               'ros-jazzy-tf2-ros or set publish_tf:=false') from err
+        return TransformBroadcaster(self)
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Validate live changes; a core change rebuilds the tracker (calibrates again)."""
+        values = dict(self._values)
+        for p in params:
+            if p.name not in BY_NAME:
+                continue
+            problem = check_param(p.name, p.value)
+            if problem:
+                return SetParametersResult(successful=False, reason=problem)
+            values[p.name] = p.value
+        core_changed = any(values[p.name] != self._values[p.name] for p in PARAMS if p.core)
+        try:
+            tracker = PlanarTracker(self._core_config(values)) if core_changed else None
+        except ConfigError as err:
+            return SetParametersResult(successful=False, reason=str(err))
+        if tracker is not None:
+            self._tracker = tracker
+            self._clear_path()
+            self.get_logger().info('core parameters changed: calibrating again')
+        if values['path_period'] != self._values['path_period']:
+            self._path_timer.cancel()
+            self.destroy_timer(self._path_timer)
+            self._path_timer = self.create_timer(values['path_period'], self._publish_path)
+        frames = ('odom_frame', 'base_frame')
+        if any(values[k] != self._values[k] for k in frames):
+            self._odom_msg = new_odometry(values['odom_frame'], values['base_frame'])
+            self._clear_path()
+        self._values = values
+        return SetParametersResult(successful=True)
+
+    # -- per sample ------------------------------------------------------------------------
+
+    def _on_imu(self, msg: Imu) -> None:
+        """Translate one Imu message, step the tracker, publish what it produced."""
+        u = self._tracker.step(*imu_values(msg))
+        if u.state is not None:
+            self._publish_state(u)
+            if u.status is Status.CALIBRATED:
+                self._on_calibrated(u)
+        elif u.status is not Status.CALIBRATING:
+            self._warn(u)
+
+    def _publish_state(self, u: Update) -> None:
+        """Publish Odometry (and tf) for one pose; append it to the path when far enough."""
+        s = u.state
+        msg = fill_odometry(self._odom_msg, u.stamp_ns, s, u.var_xy, u.var_yaw, u.var_v)
+        self._odom_pub.publish(msg)
+        if self._tf is not None:
+            self._send_tf(msg)
+        last = self._path_last
+        min_d = self._values['path_min_distance']
+        if last is None or (s.x - last[0]) ** 2 + (s.y - last[1]) ** 2 >= min_d * min_d:
+            self._path_poses.append(pose_stamped(self._values['odom_frame'], u.stamp_ns, s))
+            self._path_last = (s.x, s.y)
+            self._path_dirty = True
+            if len(self._path_poses) > self._values['path_max_poses']:
+                # Keep the first, last and every second pose: O(1) amortised per sample.
+                last_pose = self._path_poses[-1]
+                self._path_poses = self._path_poses[:-1:2] + [last_pose]
+
+    def _send_tf(self, odom: Odometry) -> None:
+        """Broadcast odom -> base_link from an Odometry message."""
+        from geometry_msgs.msg import TransformStamped
+        t = TransformStamped()
+        t.header = odom.header
+        t.child_frame_id = odom.child_frame_id
+        t.transform.translation.x = odom.pose.pose.position.x
+        t.transform.translation.y = odom.pose.pose.position.y
+        t.transform.rotation = odom.pose.pose.orientation
+        self._tf.sendTransform(t)
+
+    def _on_calibrated(self, u: Update) -> None:
+        """Log the calibration result; warn when the phone is not level."""
+        log = self.get_logger()
+        bias = self._tracker.bias
+        log.info(f'calibrated: {u.message}')
+        if bias is not None and bias.tilt_exceeded:
+            log.warning(f'phone tilted {bias.tilt_deg:.1f} deg > max_tilt_deg '
+                        f'{self._values["max_tilt_deg"]:g} deg: gravity leaks into a_x, a_y '
+                        f'and the planar pose will drift')
+
+    def _warn(self, u: Update) -> None:
+        """Log refused or skipped samples, throttled per kind."""
+        c = self._tracker.counters
+        text = {
+            Status.NON_FINITE: f'dropped a sample with NaN/inf ({c.non_finite} so far)',
+            Status.NOT_AFTER: f'dropped a sample whose stamp is not after the previous one '
+                              f'({c.not_after} so far)',
+        }.get(u.status, u.message)
+        if u.status is Status.TIME_JUMP:
+            self._clear_path()
+            self.get_logger().warning(text)
+            return
+        self.get_logger().warning(text, throttle_duration_sec=_THROTTLE_S)
+
+    # -- path and reset --------------------------------------------------------------------
+
+    def _publish_path(self) -> None:
+        """Publish the decimated Path if it changed since the last period."""
+        if not self._path_dirty:
+            return
+        msg = Path()
+        msg.header.frame_id = self._values['odom_frame']
+        msg.header.stamp = self._path_poses[-1].header.stamp
+        msg.poses = self._path_poses
+        self._path_pub.publish(msg)
+        self._path_dirty = False
+
+    def _clear_path(self) -> None:
+        """Forget the path (after a reset or a recalibration)."""
+        self._path_poses = []
+        self._path_last = None
+        self._path_dirty = False
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response
+                  ) -> Trigger.Response:
+        """Handle ``~/reset``: calibrate again, pose back to the origin."""
+        self._tracker.reset()
+        self._clear_path()
+        response.success = True
+        response.message = (f'calibrating: keep the phone still for '
+                            f'{self._values["rest_duration"]:g} s')
+        self.get_logger().info('reset: ' + response.message)
+        return response
+
+    @property
+    def tracker(self) -> PlanarTracker:
+        """Return the core pipeline (for tests and diagnostics)."""
+        return self._tracker
+
+
+def _one_line(err: Exception) -> str:
+    """Return an exception's text on one line."""
+    return ' '.join(str(err).split())

@@ -1,0 +1,125 @@
+"""
+The ``tracker`` node's parameters, in one table.
+
+The table declares them, documents them, validates live changes, and checks
+``config/tracker.yaml``.
+
+Core parameters mirror :class:`imu_planar_odom.core.config.TrackerConfig` field by field.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+import math
+
+from imu_planar_odom.core.config import check_value, RANGES, TrackerConfig
+
+QOS_CHOICES = ('sensor_data', 'reliable')
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """
+    One parameter: name, default, unit, meaning, range, and whether it may change live.
+
+    :param low: inclusive lower bound for numbers (``None`` for strings and booleans).
+    :param high: inclusive upper bound for numbers.
+    :param read_only: a live change makes no sense (QoS, start-up only features).
+    :param core: the value belongs to :class:`TrackerConfig`; changing it live restarts
+        calibration.
+    """
+
+    name: str
+    default: object
+    unit: str
+    description: str
+    low: float | None = None
+    high: float | None = None
+    read_only: bool = False
+    core: bool = False
+    choices: tuple[str, ...] = ()
+
+
+_CORE_TEXT = {
+    'algorithm': ('', '1 = accelerometer a_fwd + gyroscope w_z (eqs. 2-3); '
+                      '2 = accelerometer only, heading from the velocity (eqs. 4-7)'),
+    'forward_axis': ('', 'phone axis pointing forward (base_link +x): +y (paper), -y, +x, -x'),
+    'rest_duration': ('s', 'length of the still window averaged for the biases'),
+    'rest_accel_std_max': ('m/s^2', 'max accelerometer std per axis for a window to be still'),
+    'rest_gyro_std_max': ('rad/s', 'max gyroscope std per axis for a window to be still'),
+    'max_tilt_deg': ('deg', 'warn when the rest tilt atan2(|a_xy|, a_z) exceeds this'),
+    'min_speed': ('m/s', 'Algorithm 2 holds the heading while |V| <= this'),
+    'max_dt': ('s', 'stamp gaps longer than this are not integrated across'),
+    'time_jump_reset': ('s', 'a stamp this much earlier than the last recalibrates (looping '
+                             'bag)'),
+    'initial_yaw': ('rad', 'heading alpha[0] of base_link in odom, CCW from odom +x'),
+}
+
+
+def _core_specs() -> list[ParamSpec]:
+    """Return the specs of the :class:`TrackerConfig` fields, defaults from the dataclass."""
+    specs = []
+    for f in fields(TrackerConfig):
+        unit, text = _CORE_TEXT[f.name]
+        low, high, _ = RANGES.get(f.name, (None, None, ''))
+        if f.name == 'algorithm':
+            low, high = 1, 2
+        choices = ('+y', '-y', '+x', '-x') if f.name == 'forward_axis' else ()
+        specs.append(ParamSpec(f.name, f.default, unit, text, low, high, core=True,
+                               choices=choices))
+    return specs
+
+
+PARAMS: tuple[ParamSpec, ...] = tuple(_core_specs()) + (
+    ParamSpec('odom_frame', 'odom', '', 'frame_id of Odometry and Path (the fixed frame)'),
+    ParamSpec('base_frame', 'base_link', '', 'child_frame_id of Odometry (the moving body)'),
+    ParamSpec('imu_qos', 'sensor_data', '', 'subscription QoS: sensor_data (best effort) or '
+              'reliable (reliable, keep all: lossless replay)', read_only=True,
+              choices=QOS_CHOICES),
+    ParamSpec('imu_depth', 100, 'messages', 'subscription queue depth (sensor_data)', 1, 100000,
+              read_only=True),
+    ParamSpec('path_period', 0.2, 's', 'period of nav_msgs/Path publication', 0.01, 3600.0),
+    ParamSpec('path_min_distance', 0.01, 'm', 'a pose joins the Path once this far from the '
+              'last one', 0.0, 1000.0),
+    ParamSpec('path_max_poses', 10000, 'poses', 'Path cap: when full, every second pose is '
+              'dropped (the whole track stays, coarser)', 2, 1000000),
+    ParamSpec('publish_tf', False, '', 'broadcast odom -> base_link on /tf (needs tf2_ros)',
+              read_only=True),
+)
+
+BY_NAME = {p.name: p for p in PARAMS}
+
+
+def check_param(name: str, value: object) -> str | None:
+    """Return why ``value`` is refused for parameter ``name``, or ``None`` when accepted."""
+    spec = BY_NAME.get(name)
+    if spec is None:
+        return f'unknown parameter {name!r}'
+    if spec.core:
+        return check_value(name, value)
+    if spec.choices and value not in spec.choices:
+        return f'{name} must be one of {", ".join(spec.choices)}, got {value!r}'
+    if isinstance(spec.default, bool):
+        return None if isinstance(value, bool) else f'{name} must be true or false, got {value!r}'
+    if isinstance(spec.default, (int, float)) and spec.low is not None:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return f'{name} must be a number in {spec.unit}, got {value!r}'
+        if isinstance(spec.default, int) and not isinstance(value, int):
+            return f'{name} must be an integer ({spec.unit}), got {value!r}'
+        if not math.isfinite(value) or not spec.low <= value <= spec.high:
+            return f'{name} must be in [{spec.low:g}, {spec.high:g}] {spec.unit}, got {value!r}'
+    if isinstance(spec.default, str) and not spec.choices:
+        if not isinstance(value, str) or not value or value.startswith('/'):
+            return f'{name} must be a frame id without a leading slash, got {value!r}'
+    return None
+
+
+def help_table() -> str:
+    """Return the parameter table for ``tracker --help``."""
+    lines = []
+    for p in PARAMS:
+        default = str(p.default).lower() if isinstance(p.default, bool) else p.default
+        unit = f' [{p.unit}]' if p.unit else ''
+        ro = ' (read-only)' if p.read_only else ''
+        lines.append(f'  {p.name} = {default}{unit}{ro}\n      {p.description}')
+    return '\n'.join(lines)

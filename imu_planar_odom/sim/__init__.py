@@ -1,0 +1,1 @@
+"""Synthetic phone recordings with exact ground truth (the paper's experiments, simulated)."""

@@ -1,0 +1,34 @@
+"""Build script for the imu_planar_odom ament_python package."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'imu_planar_odom'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*', 'benchmarks']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
+        (f'share/{PACKAGE}', ['package.xml']),
+        (f'share/{PACKAGE}/config', glob('config/*.yaml')),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='imu_planar_odom maintainers',
+    maintainer_email='maintainers@imu-planar-odom.invalid',
+    description='Planar odometry from a smartphone IMU (Umek and Kos algorithms 1 and 2).',
+    license='Apache-2.0',
+    python_requires='>=3.11',
+    entry_points={
+        'console_scripts': [
+            f'tracker = {PACKAGE}.cli.tracker:main',
+            f'csv2bag = {PACKAGE}.cli.csv2bag:main',
+            f'replay = {PACKAGE}.cli.replay:main',
+            f'track = {PACKAGE}.cli.track:main',
+            f'demo = {PACKAGE}.cli.demo:main',
+        ],
+    },
+)
