@@ -3,8 +3,9 @@ Rest-window bias estimation (the paper's "averaging signals in the resting time 
 
 The biases are the means of a_fwd, a_left (m/s², base_link) and w_z (rad/s, about +z) over the
 first window of ``rest_duration`` seconds in which the phone is still: every accelerometer axis
-has a standard deviation <= ``rest_accel_std_max`` and every gyroscope axis
-<= ``rest_gyro_std_max``.
+has a standard deviation <= ``rest_accel_std_max``, and every gyroscope axis a standard
+deviation <= ``rest_gyro_std_max`` and a mean magnitude <= ``rest_gyro_bias_max`` (turning at
+a constant rate reads steady, but it is not rest; a constant velocity cannot be told from rest).
 A window that is not still slides on sample by sample; calibration never averages motion.
 
 The same decision is available streaming (:class:`RestWindowEstimator`, used by the node) and
@@ -125,6 +126,7 @@ class RestWindowEstimator:
         self._span_ns = cfg.rest_duration_ns
         self._acc_var_max = cfg.rest_accel_std_max ** 2
         self._gyr_var_max = cfg.rest_gyro_std_max ** 2
+        self._gyr_mean_max = cfg.rest_gyro_bias_max
         self.reset()
 
     def reset(self) -> None:
@@ -170,6 +172,9 @@ class RestWindowEstimator:
         for k in range(6):
             var = (s2[k] - s1[k] * s1[k] / n) / (n - 1)
             if var > (self._acc_var_max if k < 3 else self._gyr_var_max):
+                return None
+        for k in range(3, 6):
+            if abs(s1[k] / n + shift[k]) > self._gyr_mean_max:
                 return None
         arr = np.array(win, dtype=np.float64)
         stamps = np.fromiter((s[0] for s in win), dtype=np.int64, count=n)
@@ -217,7 +222,9 @@ def find_rest_window(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
         s2 = c2[idx + 1] - c2[s]
         with np.errstate(invalid='ignore', divide='ignore'):
             var = (s2 - s1 * s1 / n[:, None]) / (n[:, None] - 1)
-        still = complete & np.all(var <= limits, axis=1)
+        gyro_mean = s1[:, 3:] / n[:, None] + data[0, 3:]
+        still = (complete & np.all(var <= limits, axis=1)
+                 & np.all(np.abs(gyro_mean) <= cfg.rest_gyro_bias_max, axis=1))
         hits = np.flatnonzero(still)
         if hits.size == 0:
             return n_all, None, refusals

@@ -28,6 +28,8 @@ class TrackerConfig:
         the window to count as still.
     :param rest_gyro_std_max: largest standard deviation of any gyroscope axis, rad/s, for the
         window to count as still.
+    :param rest_gyro_bias_max: largest |mean| of any gyroscope axis, rad/s, for the window to
+        count as still: a phone turning at a constant rate reads steady, not still.
     :param max_tilt_deg: tilt atan2(|mean a_xy|, mean a_z) above which calibration warns, deg.
     :param min_speed: Algorithm 2 keeps the previous heading while |V| <= this, m/s.
     :param max_dt: a gap between stamps longer than this is not integrated across, s.
@@ -39,8 +41,9 @@ class TrackerConfig:
     algorithm: int = 1
     forward_axis: str = '+y'
     rest_duration: float = 1.0
-    rest_accel_std_max: float = 0.15
-    rest_gyro_std_max: float = 0.03
+    rest_accel_std_max: float = 0.05
+    rest_gyro_std_max: float = 0.02
+    rest_gyro_bias_max: float = 0.1
     max_tilt_deg: float = 5.0
     min_speed: float = 0.01
     max_dt: float = 0.5
@@ -75,6 +78,7 @@ RANGES: dict[str, tuple[float, float, str]] = {
     'rest_duration': (0.05, 600.0, 's'),
     'rest_accel_std_max': (1e-6, 10.0, 'm/s²'),
     'rest_gyro_std_max': (1e-6, 10.0, 'rad/s'),
+    'rest_gyro_bias_max': (1e-6, 40.0, 'rad/s'),
     'max_tilt_deg': (0.0, 90.0, 'deg'),
     'min_speed': (0.0, 100.0, 'm/s'),
     'max_dt': (1e-4, 60.0, 's'),

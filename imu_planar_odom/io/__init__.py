@@ -1,3 +1,4 @@
+# noqa: A005  (imu_planar_odom.io is always imported by its full name)
 """
 Input and output over arrays: phone-app CSV readers and rosbag2 MCAP bag I/O.
 

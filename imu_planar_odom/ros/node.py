@@ -23,7 +23,7 @@ from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.errors import ConfigError
 from imu_planar_odom.core.tracker import PlanarTracker, Status, Update
 from imu_planar_odom.ros.conversions import (fill_odometry, imu_values, new_odometry,
-                                             pose_stamped)
+                                             pose_stamped, stamp_to_ns)
 from imu_planar_odom.ros.errors import StartupError
 from imu_planar_odom.ros.params import BY_NAME, check_param, PARAMS, ParamSpec
 from nav_msgs.msg import Odometry, Path
@@ -92,9 +92,7 @@ class TrackerNode(Node):
         self._path_pub = self.create_publisher(Path, 'path', 5)
         self._sub = self.create_subscription(Imu, 'imu', self._on_imu, self._imu_qos())
         self._reset_srv = self.create_service(Trigger, '~/reset', self._on_reset)
-        self._path_poses: list = []
-        self._path_last: tuple[float, float] | None = None
-        self._path_dirty = False
+        self._clear_path()
         self._path_timer = self.create_timer(self._values['path_period'], self._publish_path)
         self.get_logger().info(
             f'calibrating: keep the phone still and face-up for '
@@ -177,16 +175,20 @@ class TrackerNode(Node):
         self._odom_pub.publish(msg)
         if self._tf is not None:
             self._send_tf(msg)
+        self._path_latest = (u.stamp_ns, s)
+        self._path_dirty = True
         last = self._path_last
         min_d = self._values['path_min_distance']
         if last is None or (s.x - last[0]) ** 2 + (s.y - last[1]) ** 2 >= min_d * min_d:
             self._path_poses.append(pose_stamped(self._values['odom_frame'], u.stamp_ns, s))
             self._path_last = (s.x, s.y)
-            self._path_dirty = True
-            if len(self._path_poses) > self._values['path_max_poses']:
-                # Keep the first, last and every second pose: O(1) amortised per sample.
-                last_pose = self._path_poses[-1]
-                self._path_poses = self._path_poses[:-1:2] + [last_pose]
+            if len(self._path_poses) >= self._values['path_max_poses']:
+                # Keep every second pose and the newest: O(1) amortised per sample, and the
+                # path still spans the whole run. One place stays for the current pose.
+                newest = self._path_poses[-1]
+                self._path_poses = self._path_poses[:-1:2] + [newest]
+                if len(self._path_poses) >= self._values['path_max_poses']:
+                    self._path_poses = self._path_poses[-(self._values['path_max_poses'] - 1):]
 
     def _send_tf(self, odom: Odometry) -> None:
         """Broadcast odom -> base_link from an Odometry message."""
@@ -229,10 +231,16 @@ class TrackerNode(Node):
         """Publish the decimated Path if it changed since the last period."""
         if not self._path_dirty:
             return
+        stamp_ns, state = self._path_latest
+        poses = self._path_poses
+        if stamp_to_ns(poses[-1].header.stamp) != stamp_ns:
+            # The path always ends at the current pose, even when it moved less than
+            # path_min_distance since the last kept one.
+            poses = poses + [pose_stamped(self._values['odom_frame'], stamp_ns, state)]
         msg = Path()
         msg.header.frame_id = self._values['odom_frame']
-        msg.header.stamp = self._path_poses[-1].header.stamp
-        msg.poses = self._path_poses
+        msg.header.stamp = poses[-1].header.stamp
+        msg.poses = poses
         self._path_pub.publish(msg)
         self._path_dirty = False
 
@@ -240,6 +248,7 @@ class TrackerNode(Node):
         """Forget the path (after a reset or a recalibration)."""
         self._path_poses = []
         self._path_last = None
+        self._path_latest = None
         self._path_dirty = False
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response

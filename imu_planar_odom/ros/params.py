@@ -47,6 +47,8 @@ _CORE_TEXT = {
     'rest_duration': ('s', 'length of the still window averaged for the biases'),
     'rest_accel_std_max': ('m/s^2', 'max accelerometer std per axis for a window to be still'),
     'rest_gyro_std_max': ('rad/s', 'max gyroscope std per axis for a window to be still'),
+    'rest_gyro_bias_max': ('rad/s', 'max |mean| per gyroscope axis for a window to be still '
+                                    '(constant-rate turning is not rest)'),
     'max_tilt_deg': ('deg', 'warn when the rest tilt atan2(|a_xy|, a_z) exceeds this'),
     'min_speed': ('m/s', 'Algorithm 2 holds the heading while |V| <= this'),
     'max_dt': ('s', 'stamp gaps longer than this are not integrated across'),

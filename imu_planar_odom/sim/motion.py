@@ -137,9 +137,11 @@ def loop(side: float = 1.0, v_max: float = 0.4, corner_s: float = 1.5) -> Motion
     """
     t_ramp = 1.0
     t_side = side / v_max
-    # Turn k (0..3) starts after the first side and k more sides and turns.
-    starts = [t_ramp + t_side * 0.5 + k * (t_side + corner_s) for k in range(4)]
-    t_cruise = starts[-1] + corner_s + t_side * 0.5 - t_ramp
+    # Start and stop in the middle of a side; the ramps cover v_max·t_ramp/2 each, so the
+    # half sides take t_side/2 - t_ramp/2 at full speed besides their ramp. Turn k (0..3)
+    # starts after half a side, then k more turns and sides: the loop closes by symmetry.
+    starts = [t_ramp * 0.5 + t_side * 0.5 + k * (t_side + corner_s) for k in range(4)]
+    t_cruise = starts[-1] + corner_s + t_side * 0.5 - t_ramp * 0.5 - t_ramp
     speed, accel, dur = trapezoid_speed(v_max, t_ramp, t_cruise)
 
     def yaw_rate(t: np.ndarray) -> np.ndarray:

@@ -1,0 +1,1 @@
+"""Plots of trajectories, speed and heading (matplotlib, imported lazily, no display)."""

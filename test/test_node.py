@@ -1,0 +1,161 @@
+"""The tracker node in-process: synthetic Imu in, Odometry and Path out, against ground truth."""
+
+from __future__ import annotations
+
+import math
+
+from imu_planar_odom.core.config import TrackerConfig
+from imu_planar_odom.core.offline import track_arrays
+from imu_planar_odom.ros.conversions import quaternion_to_yaw, stamp_to_ns
+from imu_planar_odom.ros.errors import StartupError
+from imu_planar_odom.ros.node import TrackerNode
+from imu_planar_odom.sim.motion import circle, SensorErrors, simulate, straight
+from node_harness import Harness, imu_messages
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from std_srvs.srv import Trigger
+
+ERRORS = SensorErrors(accel_bias=(0.05, -0.04, 0.1), gyro_bias=(0.001, -0.002, 0.006),
+                      accel_noise=0.01, gyro_noise=0.002)
+
+
+def _node(ctx: object, **params: object) -> TrackerNode:
+    overrides = [Parameter('imu_qos', value='reliable')]
+    overrides += [Parameter(k, value=v) for k, v in params.items()]
+    return TrackerNode(context=ctx, parameter_overrides=overrides)
+
+
+def _pose(msg) -> tuple[int, float, float, float]:
+    p = msg.pose.pose
+    return stamp_to_ns(msg.header.stamp), p.position.x, p.position.y, quaternion_to_yaw(
+        p.orientation)
+
+
+@pytest.mark.parametrize('algorithm', [1, 2])
+@pytest.mark.parametrize('scenario', ['straight', 'circle'])
+def test_odometry_matches_truth_and_offline(ros_context: object, algorithm: int,
+                                            scenario: str) -> None:
+    motion = straight() if scenario == 'straight' else circle(radius=0.5, v_max=0.5, turns=1.0)
+    rec, truth = simulate(motion, errors=ERRORS, seed=algorithm)
+    offline = track_arrays(rec.stamp_ns, rec.accel, rec.gyro,
+                           TrackerConfig(algorithm=algorithm)).trajectory
+    node = _node(ros_context, algorithm=algorithm)
+    h = Harness(ros_context, [node])
+    try:
+        h.wait_matched()
+        h.feed(imu_messages(rec), expect=lambda n: n >= len(offline))
+        got = np.array([_pose(m) for m in h.odom])
+        assert len(got) == len(offline)
+        stamps = np.array([stamp_to_ns(m.header.stamp) for m in h.odom], dtype=np.int64)
+        assert np.array_equal(stamps, offline.stamp_ns)
+        assert np.allclose(got[:, 1], offline.x, atol=1e-9)
+        assert np.allclose(got[:, 2], offline.y, atol=1e-9)
+        last = h.odom[-1]
+        assert last.header.frame_id == 'odom' and last.child_frame_id == 'base_link'
+        i = np.searchsorted(truth.stamp_ns, stamps[-1])
+        err = math.hypot(got[-1, 1] - truth.x[i], got[-1, 2] - truth.y[i])
+        if algorithm == 1:
+            assert err < 0.05
+            yaw_err = math.remainder(got[-1, 3] - truth.yaw[i], 2 * math.pi)
+            assert abs(yaw_err) < 0.05
+        else:
+            assert err < (0.3 if scenario == 'straight' else 1.5)
+        cov = last.pose.covariance
+        assert cov[0] > 0 and cov[0] == cov[7] and cov[35] > 0
+    finally:
+        h.close()
+        node.destroy_node()
+
+
+def test_worked_example_signs_through_the_node(ros_context: object) -> None:
+    # Turning left (w_z > 0) at constant speed: a phone with +y forward reads a_x < 0, and the
+    # pose drifts toward odom +y.
+    rec, truth = simulate(circle(radius=2.0, v_max=1.0, turns=0.1), seed=0)
+    moving = rec.gyro[:, 2] > 0.4
+    assert np.all(rec.accel[moving, 0] < 0)
+    node = _node(ros_context)
+    h = Harness(ros_context, [node])
+    try:
+        h.wait_matched()
+        n_out = len(track_arrays(rec.stamp_ns, rec.accel, rec.gyro, TrackerConfig()).trajectory)
+        h.feed(imu_messages(rec), expect=lambda n: n >= n_out)
+        _, x, y, yaw = _pose(h.odom[-1])
+        assert x > 0 and y > 0 and yaw > 0
+        assert y == pytest.approx(truth.y[-1], abs=0.02)
+        assert h.odom[-1].twist.twist.angular.z == pytest.approx(0.0, abs=0.05)
+    finally:
+        h.close()
+        node.destroy_node()
+
+
+def test_path_is_bounded_and_decimated(ros_context: object) -> None:
+    rec, _ = simulate(circle(radius=0.22, v_max=1.0, turns=5.0), errors=ERRORS, seed=9)
+    node = _node(ros_context, path_max_poses=40, path_min_distance=0.02, path_period=0.05)
+    h = Harness(ros_context, [node])
+    try:
+        h.wait_matched()
+        n_out = len(track_arrays(rec.stamp_ns, rec.accel, rec.gyro, TrackerConfig()).trajectory)
+        h.feed(imu_messages(rec), expect=lambda n: n >= n_out)
+        last_stamp = h.odom[-1].header.stamp
+        h.spin_until(lambda: h.paths and h.paths[-1].header.stamp == last_stamp, 'final path')
+        assert all(len(p.poses) <= 40 for p in h.paths)
+        final = h.paths[-1]
+        assert final.header.frame_id == 'odom' and len(final.poses) >= 20
+        stamps = [stamp_to_ns(p.header.stamp) for p in final.poses]
+        assert stamps == sorted(stamps)
+        # The capped path still spans the whole run: first pose at the start, last at the end.
+        assert stamps[0] == stamp_to_ns(h.odom[0].header.stamp)
+        assert stamps[-1] == stamp_to_ns(last_stamp)
+    finally:
+        h.close()
+        node.destroy_node()
+
+
+def test_reset_service_recalibrates(ros_context: object) -> None:
+    rec, _ = simulate(straight(), errors=ERRORS, seed=4)
+    node = _node(ros_context)
+    h = Harness(ros_context, [node])
+    client = h.node.create_client(Trigger, '/tracker/reset')
+    try:
+        h.wait_matched()
+        h.spin_until(client.service_is_ready, 'the reset service')
+        half = imu_messages(rec)[:500]
+        h.feed(half, expect=lambda n: n >= 400)
+        assert node.tracker.calibrated and h.odom[-1].pose.pose.position.x > 0.1
+        future = client.call_async(Trigger.Request())
+        h.spin_until(future.done, 'the reset response')
+        assert future.result().success
+        assert not node.tracker.calibrated
+        count = len(h.odom)
+        # A fresh rest after the reset: calibration again, starting from the origin.
+        rest, _ = simulate(straight(), errors=ERRORS, seed=5,
+                           start_ns=int(rec.stamp_ns[499]) + 10_000_000)
+        h.feed(imu_messages(rest)[:150], expect=lambda n: n > count)
+        first = h.odom[count].pose.pose.position
+        assert (first.x, first.y) == (0.0, 0.0)
+    finally:
+        h.close()
+        node.destroy_node()
+
+
+def test_bad_algorithm_refused_at_start_and_live(ros_context: object) -> None:
+    with pytest.raises(StartupError, match='algorithm'):
+        _node(ros_context, algorithm=3)
+    with pytest.raises(StartupError, match='forward_axis'):
+        _node(ros_context, forward_axis='z')
+    with pytest.raises(StartupError, match='tf2_ros'):
+        _node(ros_context, publish_tf=True)
+    node = _node(ros_context)
+    try:
+        result = node.set_parameters([Parameter('algorithm', value=5)])[0]
+        assert not result.successful and 'algorithm' in result.reason
+        result = node.set_parameters([Parameter('forward_axis', value='up')])[0]
+        assert not result.successful and 'forward_axis' in result.reason
+        result = node.set_parameters([Parameter('imu_qos', value='sensor_data')])[0]
+        assert not result.successful  # read-only
+        assert node.get_parameter('algorithm').value == 1
+        result = node.set_parameters([Parameter('algorithm', value=2)])[0]
+        assert result.successful and node.tracker.cfg.algorithm == 2
+    finally:
+        node.destroy_node()

@@ -1,0 +1,44 @@
+"""The ``tracker`` executable as its own process, fed over Fast DDS by this one."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+from imu_planar_odom.core.config import TrackerConfig
+from imu_planar_odom.core.offline import track_arrays
+from imu_planar_odom.ros.conversions import stamp_to_ns
+from imu_planar_odom.sim.motion import loop, SensorErrors, simulate
+from node_harness import Harness, imu_messages, RELIABLE_ALL
+import numpy as np
+from sensor_msgs.msg import Imu
+
+ERRORS = SensorErrors(accel_bias=(0.05, -0.04, 0.1), gyro_bias=(0.001, -0.002, 0.006),
+                      accel_noise=0.01, gyro_noise=0.002)
+
+
+def test_tracker_process_turns_imu_stream_into_odometry(ros_context: object) -> None:
+    rec, _ = simulate(loop(), errors=ERRORS, seed=8)
+    expected = track_arrays(rec.stamp_ns, rec.accel, rec.gyro, TrackerConfig()).trajectory
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'imu_planar_odom.cli.tracker', '--ros-args',
+         '-p', 'imu_qos:=reliable', '-p', 'path_max_poses:=100', '-r', 'imu:=/phone/imu'],
+        env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    h = Harness(ros_context)
+    try:
+        h.pub = h.node.create_publisher(Imu, '/phone/imu', RELIABLE_ALL)  # the remapped topic
+        h.wait_matched()
+        h.feed(imu_messages(rec), expect=lambda n: n >= len(expected))
+        got = h.odom[-1]
+        assert stamp_to_ns(got.header.stamp) == int(expected.stamp_ns[-1])
+        assert np.hypot(got.pose.pose.position.x - expected.x[-1],
+                        got.pose.pose.position.y - expected.y[-1]) < 1e-9
+        h.spin_until(lambda: h.paths and h.paths[-1].header.stamp == got.header.stamp, 'path')
+        assert 10 <= len(h.paths[-1].poses) <= 100
+    finally:
+        h.close()
+        proc.terminate()
+        out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 0, out
+    assert 'calibrated: bias' in out

@@ -1,0 +1,38 @@
+"""config/tracker.yaml holds every declared parameter, with its default and a comment."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from imu_planar_odom.core.config import TrackerConfig
+from imu_planar_odom.ros.params import check_param, PARAMS
+import yaml
+
+YAML = Path(__file__).resolve().parents[1] / 'config' / 'tracker.yaml'
+
+
+def test_yaml_keys_equal_declared_parameters() -> None:
+    values = yaml.safe_load(YAML.read_text())['/**']['ros__parameters']
+    assert list(values) == [p.name for p in PARAMS]
+    for p in PARAMS:
+        assert values[p.name] == p.default and type(values[p.name]) is type(p.default), p.name
+        assert check_param(p.name, values[p.name]) is None
+
+
+def test_every_key_has_a_comment_with_default_and_unit() -> None:
+    lines = YAML.read_text().splitlines()
+    for p in PARAMS:
+        i = next(k for k, line in enumerate(lines) if line.strip().startswith(f'{p.name}:'))
+        comment = []
+        while lines[i - 1].strip().startswith('#'):
+            i -= 1
+            comment.insert(0, lines[i].strip('# '))
+        text = ' '.join(comment)
+        assert 'Default:' in text, p.name
+        if p.unit:
+            assert f'[{p.unit}]' in text, p.name
+
+
+def test_core_parameters_mirror_tracker_config() -> None:
+    core = {p.name: p.default for p in PARAMS if p.core}
+    assert TrackerConfig(**core) == TrackerConfig()
