@@ -1,0 +1,476 @@
+"""
+``csv2bag``: convert a phone-app IMU export (CSV) into a rosbag2 MCAP bag of sensor_msgs/Imu.
+
+Layered like rosbags' own tools: :func:`csv2bag` is the library function (read, then write),
+:func:`command` validates, runs it and turns errors into one ``error: ...`` line and an exit
+code, and :func:`main` is the argparse front end.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable, Mapping, Sequence
+from datetime import datetime, timezone
+from decimal import Decimal, InvalidOperation
+import math
+from pathlib import Path
+import sys
+import textwrap
+from typing import TextIO
+
+from imu_planar_odom.cli.progress import Progress
+from imu_planar_odom.io.bag_writer import (
+    BagSummary, OFFERED_QOS, validate_frame_id, validate_topic, write_imu_bag)
+from imu_planar_odom.io.errors import IoError, TerminatedError
+from imu_planar_odom.io.noise import estimate_rest_covariance
+from imu_planar_odom.io.phone_csv import FORMATS, read_recording
+from imu_planar_odom.io.recording import ImuRecording
+import numpy as np
+
+ACCEL_UNITS = ('m/s2', 'g')
+GYRO_UNITS = ('rad/s', 'deg/s')
+TIME_UNITS = ('s', 'ms', 'us', 'ns')
+
+#: An interval longer than this many median intervals counts as a gap in the summary.
+GAP_FACTOR = 3.0
+
+EXIT_OK = 0
+EXIT_FAILURE = 1
+EXIT_USAGE = 2
+EXIT_SIGINT = 130
+
+_Progress = Callable[[int, int], None]
+_Reader = Callable[..., ImuRecording]
+
+_EPOCH = datetime(1970, 1, 1, tzinfo=timezone.utc)
+
+
+def parse_columns(text: str) -> dict[str, str]:
+    """
+    Parse a generic column mapping ``t=COL,ax=COL,...`` into a dict.
+
+    :param text: comma-separated ``key=header`` pairs; header names may contain spaces.
+    :returns: key -> header name.
+    :raises ValueError: an item without ``=``, an empty key or name, or a repeated key.
+    """
+    mapping: dict[str, str] = {}
+    for item in text.split(','):
+        key, sep, name = item.partition('=')
+        key, name = key.strip(), name.strip()
+        if not sep or not key or not name:
+            raise ValueError(f'expected KEY=COLUMN, got {item!r} in {text!r}')
+        if key in mapping:
+            raise ValueError(f'column key {key!r} given twice in {text!r}')
+        mapping[key] = name
+    return mapping
+
+
+def parse_start_time(text: str) -> int:
+    """
+    Parse ``--start-time`` as UTC epoch nanoseconds.
+
+    :param text: epoch seconds (``1719687296.25``) or ISO 8601 (``2024-06-29T18:54:56.25Z``,
+        ``2024-06-29T20:54:56+02:00``; without an offset the time is taken as UTC).
+    :returns: UTC epoch ns, exact for up to nanosecond (epoch) or microsecond (ISO) digits.
+    :raises ValueError: neither form, or before 1970.
+    """
+    text = text.strip()
+    try:
+        seconds: Decimal | None = Decimal(text)
+    except InvalidOperation:
+        seconds = None
+    if seconds is not None:
+        if not seconds.is_finite() or seconds < 0:
+            raise ValueError(f'start time {text!r}: epoch seconds must be finite and >= 0')
+        return int(seconds * 1_000_000_000)
+    try:
+        dt = datetime.fromisoformat(text)
+    except ValueError as err:
+        raise ValueError(f'expected epoch seconds or ISO 8601, got {text!r}') from err
+    if dt.tzinfo is None:
+        dt = dt.replace(tzinfo=timezone.utc)
+    delta = dt - _EPOCH
+    ns = ((delta.days * 86_400 + delta.seconds) * 1_000_000 + delta.microseconds) * 1_000
+    if ns < 0:
+        raise ValueError(f'start time {text!r} is before 1970-01-01T00:00:00Z')
+    return ns
+
+
+def parse_variances(text: str, unit: str) -> np.ndarray:
+    """
+    Parse ``VAR`` or ``VX,VY,VZ`` into a diagonal 3x3 covariance.
+
+    :param text: one variance for all axes or three comma-separated per-axis variances.
+    :param unit: the variance unit for messages, e.g. ``'(m/s²)²'``.
+    :returns: float64 (3, 3) diagonal matrix.
+    :raises ValueError: not 1 or 3 numbers, or a negative or non-finite one.
+    """
+    parts = [p.strip() for p in text.split(',')]
+    try:
+        values = [float(p) for p in parts]
+    except ValueError as err:
+        raise ValueError(f'expected VAR or VX,VY,VZ in {unit}, got {text!r}') from err
+    if len(values) not in (1, 3):
+        raise ValueError(f'expected 1 or 3 variances in {unit}, got {len(values)} in {text!r}')
+    if not all(math.isfinite(v) and v >= 0 for v in values):
+        raise ValueError(f'variances must be finite and >= 0 {unit}, got {text!r}')
+    return np.diag(values * 3 if len(values) == 1 else values).astype(np.float64)
+
+
+def find_gaps(stamp_ns: np.ndarray, factor: float = GAP_FACTOR) -> tuple[int, float, float]:
+    """
+    Count the sample intervals longer than ``factor`` times the median interval.
+
+    :param stamp_ns: int64, shape (N,), sample times, ns.
+    :param factor: threshold in median intervals.
+    :returns: ``(count, median_dt_s, largest_gap_s)``; zeros for fewer than two samples.
+    """
+    if stamp_ns.shape[0] < 2:
+        return 0, 0.0, 0.0
+    dt = np.diff(stamp_ns)
+    median = float(np.median(dt))
+    gaps = dt[dt > factor * median]
+    largest = float(gaps.max()) * 1e-9 if gaps.size else 0.0
+    return int(gaps.size), median * 1e-9, largest
+
+
+def _qos_text() -> str:
+    """Return the offered QoS profile as a short phrase."""
+    q = OFFERED_QOS
+    return (f'{q.reliability.name.lower()}, {q.durability.name.lower()}, '
+            f'{q.history.name.lower()} {q.depth}')
+
+
+def csv2bag(inputs: Sequence[Path | str], out: Path, *, fmt: str = 'auto',
+            columns: Mapping[str, str] | None = None, accel_unit: str = 'm/s2',
+            gyro_unit: str = 'rad/s', time_unit: str = 's', start_time_ns: int | None = None,
+            topic: str = '/imu', frame_id: str = 'imu_link',
+            accel_cov: np.ndarray | None = None, gyro_cov: np.ndarray | None = None,
+            force: bool = False, read_progress: _Progress | None = None,
+            write_progress: _Progress | None = None,
+            reader: _Reader | None = None) -> tuple[ImuRecording, BagSummary]:
+    """
+    Read a phone export and write it as a rosbag2 MCAP bag of ``sensor_msgs/msg/Imu``.
+
+    :param inputs: the export's files or folder.
+    :param out: the rosbag2 directory to create.
+    :param fmt: ``'auto'`` or a format name of the reader.
+    :param columns: generic format: keys t, ax, ay, az, gx, gy, gz -> header names.
+    :param accel_unit: generic format: ``'m/s2'`` or ``'g'``.
+    :param gyro_unit: generic format: ``'rad/s'`` or ``'deg/s'``.
+    :param time_unit: generic format: time column unit, ``'s'``, ``'ms'``, ``'us'`` or ``'ns'``.
+    :param start_time_ns: UTC epoch ns of relative time 0 for exports without an absolute start.
+    :param topic: the Imu topic.
+    :param frame_id: ``header.frame_id``.
+    :param accel_cov: 3x3 linear acceleration covariance, (m/s²)²; None estimates it.
+    :param gyro_cov: 3x3 angular velocity covariance, (rad/s)²; None estimates it.
+    :param force: replace an existing ``out``.
+    :param read_progress: ``progress(done, total)`` while reading.
+    :param write_progress: ``progress(done, total)`` while writing (messages).
+    :param reader: the CSV reader (default :func:`imu_planar_odom.io.phone_csv.read_recording`).
+    :returns: the recording read and what was written.
+    :raises IoError: bad input (InputError, naming file and line), bad options, or an output
+        that exists without ``force`` or cannot be written.
+    """
+    read = reader if reader is not None else read_recording
+    rec = read(inputs, fmt=fmt, columns=columns, accel_unit=accel_unit, gyro_unit=gyro_unit,
+               time_unit=time_unit, start_time_ns=start_time_ns, progress=read_progress)
+    summary = write_imu_bag(out, rec, topic=topic, frame_id=frame_id, accel_cov=accel_cov,
+                            gyro_cov=gyro_cov, force=force, progress=write_progress)
+    return rec, summary
+
+
+def _sigma_text(cov: np.ndarray, unit: str) -> str:
+    """Return the per-axis standard deviations of a 3x3 covariance as text."""
+    sig = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    return f'σ = {sig[0]:.3g}, {sig[1]:.3g}, {sig[2]:.3g} {unit}'
+
+
+def format_summary(rec: ImuRecording, summary: BagSummary, fmt: str, units: str,
+                   frame_id: str, covariance: str) -> str:
+    """
+    Return the human summary printed after a conversion, one ``key: value`` per line.
+
+    :param rec: the recording read.
+    :param summary: what was written.
+    :param fmt: the format used (detected or given).
+    :param units: how the input units were interpreted.
+    :param frame_id: the frame written.
+    :param covariance: where the covariances came from.
+    :returns: the summary text without a trailing newline.
+    """
+    count, median_dt, largest = find_gaps(rec.stamp_ns)
+    if count:
+        gaps = (f'{count} intervals > {GAP_FACTOR:g} x median dt {median_dt * 1e3:.3g} ms '
+                f'(largest {largest:.3f} s)')
+    else:
+        gaps = f'none (no interval > {GAP_FACTOR:g} x median dt {median_dt * 1e3:.3g} ms)'
+    lines = [
+        ('format', fmt),
+        ('inputs', ', '.join(rec.sources) or '-'),
+        ('samples', str(len(rec))),
+        ('rate', f'{rec.rate_hz:.2f} Hz'),
+        ('duration', f'{rec.duration_s:.3f} s'),
+        ('units', units),
+        ('time base', rec.time_base or '-'),
+        ('first stamp', _utc(summary.first_stamp_ns)),
+        ('gaps', gaps),
+        ('covariance', covariance),
+        ('topic', f'{summary.topic} (sensor_msgs/msg/Imu; QoS {_qos_text()})'),
+        ('frame_id', frame_id),
+        ('output', str(summary.path)),
+    ]
+    lines += [('note', note) for note in rec.notes]
+    return '\n'.join(
+        textwrap.fill(value, width=99, initial_indent=f'{key + ":":<13}',
+                      subsequent_indent=' ' * 13, break_on_hyphens=False)
+        for key, value in lines)
+
+
+def _utc(ns: int) -> str:
+    """Return UTC epoch ns as ISO 8601 with nanoseconds and a Z."""
+    sec, frac = divmod(ns, 1_000_000_000)
+    dt = datetime.fromtimestamp(sec, tz=timezone.utc)
+    return dt.strftime('%Y-%m-%dT%H:%M:%S') + f'.{frac:09d}Z ({ns} ns since epoch)'
+
+
+def _overlaps(out: Path, inputs: Sequence[Path | str]) -> Path | None:
+    """Return an input that is ``out`` or lies inside it (``--force`` would delete it)."""
+    target = out.resolve()
+    for item in inputs:
+        path = Path(item).resolve()
+        if path == target or target in path.parents:
+            return Path(item)
+    return None
+
+
+def command(inputs: Sequence[Path | str], out: Path, *, fmt: str = 'auto',
+            columns: Mapping[str, str] | None = None, accel_unit: str = 'm/s2',
+            gyro_unit: str = 'rad/s', time_unit: str = 's', start_time_ns: int | None = None,
+            topic: str = '/imu', frame_id: str = 'imu_link',
+            accel_cov: np.ndarray | None = None, gyro_cov: np.ndarray | None = None,
+            force: bool = False, quiet: bool = False, stdout: TextIO | None = None,
+            stderr: TextIO | None = None, reader: _Reader | None = None) -> int:
+    """
+    Run :func:`csv2bag`, print a summary or one ``error: ...`` line, and return an exit code.
+
+    Parameters are those of :func:`csv2bag`; ``quiet`` suppresses progress and the summary.
+
+    :param inputs: the export's files or folder.
+    :param out: the rosbag2 directory to create.
+    :param fmt: ``'auto'`` or a format name.
+    :param columns: generic column mapping.
+    :param accel_unit: generic accelerometer unit.
+    :param gyro_unit: generic gyroscope unit.
+    :param time_unit: generic time unit.
+    :param start_time_ns: UTC epoch ns of relative time 0, or None.
+    :param topic: the Imu topic.
+    :param frame_id: ``header.frame_id``.
+    :param accel_cov: 3x3 covariance, (m/s²)², or None to estimate.
+    :param gyro_cov: 3x3 covariance, (rad/s)², or None to estimate.
+    :param force: replace an existing ``out``.
+    :param quiet: print nothing but errors.
+    :param stdout: where the summary goes (default sys.stdout).
+    :param stderr: where errors and progress go (default sys.stderr).
+    :param reader: the CSV reader (default :func:`imu_planar_odom.io.phone_csv.read_recording`).
+    :returns: 0 on success; 2 for bad input, bad options or an existing output; 1 for other
+        failures; 130 on SIGINT; 128 + signal number on SIGTERM. Nothing is left at ``out``
+        unless 0 is returned.
+    """
+    stdout = stdout if stdout is not None else sys.stdout
+    stderr = stderr if stderr is not None else sys.stderr
+
+    def fail(message: str, code: int = EXIT_USAGE) -> int:
+        print(f'error: {message}', file=stderr)
+        return code
+
+    out = Path(out)
+    if not inputs:
+        return fail('no input given: pass the export files or folder')
+    if (out.exists() or out.is_symlink()) and not force:
+        return fail(f'{out}: already exists; pass --force to replace it')
+    clash = _overlaps(out, inputs)
+    if clash is not None:
+        return fail(f'{out}: is or contains the input {clash}; choose another output path')
+    try:
+        validate_topic(topic)
+        validate_frame_id(frame_id, '--frame-id')
+    except IoError as err:
+        return fail(str(err))
+    try:
+        with Progress('reading', stderr, quiet, unit='B') as read_bar, \
+                Progress('writing', stderr, quiet) as write_bar:
+            rec, summary = csv2bag(
+                inputs, out, fmt=fmt, columns=columns, accel_unit=accel_unit,
+                gyro_unit=gyro_unit, time_unit=time_unit, start_time_ns=start_time_ns,
+                topic=topic, frame_id=frame_id, accel_cov=accel_cov, gyro_cov=gyro_cov,
+                force=force, read_progress=read_bar, write_progress=write_bar, reader=reader)
+    except IoError as err:
+        return fail(str(err))
+    except OSError as err:
+        return fail(f'{err}', EXIT_FAILURE)
+    except KeyboardInterrupt:
+        return fail(f'interrupted; nothing was written to {out}', EXIT_SIGINT)
+    except TerminatedError as err:
+        return fail(f'{err}; nothing was written to {out}', 128 + err.signum)
+    if not quiet:
+        print(format_summary(rec, summary,
+                             fmt if fmt != 'auto' else f'{rec.source_format} (detected)',
+                             _units_text(rec, accel_unit, gyro_unit, time_unit),
+                             frame_id, _covariance_text(rec, accel_cov, gyro_cov)),
+              file=stdout)
+    return EXIT_OK
+
+
+def _units_text(rec: ImuRecording, accel_unit: str, gyro_unit: str, time_unit: str) -> str:
+    """Return how the units were interpreted, for the summary."""
+    written = 'written as m/s² and rad/s'
+    if rec.source_format == 'generic':
+        return f'accel {accel_unit}, gyro {gyro_unit}, time {time_unit} (as given); {written}'
+    return f'as exported by {rec.source_format}; {written}'
+
+
+def _covariance_text(rec: ImuRecording, accel_cov: np.ndarray | None,
+                     gyro_cov: np.ndarray | None) -> str:
+    """Return where the covariances came from, with their standard deviations."""
+    if (accel_cov is None or gyro_cov is None) and len(rec) >= 2:
+        est_a, est_g = estimate_rest_covariance(rec.stamp_ns, rec.accel, rec.gyro)
+    else:
+        est_a = est_g = np.zeros((3, 3))
+    parts = []
+    for name, given, est, unit in (('accel', accel_cov, est_a, 'm/s²'),
+                                   ('gyro', gyro_cov, est_g, 'rad/s')):
+        if given is not None:
+            parts.append(f'{name} given ({_sigma_text(given, unit)})')
+        else:
+            parts.append(f'{name} from the stillest 1 s ({_sigma_text(est, unit)})')
+    return '; '.join(parts)
+
+
+_DESCRIPTION = """\
+Convert a phone-app IMU export (CSV) into a ROS 2 Jazzy bag (rosbag2 directory, metadata
+version 9, MCAP storage) with one sensor_msgs/msg/Imu message per sample.
+"""
+
+_EPILOG = """\
+formats:
+  auto          tell the app from the headers and file names (default)
+  sensorlogger  Sensor Logger: TotalAcceleration.csv (or Accelerometer.csv + Gravity.csv)
+                and Gyroscope.csv; time in UTC epoch ns
+  phyphox       phyphox: "Acceleration x (m/s^2)" / "Gyroscope x (rad/s)" columns, time in
+                s since the start, anchored by meta/time.csv
+  sensorlog     SensorLog (iOS): one wide CSV, acceleration in g, loggingTime wall clock
+  matlab        MATLAB Mobile: acceleration.csv and angularvelocity.csv (or gyroscope.csv),
+                header timestamp,X,Y,Z, ms since the epoch
+  generic       any single CSV: name the columns with --columns t=..,ax=..,ay=..,az=..,gx=..,
+                gy=..,gz=.. and give --accel-unit, --gyro-unit and --time-unit
+  INPUT is the export folder, a zip of it, or its CSV files (one recording).
+
+units and frames (ROS REP-103, sensor_msgs/Imu):
+  The phone frame (--frame-id, default imu_link) has x to the right edge, y to the top edge
+  and z out of the screen. linear_acceleration is the specific force in m/s^2: a phone lying
+  face-up at rest reads about +9.81 on z. angular_velocity is in rad/s, right-handed. Known
+  formats are converted from their own units and sign conventions; --accel-unit, --gyro-unit
+  and --time-unit describe the columns of --format generic (already in the ROS convention).
+  orientation is not estimated: all zeros with orientation_covariance[0] = -1 (REP-145). The
+  acceleration and angular velocity covariances are --accel-cov/--gyro-cov (variances in
+  (m/s^2)^2 and (rad/s)^2: one for all axes or VX,VY,VZ), or else estimated from the
+  stillest 1 s of the recording.
+
+time base:
+  header.stamp = the bag's log time = the sample time as UTC epoch nanoseconds. Exports with
+  absolute times keep them; relative times are anchored at the export's recorded start, else
+  at --start-time (epoch seconds or ISO 8601, UTC when no offset is given), else at the file's
+  modification time. The accelerometer is interpolated onto the gyroscope's stamps and only
+  their overlap is kept. The summary's "time base" line says which clock and anchor were
+  used.
+
+QoS:
+  The topic carries one offered QoS profile (reliable, volatile, keep_last 10; infinite
+  deadline, lifespan and liveliness lease), stored in metadata.yaml and in the MCAP channel,
+  so `ros2 bag play` offers it instead of its fallback default.
+
+output:
+  OUT_BAG is written atomically: into a hidden .OUT_BAG.partial-* directory beside it, renamed
+  into place only on success. An existing OUT_BAG is refused unless --force.
+  Exit codes: 0 ok, 2 bad input/options/existing output, 1 other failure, 130 on Ctrl-C,
+  143 on SIGTERM.
+
+example:
+  csv2bag ~/Downloads/matlab_export -o walk_bag --format matlab --topic /imu
+  ros2 bag info walk_bag
+"""
+
+
+def _argtype(parse: Callable[[str], object], name: str) -> Callable[[str], object]:
+    """Wrap ``parse`` so argparse shows its ValueError message instead of a generic one."""
+    def convert(text: str) -> object:
+        try:
+            return parse(text)
+        except ValueError as err:
+            raise argparse.ArgumentTypeError(str(err)) from err
+    convert.__name__ = name
+    return convert
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser of ``csv2bag``."""
+    columns = _argtype(parse_columns, 'columns')
+    start_time = _argtype(parse_start_time, 'start time')
+    accel_cov = _argtype(lambda t: parse_variances(t, '(m/s^2)^2'), 'variances')
+    gyro_cov = _argtype(lambda t: parse_variances(t, '(rad/s)^2'), 'variances')
+    parser = argparse.ArgumentParser(
+        prog='csv2bag', description=_DESCRIPTION, epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('inputs', nargs='+', type=Path, metavar='INPUT',
+                        help='export folder or CSV files of one recording')
+    parser.add_argument('-o', '--output', required=True, type=Path, metavar='OUT_BAG',
+                        help='rosbag2 directory to create')
+    parser.add_argument('--format', default='auto', choices=('auto', *FORMATS),
+                        help='the app that exported the CSV (default: auto)')
+    parser.add_argument('--columns', type=columns, metavar='t=COL,ax=COL,...',
+                        help='generic format: header names of t, ax, ay, az, gx, gy, gz')
+    parser.add_argument('--accel-unit', default='m/s2', choices=ACCEL_UNITS,
+                        help='generic format: accelerometer unit (default: m/s2)')
+    parser.add_argument('--gyro-unit', default='rad/s', choices=GYRO_UNITS,
+                        help='generic format: gyroscope unit (default: rad/s)')
+    parser.add_argument('--time-unit', default='s', choices=TIME_UNITS,
+                        help='generic format: time column unit (default: s)')
+    parser.add_argument('--start-time', type=start_time, metavar='ISO8601_OR_EPOCH_S',
+                        help='UTC time of relative time 0, for exports without an absolute '
+                             'start (e.g. 2024-06-29T18:54:56Z or 1719687296)')
+    parser.add_argument('--topic', default='/imu', help='Imu topic (default: /imu)')
+    parser.add_argument('--frame-id', default='imu_link',
+                        help='header.frame_id of the phone frame (default: imu_link)')
+    parser.add_argument('--accel-cov', type=accel_cov,
+                        metavar='VAR_OR_3VARS',
+                        help='accelerometer variance(s), (m/s^2)^2 (default: estimated)')
+    parser.add_argument('--gyro-cov', type=gyro_cov,
+                        metavar='VAR_OR_3VARS',
+                        help='gyroscope variance(s), (rad/s)^2 (default: estimated)')
+    parser.add_argument('--force', action='store_true', help='replace an existing OUT_BAG')
+    parser.add_argument('--quiet', action='store_true', help='print only errors')
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """
+    Run ``csv2bag`` with ``argv`` (default ``sys.argv[1:]``) and return the exit code.
+
+    :param argv: command-line arguments without the program name.
+    :returns: the exit code (0 ok, 2 usage or input errors; see ``--help``).
+    """
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as err:
+        return err.code if isinstance(err.code, int) else EXIT_USAGE
+    return command(args.inputs, args.output, fmt=args.format, columns=args.columns,
+                   accel_unit=args.accel_unit, gyro_unit=args.gyro_unit,
+                   time_unit=args.time_unit, start_time_ns=args.start_time, topic=args.topic,
+                   frame_id=args.frame_id, accel_cov=args.accel_cov, gyro_cov=args.gyro_cov,
+                   force=args.force, quiet=args.quiet)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,199 @@
+"""
+``track``: the tracker's core over a bag or a phone export, offline, without DDS.
+
+The same calibration and integration as the node (:func:`imu_planar_odom.core.offline.
+track_arrays`), in batch form; a node fed the same samples ends on the same pose.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import fields
+import math
+from pathlib import Path
+import sys
+from typing import Sequence
+
+from imu_planar_odom.cli.csv2bag import (_argtype, ACCEL_UNITS, GYRO_UNITS, parse_columns,
+                                         parse_start_time, TIME_UNITS)
+from imu_planar_odom.cli.progress import Progress
+from imu_planar_odom.core.config import TrackerConfig
+from imu_planar_odom.core.errors import ConfigError
+from imu_planar_odom.io.errors import IoError
+
+EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
+
+_DESCRIPTION = """\
+Track a recording offline with the tracker's core (Umek & Kos Algorithm 1 or 2), without DDS.
+
+INPUT is a rosbag2 bag (directory or .mcap) with sensor_msgs/Imu, or one phone-app export
+(folder, zip or CSV files; see csv2bag --help). The phone must rest face-up for
+--rest-duration seconds before it moves: the biases are averaged there.
+
+Output CSV, one row per pose: t,x,y,yaw,v,d
+  t    stamp, s (UTC epoch)          x, y  position in odom, m
+  yaw  heading in odom, rad, CCW from odom +x, unwrapped
+  v    speed along base_link +x, m/s (signed for Algorithm 1)
+  d    path length, m
+odom is base_link when integration starts; base_link x = --forward-axis of the phone.
+"""
+
+_EPILOG = """\
+examples:
+  track walk_bag --algorithm 1 -o traj.csv --plot plots/
+  track ~/Downloads/phyphox_export.zip --algorithm 2 --rest-duration 0.4 -o traj.csv \\
+      --bag-out traj_bag        # /odom and /path for Foxglove
+"""
+
+_CORE_FLAGS = {f.name: '--' + f.name.replace('_', '-') for f in fields(TrackerConfig)}
+_CORE_HELP = {
+    'algorithm': 'integrator: 1 = accel + gyro (eqs. 2-3), 2 = accel only (eqs. 4-7)',
+    'forward_axis': 'phone axis pointing forward: +y (paper), -y, +x, -x',
+    'rest_duration': 'rest window averaged for the biases, s',
+    'rest_accel_std_max': 'stillness: max accelerometer std per axis, m/s^2',
+    'rest_gyro_std_max': 'stillness: max gyroscope std per axis, rad/s',
+    'rest_gyro_bias_max': 'stillness: max |mean| gyroscope per axis, rad/s',
+    'max_tilt_deg': 'warn when the rest tilt exceeds this, deg',
+    'min_speed': 'Algorithm 2 holds the heading below this speed, m/s',
+    'max_dt': 'stamp gaps longer than this are not integrated across, s',
+    'time_jump_reset': 'a jump back in time longer than this recalibrates, s',
+    'initial_yaw': 'heading at the start, rad, CCW from odom +x',
+}
+
+
+def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str | None = None,
+            fmt: str = 'auto', columns: dict[str, str] | None = None,
+            accel_unit: str = 'm/s2', gyro_unit: str = 'rad/s', time_unit: str = 's',
+            start_time_ns: int | None = None, bag_out: Path | None = None,
+            plot_dir: Path | None = None, force: bool = False, quiet: bool = False) -> int:
+    """
+    Run ``track``: read, calibrate, integrate, write; print ``error: …`` and return a code.
+
+    :returns: 0 on success, 1 if no rest window was found, 2 on bad input or output.
+    """
+    from imu_planar_odom.core.offline import track_arrays
+    from imu_planar_odom.io.sources import load_recording
+    from imu_planar_odom.io.trajectory_csv import write_trajectory_csv
+
+    say = (lambda *_: None) if quiet else (lambda text: print(text))
+    try:
+        if out.exists() and not force:
+            raise _Refused(f'{out}: already exists; pass --force to replace it')
+        if bag_out is not None and bag_out.exists() and not force:
+            raise _Refused(f'{bag_out}: already exists; pass --force to replace it')
+        with Progress('reading', quiet=quiet) as progress:
+            rec, where = load_recording(inputs, topic=topic, fmt=fmt, columns=columns,
+                                        accel_unit=accel_unit, gyro_unit=gyro_unit,
+                                        time_unit=time_unit, start_time_ns=start_time_ns,
+                                        progress=progress)
+        say(f'input: {where}: {len(rec)} samples at {rec.rate_hz:.1f} Hz over '
+            f'{rec.duration_s:.2f} s')
+        result = track_arrays(rec.stamp_ns, rec.accel, rec.gyro, cfg)
+        for m in result.messages:
+            say(f'warning: {m}')
+        if not result.biases:
+            print(f'error: {where}: no still window of rest_duration {cfg.rest_duration:g} s '
+                  f'(accel std <= {cfg.rest_accel_std_max:g} m/s^2, gyro std <= '
+                  f'{cfg.rest_gyro_std_max:g} rad/s); try a shorter --rest-duration',
+                  file=sys.stderr)
+            return EXIT_FAILURE
+        for b in result.biases:
+            say(f'calibrated: {b.describe()}')
+            if b.tilt_exceeded:
+                say(f'warning: phone tilted {b.tilt_deg:.1f} deg > max_tilt_deg '
+                    f'{cfg.max_tilt_deg:g} deg: gravity leaks into the planar axes')
+        tr = result.trajectory
+        write_trajectory_csv(out, tr, force=force)
+        c = result.counters
+        dropped = {k: v for k, v in c.as_dict().items()
+                   if k in ('non_finite', 'not_after', 'gaps', 'time_jumps', 'face_down') and v}
+        say(f'algorithm {cfg.algorithm}: {len(tr)} poses; final x={tr.x[-1]:+.3f} m, '
+            f'y={tr.y[-1]:+.3f} m, yaw={math.degrees(tr.yaw[-1]):+.1f} deg (unwrapped), '
+            f'path length {tr.d[-1]:.3f} m'
+            + (f'; {", ".join(f"{k}={v}" for k, v in dropped.items())}' if dropped else ''))
+        say(f'wrote {out}')
+        if bag_out is not None:
+            from imu_planar_odom.io.bag_writer import write_odometry_bag
+            import numpy as np
+            cov = np.stack([tr.var_xy, tr.var_xy, np.full(len(tr), 1e6), np.full(len(tr), 1e6),
+                            np.full(len(tr), 1e6), tr.var_yaw], axis=1)
+            summary = write_odometry_bag(bag_out, tr.stamp_ns, tr.x, tr.y, tr.yaw, tr.v,
+                                         tr.yaw_rate, pose_cov_diag=cov, force=force,
+                                         path_min_distance_m=0.01)
+            say(f'wrote {bag_out} ({summary.message_count} messages: /odom, /path)')
+        if plot_dir is not None:
+            from imu_planar_odom.viz.plots import plot_tracks, Track
+            label = f'Algorithm {cfg.algorithm}'
+            files = plot_tracks([Track(label, tr.stamp_ns, tr.x, tr.y, tr.yaw, tr.v)],
+                                plot_dir, f'{label}: {Path(inputs[0]).name}')
+            say('wrote ' + ', '.join(str(f) for f in files))
+    except (IoError, _Refused) as err:
+        print(f'error: {err}', file=sys.stderr)
+        return EXIT_USAGE
+    return EXIT_OK
+
+
+class _Refused(Exception):
+    """An output that exists without --force."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser of ``track``."""
+    parser = argparse.ArgumentParser(prog='track', description=_DESCRIPTION, epilog=_EPILOG,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('inputs', nargs='+', type=Path, metavar='INPUT',
+                        help='a bag, or the folder/zip/CSV files of one phone export')
+    parser.add_argument('-o', '--output', required=True, type=Path, metavar='TRAJ_CSV',
+                        help='trajectory CSV to write (t,x,y,yaw,v,d)')
+    defaults = TrackerConfig()
+    for f in fields(TrackerConfig):
+        kind = type(getattr(defaults, f.name))
+        extra = {'choices': (1, 2)} if f.name == 'algorithm' else {}
+        if f.name == 'forward_axis':
+            extra = {'choices': ('+y', '-y', '+x', '-x')}
+        parser.add_argument(_CORE_FLAGS[f.name], type=kind, default=getattr(defaults, f.name),
+                            dest=f.name, help=f'{_CORE_HELP[f.name]} (default: %(default)s)',
+                            **extra)
+    parser.add_argument('--topic', help='bag input: the Imu topic, when the bag has several')
+    parser.add_argument('--format', default='auto',
+                        help='phone export: the app (auto, sensorlogger, phyphox, sensorlog, '
+                             'matlab, generic)')
+    parser.add_argument('--columns', type=_argtype(parse_columns, 'columns'),
+                        metavar='t=COL,ax=COL,...', help='generic CSV: column mapping')
+    parser.add_argument('--accel-unit', default='m/s2', choices=ACCEL_UNITS)
+    parser.add_argument('--gyro-unit', default='rad/s', choices=GYRO_UNITS)
+    parser.add_argument('--time-unit', default='s', choices=TIME_UNITS)
+    parser.add_argument('--start-time', type=_argtype(parse_start_time, 'start time'),
+                        metavar='ISO8601_OR_EPOCH_S',
+                        help='phone export without an absolute start: UTC time of t = 0')
+    parser.add_argument('--bag-out', type=Path, metavar='OUT_BAG',
+                        help='also write /odom (nav_msgs/Odometry) and /path (nav_msgs/Path) '
+                             'into an MCAP bag (opens in Foxglove)')
+    parser.add_argument('--plot', type=Path, metavar='DIR',
+                        help='draw trajectory.png and speed_heading.png into DIR')
+    parser.add_argument('--force', action='store_true', help='replace existing outputs')
+    parser.add_argument('--quiet', action='store_true', help='print only errors')
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run ``track`` with ``argv`` (default ``sys.argv[1:]``); return the exit code."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as err:
+        return err.code if isinstance(err.code, int) else EXIT_USAGE
+    try:
+        cfg = TrackerConfig(**{f.name: getattr(args, f.name) for f in fields(TrackerConfig)})
+    except ConfigError as err:
+        print(f'error: {err}', file=sys.stderr)
+        return EXIT_USAGE
+    return command(args.inputs, args.output, cfg, topic=args.topic, fmt=args.format,
+                   columns=args.columns, accel_unit=args.accel_unit, gyro_unit=args.gyro_unit,
+                   time_unit=args.time_unit, start_time_ns=args.start_time,
+                   bag_out=args.bag_out, plot_dir=args.plot, force=args.force,
+                   quiet=args.quiet)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,206 @@
+"""
+Read ``sensor_msgs/msg/Imu`` messages from a rosbag2 bag into an :class:`ImuRecording`.
+
+Reads rosbag2 directories (``metadata.yaml`` plus MCAP or SQLite3 storage) and bare ``.mcap``
+(or ``.db3``) storage files with ``rosbags``, so no ROS install is needed. Message definitions
+come from the bag when it embeds them, else from the Jazzy typestore.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+from imu_planar_odom.io.errors import BagError
+from imu_planar_odom.io.recording import ImuRecording
+import numpy as np
+from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.interfaces import Connection
+from rosbags.rosbag2 import ReaderError
+from rosbags.typesys import get_typestore, Stores
+
+IMU_TYPE = 'sensor_msgs/msg/Imu'
+
+#: Storage files rosbags reads without a metadata.yaml, by suffix.
+STORAGE_SUFFIXES = ('.mcap', '.db3')
+
+_TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+
+
+@dataclass(frozen=True)
+class ImuCovariances:
+    """
+    The covariances of the first Imu message, 3x3 float64, row-major as in the message.
+
+    :param accel: linear acceleration covariance, (m/s²)².
+    :param gyro: angular velocity covariance, (rad/s)².
+    :param orientation: orientation covariance, rad² (element [0, 0] = -1: no orientation).
+    """
+
+    accel: np.ndarray
+    gyro: np.ndarray
+    orientation: np.ndarray
+
+
+@dataclass(frozen=True)
+class ImuBag:
+    """
+    An Imu topic read from a bag.
+
+    :param recording: the samples; ``stamp_ns`` from ``header.stamp``, ``source_format`` =
+        ``'bag'``, in log-time order.
+    :param log_time_ns: int64, shape (N,), the bag's receive (log) time of each message, ns;
+        what a replay should pace itself by.
+    :param frame_id: ``header.frame_id`` of the first message.
+    :param topic: the topic read.
+    :param covariances: the covariances of the first message.
+    """
+
+    recording: ImuRecording
+    log_time_ns: np.ndarray
+    frame_id: str
+    topic: str
+    covariances: ImuCovariances
+
+
+def _check_path(path: Path) -> None:
+    """Raise BagError unless ``path`` looks like something rosbags can open."""
+    if not path.exists():
+        raise BagError(f'{path}: no such file or directory')
+    if path.is_dir():
+        if not (path / 'metadata.yaml').is_file():
+            raise BagError(f'{path}: not a rosbag2 directory (it has no metadata.yaml)')
+    elif path.suffix not in STORAGE_SUFFIXES:
+        raise BagError(f'{path}: not a rosbag2 bag (expected a directory with metadata.yaml or '
+                       f'a {" or ".join(STORAGE_SUFFIXES)} storage file)')
+
+
+@contextmanager
+def _open(path: Path) -> Iterator[AnyReader]:
+    """Open ``path`` with rosbags' AnyReader, turning its errors into BagError."""
+    _check_path(path)
+    try:
+        reader = AnyReader([path], default_typestore=_TYPESTORE)
+        reader.open()
+    except (AnyReaderError, ReaderError, OSError, KeyError, ValueError) as err:
+        raise BagError(f'{path}: cannot open as a rosbag2 bag: {err}') from err
+    try:
+        yield reader
+    finally:
+        reader.close()
+
+
+def _topics(reader: AnyReader) -> dict[str, str]:
+    """Return topic -> msgtype, sorted by topic ('?' when connections disagree)."""
+    return {name: info.msgtype or '?' for name, info in sorted(reader.topics.items())}
+
+
+def list_topics(path: Path) -> dict[str, str]:
+    """
+    Return the topics of a bag and their message types, sorted by topic.
+
+    :param path: a rosbag2 directory or a bare ``.mcap``/``.db3`` storage file.
+    :returns: topic name -> message type, e.g. ``{'/imu': 'sensor_msgs/msg/Imu'}``.
+    :raises BagError: not a bag, or unreadable.
+    """
+    path = Path(path)
+    with _open(path) as reader:
+        return _topics(reader)
+
+
+def _describe(topics: dict[str, str]) -> str:
+    """Return 'topic (type), ...' or 'none' for an error message."""
+    if not topics:
+        return 'none'
+    return ', '.join(f'{name} ({typ})' for name, typ in topics.items())
+
+
+def _pick_topic(path: Path, topics: dict[str, str], topic: str | None) -> str:
+    """Return the Imu topic to read, or raise BagError saying why there is none."""
+    if topic is not None:
+        if topic not in topics:
+            raise BagError(f'{path}: no topic {topic}; topics present: {_describe(topics)}')
+        if topics[topic] != IMU_TYPE:
+            raise BagError(f'{path}: topic {topic} is {topics[topic]}, not {IMU_TYPE}')
+        return topic
+    imu = [name for name, typ in topics.items() if typ == IMU_TYPE]
+    if not imu:
+        raise BagError(f'{path}: no {IMU_TYPE} topic; topics present: {_describe(topics)}')
+    if len(imu) > 1:
+        raise BagError(f'{path}: several {IMU_TYPE} topics: {", ".join(imu)}; pick one '
+                       '(topic=..., --topic)')
+    return imu[0]
+
+
+def read_imu_bag(path: Path, topic: str | None = None) -> ImuBag:
+    """
+    Read one ``sensor_msgs/msg/Imu`` topic of a bag into arrays, sorted by log time.
+
+    ``stamp_ns`` is ``header.stamp`` (UTC epoch ns as recorded), ``accel`` the
+    ``linear_acceleration`` (m/s², phone frame) and ``gyro`` the ``angular_velocity`` (rad/s).
+    Messages are ordered by log time (stable for equal times); if the header stamps are not
+    strictly increasing in that order, a note says so.
+
+    :param path: a rosbag2 directory or a bare ``.mcap``/``.db3`` storage file.
+    :param topic: the topic to read; None picks the only Imu topic.
+    :returns: the samples, log times, frame id, topic and first covariances.
+    :raises BagError: not a bag, unreadable, no or several Imu topics, the named topic missing
+        or not Imu, or no messages on it.
+    """
+    path = Path(path)
+    with _open(path) as reader:
+        topics = _topics(reader)
+        name = _pick_topic(path, topics, topic)
+        conns: list[Connection] = [c for c in reader.connections if c.topic == name]
+        log_times: list[int] = []
+        stamps: list[int] = []
+        accel: list[tuple[float, float, float]] = []
+        gyro: list[tuple[float, float, float]] = []
+        frames: set[str] = set()
+        first = None
+        try:
+            for conn, log_time, raw in reader.messages(connections=conns):
+                msg = reader.deserialize(raw, conn.msgtype)
+                if first is None:
+                    first = msg
+                log_times.append(log_time)
+                st = msg.header.stamp
+                stamps.append(st.sec * 1_000_000_000 + st.nanosec)
+                a, g = msg.linear_acceleration, msg.angular_velocity
+                accel.append((a.x, a.y, a.z))
+                gyro.append((g.x, g.y, g.z))
+                frames.add(msg.header.frame_id)
+        except (AnyReaderError, ReaderError, OSError) as err:
+            raise BagError(f'{path}: cannot read topic {name}: {err}') from err
+    if first is None:
+        raise BagError(f'{path}: topic {name} has no messages')
+
+    log_arr = np.asarray(log_times, dtype=np.int64)
+    order = np.argsort(log_arr, kind='stable')
+    stamp_arr = np.asarray(stamps, dtype=np.int64)[order]
+    notes: list[str] = []
+    if stamp_arr.size > 1 and not (np.diff(stamp_arr) > 0).all():
+        bad = int((np.diff(stamp_arr) <= 0).sum())
+        notes.append(f'{bad} header stamps do not increase in log-time order')
+    if len(frames) > 1:
+        notes.append(f'several frame_ids on {name}: {", ".join(sorted(frames))}; using the '
+                     f'first, {first.header.frame_id}')
+    rec = ImuRecording(
+        stamp_ns=stamp_arr,
+        accel=np.asarray(accel, dtype=np.float64).reshape(-1, 3)[order],
+        gyro=np.asarray(gyro, dtype=np.float64).reshape(-1, 3)[order],
+        source_format='bag',
+        time_base=f'header.stamp of each {IMU_TYPE} message on {name} (UTC epoch ns as '
+                  'recorded)',
+        sources=(str(path),),
+        notes=tuple(notes),
+    )
+    cov = ImuCovariances(
+        accel=np.asarray(first.linear_acceleration_covariance, dtype=np.float64).reshape(3, 3),
+        gyro=np.asarray(first.angular_velocity_covariance, dtype=np.float64).reshape(3, 3),
+        orientation=np.asarray(first.orientation_covariance, dtype=np.float64).reshape(3, 3),
+    )
+    return ImuBag(recording=rec, log_time_ns=log_arr[order], frame_id=first.header.frame_id,
+                  topic=name, covariances=cov)

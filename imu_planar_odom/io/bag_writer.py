@@ -1,0 +1,460 @@
+"""
+Write rosbag2 bags (metadata version 9, MCAP storage) that ROS 2 Jazzy and Foxglove read.
+
+Bags are written with ``rosbags`` (no ROS install needed) using the Jazzy typestore, so the
+message definitions and RIHS01 type hashes match Jazzy's. The MCAP file has one chunk per MiB,
+uncompressed, with message indexes after every chunk, chunk indexes and a Statistics record in
+the summary (``rosbag2_storage_mcap`` in Jazzy throws on a file without Statistics).
+
+Every topic gets one explicit offered QoS profile, :data:`OFFERED_QOS`: reliable, volatile,
+keep-last 10, automatic liveliness and the "infinite" deadline, lifespan and lease durations
+rosbag2 records from a default publisher (``RMW_DURATION_INFINITE`` = 9223372036 s
+854775807 ns). With no profile ``ros2 bag play`` falls back to its own default.
+
+Every write goes through :func:`~imu_planar_odom.io.atomic.atomic_output_dir`: a failed or
+interrupted write leaves nothing at the output path.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+import math
+from pathlib import Path
+import re
+
+from imu_planar_odom.io.atomic import atomic_output_dir
+from imu_planar_odom.io.errors import OptionError, OutputError
+from imu_planar_odom.io.noise import estimate_rest_covariance
+from imu_planar_odom.io.recording import ImuRecording
+import numpy as np
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
+from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+from rosbags.typesys import get_typestore, Stores
+
+#: The typestore whose definitions and RIHS01 hashes go into the bag.
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+
+IMU_TYPE = 'sensor_msgs/msg/Imu'
+ODOMETRY_TYPE = 'nav_msgs/msg/Odometry'
+PATH_TYPE = 'nav_msgs/msg/Path'
+
+#: rosbag2 metadata version written (the Jazzy one).
+BAG_VERSION = 9
+
+#: ``RMW_DURATION_INFINITE`` as rosbag2 writes it into offered_qos_profiles.
+QOS_INFINITE = QosTime(sec=9223372036, nsec=854775807)
+
+#: QoS depth of the offered profile (keep-last).
+QOS_DEPTH = 10
+
+#: The one offered QoS profile of every topic: what a default rclcpp publisher offers.
+OFFERED_QOS = Qos(
+    history=QosHistory.KEEP_LAST,
+    depth=QOS_DEPTH,
+    reliability=QosReliability.RELIABLE,
+    durability=QosDurability.VOLATILE,
+    deadline=QOS_INFINITE,
+    lifespan=QOS_INFINITE,
+    liveliness=QosLiveliness.AUTOMATIC,
+    liveliness_lease_duration=QOS_INFINITE,
+    avoid_ros_namespace_conventions=False,
+)
+
+#: Largest stamp a ``builtin_interfaces/Time`` (int32 seconds) holds, ns.
+MAX_STAMP_NS = (2**31 - 1) * 1_000_000_000 + 999_999_999
+
+_TOPIC_RE = re.compile(r'^(/[A-Za-z_][A-Za-z0-9_]*)+$')
+_FRAME_RE = re.compile(r'^[A-Za-z0-9_][A-Za-z0-9_./-]*$')
+
+_Progress = Callable[[int, int], None]
+
+
+@dataclass(frozen=True)
+class BagSummary:
+    """
+    What a bag writer wrote.
+
+    :param path: the rosbag2 directory.
+    :param topics: the topics written, in the order they were added.
+    :param message_counts: messages per topic, same order as ``topics``.
+    :param message_count: messages in the bag over all topics.
+    :param first_stamp_ns: earliest log time (= header stamp), UTC epoch ns.
+    :param last_stamp_ns: latest log time, UTC epoch ns.
+    """
+
+    path: Path
+    topics: tuple[str, ...]
+    message_counts: tuple[int, ...]
+    message_count: int
+    first_stamp_ns: int
+    last_stamp_ns: int
+
+    @property
+    def topic(self) -> str:
+        """Return the first (for an IMU bag the only) topic."""
+        return self.topics[0]
+
+    @property
+    def duration_s(self) -> float:
+        """Return the time from the first to the last message, s."""
+        return (self.last_stamp_ns - self.first_stamp_ns) * 1e-9
+
+
+def validate_topic(topic: str) -> None:
+    """Raise OutputError unless ``topic`` is a fully qualified ROS 2 topic name."""
+    if not _TOPIC_RE.match(topic):
+        raise OptionError(f'topic {topic!r}: not a fully qualified ROS 2 topic name (expected '
+                          "'/' then tokens of letters, digits and '_', not starting with a "
+                          "digit, e.g. '/imu')")
+
+
+def validate_frame_id(frame_id: str, what: str = 'frame_id') -> None:
+    """Raise OutputError unless ``frame_id`` is a tf2 frame id (no leading '/')."""
+    if not _FRAME_RE.match(frame_id):
+        raise OptionError(f'{what} {frame_id!r}: not a tf2 frame id (expected letters, digits, '
+                          "'_', '.', '-' or '/', not starting with '/', e.g. 'imu_link')")
+
+
+def _check_stamps(stamp_ns: np.ndarray) -> None:
+    """Raise OutputError unless the stamps are int64 ns that builtin_interfaces/Time holds."""
+    if stamp_ns.ndim != 1 or stamp_ns.shape[0] == 0:
+        raise OutputError(f'stamps: need a non-empty 1-D array, got shape {stamp_ns.shape}; '
+                          'nothing to write')
+    if not np.issubdtype(stamp_ns.dtype, np.integer):
+        raise OutputError(f'stamps: need integer ns, got dtype {stamp_ns.dtype}')
+    lo, hi = int(stamp_ns.min()), int(stamp_ns.max())
+    if lo < 0 or hi > MAX_STAMP_NS:
+        raise OutputError(f'stamps: {lo} ns .. {hi} ns is outside 0 .. {MAX_STAMP_NS} ns '
+                          '(UTC epoch ns that fit builtin_interfaces/Time)')
+
+
+def _check_finite(name: str, arr: np.ndarray, stamp_ns: np.ndarray, unit: str) -> None:
+    """Raise OutputError naming the first non-finite sample of ``arr``."""
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        i = int(np.argwhere(bad)[0][0])
+        raise OutputError(f'{name}: sample {i} (stamp {int(stamp_ns[i])} ns) is not finite: '
+                          f'{arr[i].tolist()} {unit}')
+
+
+def _as_cov3(cov: np.ndarray, name: str, unit: str) -> np.ndarray:
+    """Return ``cov`` as a 3x3 float64 covariance (a (3,) input is the diagonal)."""
+    arr = np.asarray(cov, dtype=np.float64)
+    if arr.shape == (3,):
+        arr = np.diag(arr)
+    if arr.shape != (3, 3):
+        raise OptionError(f'{name}: need a 3x3 covariance or its 3 diagonal variances in '
+                          f'{unit}, got shape {arr.shape}')
+    if not np.isfinite(arr).all() or (np.diag(arr) < 0).any() or not np.allclose(arr, arr.T):
+        raise OptionError(f'{name}: need a finite symmetric covariance with variances >= 0 '
+                          f'{unit}, got {arr.tolist()}')
+    return arr
+
+
+def _time(stamp: int) -> object:
+    """Return a builtin_interfaces/msg/Time for a non-negative epoch stamp, ns."""
+    sec, nanosec = divmod(stamp, 1_000_000_000)
+    return TYPESTORE.types['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec)
+
+
+def _header(stamp: int, frame_id: str) -> object:
+    """Return a std_msgs/msg/Header."""
+    return TYPESTORE.types['std_msgs/msg/Header'](stamp=_time(stamp), frame_id=frame_id)
+
+
+def _vector3(x: float, y: float, z: float) -> object:
+    """Return a geometry_msgs/msg/Vector3."""
+    return TYPESTORE.types['geometry_msgs/msg/Vector3'](x=x, y=y, z=z)
+
+
+def _yaw_quaternion(yaw: float) -> object:
+    """Return a geometry_msgs/msg/Quaternion for a rotation of ``yaw`` rad about +z."""
+    return TYPESTORE.types['geometry_msgs/msg/Quaternion'](
+        x=0.0, y=0.0, z=math.sin(0.5 * yaw), w=math.cos(0.5 * yaw))
+
+
+def _open_writer(path: Path) -> Writer:
+    """Return a rosbags Writer for a version-9 MCAP bag at ``path`` (not yet opened)."""
+    return Writer(path, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
+
+
+def _progress_step(n: int) -> int:
+    """Return how many messages to write between progress calls (about 200 calls in all)."""
+    return max(1, n // 200)
+
+
+def write_imu_bag(out: Path, rec: ImuRecording, topic: str = '/imu', frame_id: str = 'imu_link',
+                  accel_cov: np.ndarray | None = None, gyro_cov: np.ndarray | None = None,
+                  force: bool = False, progress: _Progress | None = None) -> BagSummary:
+    """
+    Write ``rec`` as ``sensor_msgs/msg/Imu`` messages into a new rosbag2 directory.
+
+    One message per sample: ``header.stamp`` = ``rec.stamp_ns`` (UTC epoch), log time = the
+    same stamp, ``header.frame_id`` = ``frame_id`` (the phone frame: x right edge, y top edge,
+    z out of the screen). ``orientation`` is all zeros with ``orientation_covariance[0] = -1``
+    (no orientation estimate, REP-145). ``linear_acceleration`` is the specific force in m/s²
+    (+9.81 on z face-up at rest) and ``angular_velocity`` the rate in rad/s, both as recorded.
+    The 3x3 covariances (row-major) are the given ones, or, when missing, the recording's own
+    rest noise from :func:`~imu_planar_odom.io.noise.estimate_rest_covariance` (zeros, i.e.
+    unknown, for a single sample).
+
+    :param out: the rosbag2 directory to create (its MCAP file is ``<out>/<out name>.mcap``).
+    :param rec: the samples.
+    :param topic: fully qualified topic name.
+    :param frame_id: tf2 frame of the IMU.
+    :param accel_cov: 3x3 (or its (3,) diagonal) linear acceleration covariance, (m/s²)².
+    :param gyro_cov: 3x3 (or its (3,) diagonal) angular velocity covariance, (rad/s)².
+    :param force: replace an existing ``out``.
+    :param progress: called as ``progress(done, total)`` with message counts while writing.
+    :returns: what was written.
+    :raises OptionError: a bad topic, frame id or covariance.
+    :raises OutputError: ``out`` exists without ``force``, an empty recording, non-finite
+        values, stamps outside ``builtin_interfaces/Time``, or a write failure.
+    """
+    validate_topic(topic)
+    validate_frame_id(frame_id, 'frame_id')
+    stamps = rec.stamp_ns
+    _check_stamps(stamps)
+    _check_finite('accel', rec.accel, stamps, 'm/s²')
+    _check_finite('gyro', rec.gyro, stamps, 'rad/s')
+    if accel_cov is None or gyro_cov is None:
+        if len(rec) >= 2:
+            est_accel, est_gyro = estimate_rest_covariance(stamps, rec.accel, rec.gyro)
+        else:
+            est_accel = est_gyro = np.zeros((3, 3))
+        accel_cov = est_accel if accel_cov is None else accel_cov
+        gyro_cov = est_gyro if gyro_cov is None else gyro_cov
+    acov = _as_cov3(accel_cov, 'accel_cov', '(m/s²)²').reshape(9)
+    gcov = _as_cov3(gyro_cov, 'gyro_cov', '(rad/s)²').reshape(9)
+    ocov = np.zeros(9)
+    ocov[0] = -1.0
+
+    imu_cls = TYPESTORE.types[IMU_TYPE]
+    quat_cls = TYPESTORE.types['geometry_msgs/msg/Quaternion']
+    n = len(rec)
+    step = _progress_step(n)
+    stamp_list = stamps.tolist()
+    accel = rec.accel.tolist()
+    gyro = rec.gyro.tolist()
+    with atomic_output_dir(out, force=force, create=False) as staged:
+        writer = _open_writer(staged)
+        writer.set_custom_data('imu_planar_odom.source_format', rec.source_format)
+        writer.set_custom_data('imu_planar_odom.time_base', rec.time_base)
+        writer.set_custom_data('imu_planar_odom.sources', '\n'.join(rec.sources))
+        try:
+            with writer:
+                conn = writer.add_connection(topic, IMU_TYPE, typestore=TYPESTORE,
+                                             offered_qos_profiles=[OFFERED_QOS])
+                for i in range(n):
+                    stamp = stamp_list[i]
+                    msg = imu_cls(
+                        header=_header(stamp, frame_id),
+                        orientation=quat_cls(x=0.0, y=0.0, z=0.0, w=0.0),
+                        orientation_covariance=ocov,
+                        angular_velocity=_vector3(*gyro[i]),
+                        angular_velocity_covariance=gcov,
+                        linear_acceleration=_vector3(*accel[i]),
+                        linear_acceleration_covariance=acov,
+                    )
+                    writer.write(conn, stamp, TYPESTORE.serialize_cdr(msg, IMU_TYPE))
+                    if progress is not None and (i + 1) % step == 0:
+                        progress(i + 1, n)
+        except (WriterError, OSError) as err:
+            raise OutputError(f'{out}: cannot write the bag: {err}') from err
+        if progress is not None:
+            progress(n, n)
+    return BagSummary(path=Path(out), topics=(topic,), message_counts=(n,), message_count=n,
+                      first_stamp_ns=int(stamps.min()), last_stamp_ns=int(stamps.max()))
+
+
+def _check_1d(name: str, arr: np.ndarray, n: int, unit: str) -> np.ndarray:
+    """Return ``arr`` as float64 of shape (n,), finite, or raise OutputError."""
+    out = np.asarray(arr, dtype=np.float64)
+    if out.shape != (n,):
+        raise OutputError(f'{name}: need shape ({n},) in {unit}, got {out.shape}')
+    if not np.isfinite(out).all():
+        i = int(np.argwhere(~np.isfinite(out))[0][0])
+        raise OutputError(f'{name}: sample {i} is not finite: {out[i]} {unit}')
+    return out
+
+
+def _cov6(diag: np.ndarray | None, name: str, n: int) -> np.ndarray:
+    """Return (n, 36) row-major 6x6 covariances from (n, 6) diagonals (zeros when None)."""
+    cov = np.zeros((n, 36))
+    if diag is None:
+        return cov
+    d = np.asarray(diag, dtype=np.float64)
+    if d.shape != (n, 6) or not np.isfinite(d).all() or (d < 0).any():
+        raise OptionError(f'{name}: need finite variances >= 0 of shape ({n}, 6) (x, y, z in m², '
+                          f'roll, pitch, yaw in rad²), got shape {d.shape}')
+    cov[:, ::7] = d
+    return cov
+
+
+class _PathBuilder:
+    """
+    Accumulate ``nav_msgs/Path`` poses: one candidate per path message, thinned by distance.
+
+    A pose is kept when it lies at least ``min_distance_m`` from the last kept pose (the first
+    is always kept); each published path is the kept poses plus the current pose when that was
+    not kept, so the path always ends where the odometry is.
+    """
+
+    def __init__(self, frame_id: str, min_distance_m: float) -> None:
+        """Start with no poses."""
+        self.frame_id = frame_id
+        self.min_distance_m = min_distance_m
+        self.kept: list[object] = []
+        self.last_xy: tuple[float, float] | None = None
+
+    def path(self, stamp: int, pose: object, xy: tuple[float, float]) -> object:
+        """Return the Path message at ``stamp`` with ``pose`` (PoseStamped) as its end."""
+        keep = (self.last_xy is None
+                or math.hypot(xy[0] - self.last_xy[0], xy[1] - self.last_xy[1])
+                >= self.min_distance_m)
+        if keep:
+            self.kept.append(pose)
+            self.last_xy = xy
+            poses = list(self.kept)
+        else:
+            poses = [*self.kept, pose]
+        return TYPESTORE.types[PATH_TYPE](header=_header(stamp, self.frame_id), poses=poses)
+
+
+def write_odometry_bag(out: Path, stamp_ns: np.ndarray, x: np.ndarray, y: np.ndarray,
+                       yaw: np.ndarray, v: np.ndarray, yaw_rate: np.ndarray,
+                       odom_frame: str = 'odom', base_frame: str = 'base_link',
+                       odom_topic: str = '/odom', path_topic: str | None = '/path',
+                       path_period_s: float = 0.2, path_min_distance_m: float = 0.0,
+                       pose_cov_diag: np.ndarray | None = None, force: bool = False,
+                       twist_cov_diag: np.ndarray | None = None,
+                       progress: _Progress | None = None) -> BagSummary:
+    """
+    Write a planar trajectory as ``nav_msgs/Odometry`` plus a growing ``nav_msgs/Path``.
+
+    Odometry, one per sample, log time = header stamp: ``header.frame_id`` = ``odom_frame``,
+    ``child_frame_id`` = ``base_frame``; pose (x, y, 0) m in the odom frame with orientation a
+    rotation of ``yaw`` rad about +z; twist in the child frame: ``linear.x`` = ``v`` m/s,
+    ``angular.z`` = ``yaw_rate`` rad/s, all else zero. Covariances are 6x6 row-major over
+    (x, y, z, roll, pitch, yaw) from the per-sample diagonals, zeros when not given.
+
+    Path (for Foxglove): at the first sample and then at the first sample on or after each
+    further multiple of ``path_period_s`` of stamp time from the first stamp (one path per
+    period at most), frame ``odom_frame``, poses cumulative from the start. Each path message
+    adds the current pose, kept only if it lies at least ``path_min_distance_m`` from the last
+    kept pose (otherwise it appears only as the end of that one message). The total size of
+    the path messages grows with the square of the run: about (T / period)² / 2 poses for a
+    T-second run (18 000 paths and 1.6e8 poses for an hour at 0.2 s).
+
+    :param out: the rosbag2 directory to create.
+    :param stamp_ns: int64, shape (N,), UTC epoch ns.
+    :param x: shape (N,), position x in the odom frame, m.
+    :param y: shape (N,), position y in the odom frame, m.
+    :param yaw: shape (N,), heading about +z in the odom frame, rad.
+    :param v: shape (N,), forward speed along base_link x, m/s.
+    :param yaw_rate: shape (N,), rate about +z, rad/s.
+    :param odom_frame: the fixed frame.
+    :param base_frame: the body frame (``child_frame_id``).
+    :param odom_topic: Odometry topic.
+    :param path_topic: Path topic, or None for no path.
+    :param path_period_s: stamp time between path messages, s (> 0).
+    :param path_min_distance_m: distance between kept path poses, m (>= 0).
+    :param pose_cov_diag: shape (N, 6), pose covariance diagonals (m², rad²), or None.
+    :param force: replace an existing ``out``.
+    :param twist_cov_diag: shape (N, 6), twist covariance diagonals ((m/s)², (rad/s)²), or None.
+    :param progress: called as ``progress(done, total)`` with sample counts while writing.
+    :returns: what was written.
+    :raises OptionError: bad names, periods, distances or covariances.
+    :raises OutputError: ``out`` exists without ``force``, bad arrays or stamps, or a write
+        failure.
+    """
+    stamps = np.asarray(stamp_ns)
+    _check_stamps(stamps)
+    n = stamps.shape[0]
+    xs = _check_1d('x', x, n, 'm')
+    ys = _check_1d('y', y, n, 'm')
+    yaws = _check_1d('yaw', yaw, n, 'rad')
+    vs = _check_1d('v', v, n, 'm/s')
+    rates = _check_1d('yaw_rate', yaw_rate, n, 'rad/s')
+    pose_cov = _cov6(pose_cov_diag, 'pose_cov_diag', n)
+    twist_cov = _cov6(twist_cov_diag, 'twist_cov_diag', n)
+    validate_topic(odom_topic)
+    if path_topic is not None:
+        validate_topic(path_topic)
+        if path_topic == odom_topic:
+            raise OptionError(f'path_topic {path_topic!r}: must differ from odom_topic')
+    validate_frame_id(odom_frame, 'odom_frame')
+    validate_frame_id(base_frame, 'base_frame')
+    if not (path_period_s > 0 and math.isfinite(path_period_s)):
+        raise OptionError(f'path_period_s: need a finite period > 0 s, got {path_period_s} s')
+    if not (path_min_distance_m >= 0 and math.isfinite(path_min_distance_m)):
+        raise OptionError(f'path_min_distance_m: need a finite distance >= 0 m, got '
+                          f'{path_min_distance_m} m')
+
+    types = TYPESTORE.types
+    period_ns = max(1, int(round(path_period_s * 1e9)))
+    builder = _PathBuilder(odom_frame, path_min_distance_m)
+    step = _progress_step(n)
+    n_path = 0
+    next_path_ns: int | None = None
+    stamp_list = stamps.tolist()
+    with atomic_output_dir(out, force=force, create=False) as staged:
+        writer = _open_writer(staged)
+        try:
+            with writer:
+                odom_conn = writer.add_connection(odom_topic, ODOMETRY_TYPE, typestore=TYPESTORE,
+                                                  offered_qos_profiles=[OFFERED_QOS])
+                path_conn = None
+                if path_topic is not None:
+                    path_conn = writer.add_connection(path_topic, PATH_TYPE,
+                                                      typestore=TYPESTORE,
+                                                      offered_qos_profiles=[OFFERED_QOS])
+                for i in range(n):
+                    stamp = stamp_list[i]
+                    pose = types['geometry_msgs/msg/Pose'](
+                        position=types['geometry_msgs/msg/Point'](
+                            x=float(xs[i]), y=float(ys[i]), z=0.0),
+                        orientation=_yaw_quaternion(float(yaws[i])))
+                    twist = types['geometry_msgs/msg/Twist'](
+                        linear=_vector3(float(vs[i]), 0.0, 0.0),
+                        angular=_vector3(0.0, 0.0, float(rates[i])))
+                    msg = types[ODOMETRY_TYPE](
+                        header=_header(stamp, odom_frame),
+                        child_frame_id=base_frame,
+                        pose=types['geometry_msgs/msg/PoseWithCovariance'](
+                            pose=pose, covariance=pose_cov[i]),
+                        twist=types['geometry_msgs/msg/TwistWithCovariance'](
+                            twist=twist, covariance=twist_cov[i]),
+                    )
+                    writer.write(odom_conn, stamp, TYPESTORE.serialize_cdr(msg, ODOMETRY_TYPE))
+                    if path_conn is not None and (next_path_ns is None or stamp >= next_path_ns):
+                        stamped = types['geometry_msgs/msg/PoseStamped'](
+                            header=_header(stamp, odom_frame), pose=pose)
+                        path = builder.path(stamp, stamped, (float(xs[i]), float(ys[i])))
+                        writer.write(path_conn, stamp, TYPESTORE.serialize_cdr(path, PATH_TYPE))
+                        n_path += 1
+                        # The next path is due on the grid start + k * period after this one.
+                        k = (stamp - stamp_list[0]) // period_ns + 1
+                        next_path_ns = stamp_list[0] + k * period_ns
+                    if progress is not None and (i + 1) % step == 0:
+                        progress(i + 1, n)
+        except (WriterError, OSError) as err:
+            raise OutputError(f'{out}: cannot write the bag: {err}') from err
+        if progress is not None:
+            progress(n, n)
+    topics: tuple[str, ...] = (odom_topic,)
+    counts: tuple[int, ...] = (n,)
+    if path_topic is not None:
+        topics += (path_topic,)
+        counts += (n_path,)
+    return BagSummary(path=Path(out), topics=topics, message_counts=counts,
+                      message_count=sum(counts), first_stamp_ns=int(stamps.min()),
+                      last_stamp_ns=int(stamps.max()))

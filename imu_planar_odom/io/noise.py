@@ -1,0 +1,94 @@
+"""
+Sensor noise from the recording itself: per-axis variances over its stillest window.
+
+``sensor_msgs/Imu`` carries 3x3 covariances of the linear acceleration ((m/s²)²) and the
+angular velocity ((rad/s)²). A phone app exports no such figure, but almost every recording
+starts or ends with the phone lying still: over such a window the signal is constant and the
+sample variance is the sensor's white noise. :func:`estimate_rest_covariance` finds that window.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _window_length(stamp_ns: np.ndarray, window_s: float) -> int:
+    """Return the window length in samples for ``window_s`` at the median sample interval."""
+    n = stamp_ns.shape[0]
+    dt = np.diff(stamp_ns)
+    dt = dt[dt > 0]
+    if dt.size == 0:
+        return n
+    median_dt_s = float(np.median(dt)) * 1e-9
+    return int(min(n, max(2, round(window_s / median_dt_s))))
+
+
+def _sliding_variance(x: np.ndarray, w: int) -> np.ndarray:
+    """
+    Return the unbiased variance of every ``w``-sample window of each column of ``x``.
+
+    Vectorised with cumulative sums of x and x² (after removing the column means, which keeps
+    the cancellation error small for the ~9.81 m/s² gravity offset).
+
+    :param x: shape (N, K).
+    :param w: window length in samples, 2 <= w <= N.
+    :returns: shape (N - w + 1, K); row i is the variance of x[i:i + w].
+    """
+    xc = x - x.mean(axis=0)
+    zeros = np.zeros((1, x.shape[1]))
+    s1 = np.concatenate([zeros, np.cumsum(xc, axis=0)])
+    s2 = np.concatenate([zeros, np.cumsum(xc * xc, axis=0)])
+    win1 = s1[w:] - s1[:-w]
+    win2 = s2[w:] - s2[:-w]
+    var = (win2 - win1 * win1 / w) / (w - 1)
+    return np.maximum(var, 0.0)
+
+
+def estimate_rest_covariance(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
+                             window_s: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Estimate accelerometer and gyroscope noise covariances from the stillest window.
+
+    A window of ``window_s`` (converted to samples at the median sample interval) slides over
+    the recording one sample at a time. Its score is the sum over the six axes of the window
+    variance divided by that axis's variance over the whole recording, so that axes with
+    different units and magnitudes weigh equally. The window with the smallest score is taken
+    as the rest window and its per-axis unbiased sample variances are returned on the diagonals
+    (off-diagonal terms are zero: the axes are treated as independent). A recording shorter than
+    one window is used whole.
+
+    Taking the minimum over many windows biases the estimate low: a w-sample variance scatters
+    by about sqrt(2 / (w - 1)) relative (14 % for w = 100), and the smallest of thousands of
+    windows sits a couple of such spreads below the truth (on a long still recording at 100 Hz
+    the variances come out roughly 0.6 to 0.8 of the true ones). If the phone never lies still
+    the result includes motion and overstates the noise. Pass explicit covariances when either
+    matters. Gaps in the time base are not accounted for (the window is counted in samples).
+
+    :param stamp_ns: int64, shape (N,), sample times, ns.
+    :param accel: float64, shape (N, 3), specific force, m/s², phone frame.
+    :param gyro: float64, shape (N, 3), angular rate, rad/s, phone frame.
+    :param window_s: rest window length, s (> 0).
+    :returns: ``(accel_cov, gyro_cov)``: diagonal 3x3 float64 matrices in (m/s²)² and
+        (rad/s)².
+    :raises ValueError: fewer than two samples, mismatched shapes or a non-positive window.
+    """
+    stamp_ns = np.asarray(stamp_ns)
+    accel = np.asarray(accel, dtype=np.float64)
+    gyro = np.asarray(gyro, dtype=np.float64)
+    n = stamp_ns.shape[0]
+    if not window_s > 0:
+        raise ValueError(f'window_s must be > 0 s, got {window_s} s')
+    if accel.shape != (n, 3) or gyro.shape != (n, 3):
+        raise ValueError(f'accel and gyro must have shape ({n}, 3), got {accel.shape} and '
+                         f'{gyro.shape}')
+    if n < 2:
+        raise ValueError(f'need at least 2 samples to estimate a variance, got {n}')
+    x = np.hstack([accel, gyro])
+    w = _window_length(stamp_ns, window_s)
+    var = _sliding_variance(x, w)
+    total = x.var(axis=0, ddof=1)
+    scale = np.where(total > 0, total, 1.0)
+    score = (var / scale).sum(axis=1)
+    start = int(np.argmin(score))
+    exact = x[start:start + w].var(axis=0, ddof=1)
+    return np.diag(exact[:3]), np.diag(exact[3:])

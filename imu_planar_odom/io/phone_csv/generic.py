@@ -1,0 +1,86 @@
+"""
+Generic CSV: one file, columns named by the caller, units given by the caller.
+
+``columns`` maps ``t, ax, ay, az, gx, gy, gz`` to header names. Accelerometer and gyroscope
+share the time column. Values must already be in the ROS convention (face-up z = +1 g); the
+units ``g``/``m/s2``, ``rad/s``/``deg/s`` and ``s``/``ms``/``us``/``ns`` are converted. Times
+from 2000-01-01 on are taken as UTC epoch times; smaller ones as relative, anchored at
+``start_time_ns`` or else the file's modification time.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from imu_planar_odom.io.errors import InputError, MultipleRecordingsError
+from imu_planar_odom.io.phone_csv.merge import build_recording, make_stream
+from imu_planar_odom.io.phone_csv.options import (
+    ACCEL_UNITS, GENERIC_KEYS, GYRO_UNITS, ReadOptions, TIME_UNITS)
+from imu_planar_odom.io.phone_csv.table import (
+    header_summary, Probe, ProgressMeter, read_columns, to_float, to_int)
+from imu_planar_odom.io.phone_csv.timebase import fallback_anchor
+from imu_planar_odom.io.recording import ImuRecording
+import numpy as np
+
+#: 2000-01-01T00:00Z in epoch ns: earlier first stamps are taken as relative times.
+EPOCH_MIN_NS = 946_684_800 * 1_000_000_000
+
+
+def _has_all(p: Probe, names: Sequence[str]) -> bool:
+    """Return True when the header holds every name (case-insensitive)."""
+    header = {h.lower() for h in p.header}
+    return all(n.lower() in header for n in names)
+
+
+def read(probes: Sequence[Probe], opts: ReadOptions, meter: ProgressMeter) -> ImuRecording:
+    """
+    Read one generic CSV with the caller's column mapping and units.
+
+    :param probes: the candidate files; the one whose header holds every mapped column is read.
+    :param opts: ``columns``, ``accel_unit``, ``gyro_unit``, ``time_unit``, ``start_time_ns``.
+    :param meter: progress.
+    :raises InputError: a mapped column is missing (the message lists the headers seen).
+    :raises MultipleRecordingsError: several files hold every mapped column.
+    """
+    names = [opts.columns[k] for k in GENERIC_KEYS]
+    fits = [p for p in probes if _has_all(p, names)]
+    if len(fits) > 1:
+        raise MultipleRecordingsError(fits[0].label, f'{len(fits)} files hold the mapped '
+                                      f'columns: {[p.label for p in fits]}. The generic format '
+                                      'reads one CSV: pass one')
+    if not fits:
+        if len(probes) == 1:
+            p = probes[0]
+            for key in GENERIC_KEYS:
+                p.index(opts.columns[key], f'mapped to {key!r}')
+        raise InputError(probes[0].label, f'no file holds all mapped columns {names}; headers '
+                         f'seen: {header_summary(probes)}')
+    p = fits[0]
+    idx = {k: p.index(opts.columns[k], f'mapped to {k!r}') for k in GENERIC_KEYS}
+    wanted = {i: to_float for k, i in idx.items() if k != 't'}
+    wanted[idx['t']] = to_int if opts.time_unit == 'ns' else to_float
+    cols = read_columns(p, wanted, meter)
+    t = cols.values[idx['t']]
+    per = TIME_UNITS[opts.time_unit]
+    rel = t * per if t.dtype == np.int64 else np.round(t * float(per)).astype(np.int64)
+    notes: list[str] = []
+    if rel.shape[0] and int(rel[0]) >= EPOCH_MIN_NS:
+        anchor_ns, anchor = 0, (f'absolute UTC stamps from column {p.header[idx["t"]]!r} '
+                                f'({opts.time_unit} since the epoch)')
+    else:
+        a = fallback_anchor(opts.start_time_ns, p.source,
+                            f'relative time in column {p.header[idx["t"]]!r} ({opts.time_unit})')
+        anchor_ns, anchor = a.ns, a.description
+    stamp = anchor_ns + rel
+    acc = np.column_stack([cols.values[idx[k]] for k in ('ax', 'ay', 'az')])
+    gyr = np.column_stack([cols.values[idx[k]] for k in ('gx', 'gy', 'gz')])
+    acc = acc * ACCEL_UNITS[opts.accel_unit]
+    gyr = gyr * GYRO_UNITS[opts.gyro_unit]
+    notes.append(f'generic mapping {dict(opts.columns)}; accel in {opts.accel_unit}, gyro in '
+                 f'{opts.gyro_unit}, time in {opts.time_unit}; values taken in the ROS '
+                 'convention as written')
+    column = p.header[idx['t']]
+    accel = make_stream('accelerometer', p.label, t, stamp, acc, cols.lines, column,
+                        opts.time_unit)
+    gyro = make_stream('gyroscope', p.label, t, stamp, gyr, cols.lines, column, opts.time_unit)
+    return build_recording('generic', accel, gyro, anchor, [p.label], notes)

@@ -1,0 +1,145 @@
+"""
+Expand what the caller passed (an export folder, a zip of it, or CSV files) into CSV sources.
+
+Each :class:`Source` knows how to open itself as text, how to name itself in error messages
+(``export.zip/Accelerometer.csv`` for a zip member) and which recording folder it sits in
+(:attr:`Source.group`), so a folder holding several recordings can be refused.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+import io
+from pathlib import Path, PurePosixPath
+from typing import TextIO
+import zipfile
+
+from imu_planar_odom.io.errors import InputError
+
+#: Name of the phyphox metadata subfolder: its files belong to the recording one level up.
+META_DIR = 'meta'
+
+#: Text encoding of every phone export; ``-sig`` drops a UTF-8 byte-order mark.
+ENCODING = 'utf-8-sig'
+
+
+@dataclass(frozen=True)
+class Source:
+    """
+    One CSV file to read, on disk or inside a zip.
+
+    :param label: how messages name it: a path, or ``zip path/member``.
+    :param name: the file's base name, e.g. ``Gyroscope.csv``.
+    :param group: the recording folder it belongs to (``meta/`` folded into its parent), or
+        ``''`` for files the caller named one by one (they form one recording).
+    :param size: size in bytes (uncompressed for zip members).
+    :param mtime_ns: modification time of the file (of the zip for members), UTC epoch ns.
+    :param explicit: the caller named this file directly (not found by scanning a folder/zip).
+    :param path: the file on disk, or the zip holding it.
+    :param member: the member name inside the zip, or ``None`` for a plain file.
+    """
+
+    label: str
+    name: str
+    group: str
+    size: int
+    mtime_ns: int
+    explicit: bool
+    path: Path
+    member: str | None = None
+
+    @contextmanager
+    def open_text(self) -> Iterator[TextIO]:
+        """Open the file as text with universal newlines kept for the csv module."""
+        if self.member is None:
+            with open(self.path, encoding=ENCODING, newline='') as f:
+                yield f
+            return
+        with zipfile.ZipFile(self.path) as zf, zf.open(self.member) as raw:
+            yield io.TextIOWrapper(raw, encoding=ENCODING, newline='')
+
+
+def _hidden(parts: Sequence[str]) -> bool:
+    """Return True for macOS/hidden clutter such as ``__MACOSX/`` or ``._file.csv``."""
+    return any(p.startswith('.') or p == '__MACOSX' for p in parts)
+
+
+def _group_of(parent: PurePosixPath) -> str:
+    """Return the recording folder of a file whose parent folder is ``parent``."""
+    if parent.name == META_DIR:
+        parent = parent.parent
+    return str(parent)
+
+
+def _is_csv(name: str) -> bool:
+    """Return True when the file name ends in ``.csv`` (any case)."""
+    return name.lower().endswith('.csv')
+
+
+def _zip_sources(path: Path) -> list[Source]:
+    """Return the CSV members of the zip ``path``."""
+    try:
+        zf = zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError) as err:
+        raise InputError(path, f'not a readable zip file ({err})') from err
+    mtime_ns = path.stat().st_mtime_ns
+    out = []
+    with zf:
+        for info in sorted(zf.infolist(), key=lambda i: i.filename):
+            member = PurePosixPath(info.filename)
+            if info.is_dir() or not _is_csv(member.name) or _hidden(member.parts):
+                continue
+            out.append(Source(label=f'{path}/{info.filename}', name=member.name,
+                              group=f'{path}/{_group_of(member.parent)}', size=info.file_size,
+                              mtime_ns=mtime_ns, explicit=False, path=path,
+                              member=info.filename))
+    return out
+
+
+def _folder_sources(path: Path) -> list[Source]:
+    """Return the CSV files anywhere below the folder ``path``."""
+    out = []
+    for f in sorted(path.rglob('*')):
+        rel = f.relative_to(path)
+        if not f.is_file() or not _is_csv(f.name) or _hidden(rel.parts):
+            continue
+        st = f.stat()
+        group = _group_of(PurePosixPath(rel.as_posix()).parent)
+        out.append(Source(label=str(f), name=f.name, group=f'{path}/{group}', size=st.st_size,
+                          mtime_ns=st.st_mtime_ns, explicit=False, path=f))
+    return out
+
+
+def expand_inputs(inputs: Sequence[Path | str]) -> list[Source]:
+    """
+    Expand folders and zips into their CSV files; keep files named directly.
+
+    :param inputs: export folders, zips of them, or CSV files (any name ending).
+    :returns: the sources, folders/zips in sorted member order.
+    :raises InputError: a path does not exist, a zip is unreadable, or no CSV file was found.
+    """
+    if isinstance(inputs, (str, Path)):
+        inputs = [inputs]
+    if not inputs:
+        raise InputError('.', 'no input given: expected an export folder, a zip or CSV files')
+    out: list[Source] = []
+    for item in inputs:
+        path = Path(item)
+        if path.is_dir():
+            found = _folder_sources(path)
+        elif path.is_file() and zipfile.is_zipfile(path) and not _is_csv(path.name):
+            found = _zip_sources(path)
+        elif path.is_file():
+            st = path.stat()
+            found = [Source(label=str(path), name=path.name, group='', size=st.st_size,
+                            mtime_ns=st.st_mtime_ns, explicit=True, path=path)]
+        else:
+            raise InputError(path, 'no such file or folder: expected an export folder, a zip '
+                             'of it, or CSV files')
+        if not found:
+            raise InputError(path, 'no CSV file found: expected an export folder or a zip '
+                             'holding the CSV files of one recording')
+        out.extend(found)
+    return out

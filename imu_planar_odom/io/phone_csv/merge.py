@@ -1,0 +1,207 @@
+"""
+Put the accelerometer and the gyroscope, sampled on different clocks, onto one time base.
+
+Choice: the output is on the **gyroscope's stamps**; the accelerometer is linearly interpolated
+onto them and only the time span both sensors cover is kept. The gyroscope is integrated once
+into heading, the quantity a planar tracker is most sensitive to, so its samples are passed on
+unaltered (an interpolated rate would smooth turns and shift their timing); the accelerometer is
+integrated twice and is already low-pass filtered in practice, so linear interpolation between
+samples 10-20 ms apart changes it far less than its noise. Keeping only the overlap avoids
+extrapolating either sensor.
+
+Before merging each stream is checked: time must not go backwards (an :class:`InputError` at
+the file and line, with both values and their unit) and exact duplicate stamps are dropped
+(keeping the first) and counted in the notes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from imu_planar_odom.io.errors import InputError
+from imu_planar_odom.io.recording import ImuRecording
+import numpy as np
+
+#: The ``time_base`` clause that states the merge choice.
+MERGE_CHOICE = ("samples are on the gyroscope's stamps, the accelerometer linearly interpolated "
+                'onto them and only the overlap of both kept (heading is integrated from the '
+                'gyroscope, so its samples stay unaltered)')
+
+#: A gap longer than this many median sample periods is reported in the notes.
+GAP_FACTOR = 5.0
+
+
+@dataclass(frozen=True)
+class Stream:
+    """
+    One sensor's samples, on its own clock.
+
+    :param sensor: ``'accelerometer'``, ``'gyroscope'`` or ``'gravity'``.
+    :param label: the file it came from.
+    :param stamp_ns: int64, shape (N,), strictly increasing UTC epoch ns.
+    :param values: float64, shape (N, 3): m/s² or rad/s, phone frame, ROS convention.
+    :param duplicates: number of rows dropped because their stamp repeated the previous one.
+    """
+
+    sensor: str
+    label: str
+    stamp_ns: np.ndarray
+    values: np.ndarray
+    duplicates: int = 0
+
+    def with_values(self, values: np.ndarray) -> Stream:
+        """Return the same stream with other values (e.g. a unit or sign change)."""
+        return Stream(self.sensor, self.label, self.stamp_ns, values, self.duplicates)
+
+
+def _fmt(v: float | int) -> str:
+    """Return a time value as text for messages: integers exactly, floats with 12 digits."""
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    return f'{float(v):.12g}'
+
+
+def check_increasing(t: np.ndarray, lines: np.ndarray, label: str, column: str,
+                     unit: str) -> None:
+    """
+    Raise InputError at the first row whose time is smaller than the previous row's.
+
+    :param t: the times as written in the file (before anchoring).
+    :param lines: 1-based line of each row.
+    :param label: the file, for the message.
+    :param column: the time column's header.
+    :param unit: the unit of ``t``, e.g. ``'s'`` or ``'ms since the epoch'``.
+    """
+    if t.shape[0] < 2:
+        return
+    back = np.flatnonzero(t[1:] < t[:-1])
+    if back.size:
+        i = int(back[0]) + 1
+        raise InputError(label, f'time goes backwards in column {column!r}: {_fmt(t[i])} {unit} '
+                         f'after {_fmt(t[i - 1])} {unit} on line {int(lines[i - 1])}; expected '
+                         'non-decreasing times', int(lines[i]))
+
+
+def make_stream(sensor: str, label: str, t: np.ndarray, stamp_ns: np.ndarray,
+                values: np.ndarray, lines: np.ndarray, column: str, unit: str) -> Stream:
+    """
+    Check one sensor's times and drop repeated stamps.
+
+    :param sensor: ``'accelerometer'``, ``'gyroscope'`` or ``'gravity'``.
+    :param label: the file, for messages.
+    :param t: the times as written (any unit), for the backwards check and its message.
+    :param stamp_ns: the same times as UTC epoch ns, int64.
+    :param values: float64 (N, 3), already in SI units and the ROS convention.
+    :param lines: 1-based line of each row.
+    :param column: the time column's header.
+    :param unit: the unit of ``t``.
+    :raises InputError: time goes backwards.
+    """
+    check_increasing(t, lines, label, column, unit)
+    keep = np.ones(stamp_ns.shape[0], dtype=bool)
+    keep[1:] = stamp_ns[1:] != stamp_ns[:-1]
+    dup = int(keep.size - np.count_nonzero(keep))
+    return Stream(sensor, label, np.ascontiguousarray(stamp_ns[keep], dtype=np.int64),
+                  np.ascontiguousarray(values[keep], dtype=np.float64), dup)
+
+
+def interpolate(stream: Stream, stamp_ns: np.ndarray) -> np.ndarray:
+    """
+    Return the stream's values linearly interpolated at ``stamp_ns`` (inside its span).
+
+    Times are taken relative to the first stamp before converting to float, so the ns
+    resolution of epoch stamps survives.
+    """
+    t0 = int(stream.stamp_ns[0])
+    src = (stream.stamp_ns - t0).astype(np.float64)
+    dst = (stamp_ns - t0).astype(np.float64)
+    if src.shape[0] == 1:
+        return np.repeat(stream.values[:1], dst.shape[0], axis=0)
+    return np.column_stack([np.interp(dst, src, stream.values[:, k]) for k in range(3)])
+
+
+def _span(stream: Stream) -> str:
+    """Return the time span of a stream for messages, in ns."""
+    return f'{int(stream.stamp_ns[0])}..{int(stream.stamp_ns[-1])} ns'
+
+
+def overlap(base: Stream, other: Stream) -> np.ndarray:
+    """
+    Return a mask of ``base`` samples that lie inside ``other``'s time span.
+
+    :raises InputError: the streams do not overlap at all.
+    """
+    mask = (base.stamp_ns >= other.stamp_ns[0]) & (base.stamp_ns <= other.stamp_ns[-1])
+    if not mask.any():
+        raise InputError(base.label, f'the {base.sensor} ({_span(base)}) and the {other.sensor} '
+                         f'of {other.label} ({_span(other)}) do not overlap in time: expected '
+                         'both sensors from the same recording')
+    return mask
+
+
+def add_streams(base: Stream, other: Stream, sensor: str) -> tuple[Stream, str]:
+    """
+    Return ``base + other`` on ``base``'s stamps (``other`` interpolated; overlap only).
+
+    Used to rebuild an accelerometer with gravity from linear acceleration plus gravity.
+
+    :returns: the summed stream and a note saying what was done.
+    """
+    mask = overlap(base, other)
+    stamp = base.stamp_ns[mask]
+    values = base.values[mask] + interpolate(other, stamp)
+    note = (f"{sensor} = {base.label} + {other.label} (interpolated onto the first file's "
+            f'stamps; {int(mask.size - mask.sum())} samples outside the overlap dropped)')
+    return Stream(sensor, base.label, stamp, values, base.duplicates), note
+
+
+def _gap_note(stamp_ns: np.ndarray) -> str | None:
+    """Return a note about the longest gap when it exceeds :data:`GAP_FACTOR` median periods."""
+    if stamp_ns.shape[0] < 3:
+        return None
+    dt = np.diff(stamp_ns)
+    med = float(np.median(dt))
+    worst = int(np.argmax(dt))
+    if med <= 0 or dt[worst] <= GAP_FACTOR * med:
+        return None
+    n = int(np.count_nonzero(dt > GAP_FACTOR * med))
+    t = (stamp_ns[worst] - stamp_ns[0]) * 1e-9
+    return (f'{n} gaps longer than {GAP_FACTOR:g}x the median period {med * 1e-6:.3g} ms; the '
+            f'longest is {dt[worst] * 1e-6:.1f} ms at t={t:.3f} s')
+
+
+def build_recording(fmt: str, accel: Stream, gyro: Stream, anchor: str,
+                    sources: Sequence[str], notes: Sequence[str] = ()) -> ImuRecording:
+    """
+    Merge an accelerometer and a gyroscope stream into an :class:`ImuRecording`.
+
+    :param fmt: the ``source_format``.
+    :param accel: specific force, m/s², phone frame (+9.81 on z face-up).
+    :param gyro: angular rate, rad/s, phone frame.
+    :param anchor: how the stamps were made absolute, a clause for ``time_base``.
+    :param sources: the files read.
+    :param notes: reader notes (sign flips, unit changes, ...); merge notes are appended.
+    :raises InputError: the two streams do not overlap in time.
+    """
+    mask = overlap(gyro, accel)
+    stamp = np.ascontiguousarray(gyro.stamp_ns[mask])
+    acc = np.ascontiguousarray(interpolate(accel, stamp), dtype=np.float64)
+    gyr = np.ascontiguousarray(gyro.values[mask], dtype=np.float64)
+    out = list(notes)
+    for s in (accel, gyro):
+        if s.duplicates:
+            out.append(f'dropped {s.duplicates} {s.sensor} rows repeating the previous stamp '
+                       f'({s.label})')
+    before = int(np.count_nonzero(gyro.stamp_ns < accel.stamp_ns[0]))
+    after = int(np.count_nonzero(gyro.stamp_ns > accel.stamp_ns[-1]))
+    if before or after:
+        out.append(f'kept the overlap of both sensors: dropped {before} gyroscope samples before '
+                   f'the first and {after} after the last accelerometer sample')
+    gap = _gap_note(stamp)
+    if gap:
+        out.append(gap)
+    time_base = f'{MERGE_CHOICE}; {anchor}.'
+    return ImuRecording(stamp_ns=stamp, accel=acc, gyro=gyr, source_format=fmt,
+                        time_base=time_base, sources=tuple(dict.fromkeys(sources)),
+                        notes=tuple(out))

@@ -1,0 +1,143 @@
+"""
+Sensor Logger (Android, iOS): one CSV per sensor, header ``time,seconds_elapsed,z,y,x``.
+
+``time`` is UTC epoch ns, so the stamps are absolute. The accelerometer with gravity is
+``TotalAcceleration.csv``; without it, ``Accelerometer.csv`` (linear, no gravity) plus
+``Gravity.csv``, summed on the accelerometer's clock. ``Gyroscope.csv`` is the calibrated rate
+(``GyroscopeUncalibrated.csv`` is ignored). ``Metadata.csv`` gives ``platform`` and
+``standardisation``: un-standardised iOS accelerations have the opposite sign on all three
+axes and are flipped; Android and standardised recordings are as-is. Columns are found by
+name, so the ``z,y,x`` order needs no care.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+from imu_planar_odom.io.errors import MissingSensorError, MultipleRecordingsError
+from imu_planar_odom.io.phone_csv.merge import add_streams, build_recording, make_stream, Stream
+from imu_planar_odom.io.phone_csv.options import ReadOptions, STANDARD_GRAVITY
+from imu_planar_odom.io.phone_csv.table import (
+    header_summary, Probe, ProgressMeter, read_columns, to_float, to_int)
+from imu_planar_odom.io.phone_csv.timebase import absolute
+from imu_planar_odom.io.recording import ImuRecording
+import numpy as np
+
+#: File stems (lower case) this reader uses.
+TOTAL, ACCEL, GRAVITY, GYRO, META = ('totalacceleration', 'accelerometer', 'gravity',
+                                     'gyroscope', 'metadata')
+
+#: Below this median norm (m/s²) an accelerometer "with gravity" must be in g, or lack gravity.
+WITH_G_MIN = 4.9
+
+
+def classify(p: Probe) -> str | None:
+    """Return ``'data'`` for a sensor file, ``'meta'`` for ``Metadata.csv``, else ``None``."""
+    h = [c.lower() for c in p.header]
+    if h[:2] == ['time', 'seconds_elapsed']:
+        return 'data'
+    if 'platform' in h and ('recording epoch time' in h or 'standardisation' in h):
+        return 'meta'
+    return None
+
+
+def _stem(p: Probe) -> str:
+    """Return the lower-case file stem, e.g. ``'totalacceleration'``."""
+    return Path(p.source.name).stem.lower()
+
+
+def _metadata(p: Probe | None) -> tuple[str, bool | None]:
+    """Return ``(platform, standardised)`` from ``Metadata.csv`` (``('', None)`` if absent)."""
+    if p is None or not p.first_row:
+        return '', None
+    meta = {k.lower(): v.strip().lower() for k, v in zip(p.header, p.first_row)}
+    std = meta.get('standardisation')
+    standardised = None if std in (None, '') else std in ('true', '1', 'yes')
+    return meta.get('platform', ''), standardised
+
+
+def _read_xyz(p: Probe, sensor: str, meter: ProgressMeter) -> Stream:
+    """Read one ``time,seconds_elapsed,z,y,x`` file into a stream (values as written)."""
+    it = p.index('time', 'UTC epoch ns')
+    ix, iy, iz = (p.index(a, f'{sensor} {a}') for a in ('x', 'y', 'z'))
+    cols = read_columns(p, {it: to_int, ix: to_float, iy: to_float, iz: to_float}, meter)
+    t = cols.values[it]
+    values = np.column_stack([cols.values[ix], cols.values[iy], cols.values[iz]])
+    return make_stream(sensor, p.label, t, t, values, cols.lines, p.header[it],
+                       'ns since the epoch')
+
+
+def _median_norm(s: Stream) -> float:
+    """Return the median norm of a stream's samples."""
+    return float(np.median(np.linalg.norm(s.values, axis=1)))
+
+
+def read(probes: Sequence[Probe], opts: ReadOptions, meter: ProgressMeter) -> ImuRecording:
+    """
+    Read one Sensor Logger recording.
+
+    :param probes: its files (data and ``Metadata.csv``), probed.
+    :param opts: unused (Sensor Logger stamps are absolute).
+    :param meter: progress.
+    :raises MissingSensorError: no gyroscope, or no accelerometer file.
+    :raises MultipleRecordingsError: two files of the same sensor.
+    """
+    by: dict[str, list[Probe]] = {}
+    for p in probes:
+        by.setdefault(_stem(p), []).append(p)
+    for stem in (TOTAL, ACCEL, GRAVITY, GYRO, META):
+        if len(by.get(stem, ())) > 1:
+            raise MultipleRecordingsError(by[stem][0].label, f'{len(by[stem])} {stem} files '
+                                          f'found: {[p.label for p in by[stem]]}. Pass the '
+                                          'files of one recording')
+    seen = header_summary(probes)
+    first = probes[0].label
+    if GYRO not in by:
+        raise MissingSensorError(first, f'no gyroscope: expected Gyroscope.csv; files seen: '
+                                 f'{seen}')
+    if TOTAL not in by and ACCEL not in by:
+        raise MissingSensorError(first, 'no accelerometer: expected TotalAcceleration.csv or '
+                                 f'Accelerometer.csv (+ Gravity.csv); files seen: {seen}')
+    platform, standardised = _metadata(by.get(META, [None])[0])
+    notes: list[str] = []
+    sources: list[str] = []
+    if TOTAL in by:
+        accel = _read_xyz(by[TOTAL][0], 'accelerometer', meter)
+        sources.append(accel.label)
+        with_g = True
+    elif GRAVITY in by:
+        lin = _read_xyz(by[ACCEL][0], 'accelerometer', meter)
+        grav = _read_xyz(by[GRAVITY][0], 'gravity', meter)
+        accel, note = add_streams(lin, grav, 'accelerometer')
+        sources += [lin.label, grav.label]
+        notes.append(note)
+        with_g = True
+    else:
+        accel = _read_xyz(by[ACCEL][0], 'accelerometer', meter)
+        sources.append(accel.label)
+        with_g = _median_norm(accel) > WITH_G_MIN
+        notes.append('Accelerometer.csv without Gravity.csv or TotalAcceleration.csv: '
+                     + ('its median norm is near g, so it is taken as including gravity'
+                        if with_g else 'linear acceleration (no gravity): a_z rest ≈ 0, '
+                        'tilt and gravity cannot be recovered'))
+    gyro = _read_xyz(by[GYRO][0], 'gyroscope', meter)
+    sources.append(gyro.label)
+    if platform == 'ios' and not standardised:
+        accel = accel.with_values(-accel.values)
+        assumed = ' (no standardisation field: assumed off)' if standardised is None else ''
+        notes.append(f'iOS recording without standardisation{assumed}: accelerations '
+                     'sign-flipped on all three axes to the ROS/Android convention')
+        if with_g and _median_norm(accel) < WITH_G_MIN:
+            accel = accel.with_values(accel.values * STANDARD_GRAVITY)
+            notes.append(f'accelerations had a median norm below {WITH_G_MIN} m/s², so they '
+                         f'were taken as g and scaled by {STANDARD_GRAVITY}')
+    elif platform == '':
+        notes.append('no Metadata.csv: platform unknown, axes and signs taken as written '
+                     '(Android/standardised convention)')
+    else:
+        notes.append(f'platform {platform}, standardisation {standardised}: axes as written')
+    sources += [p.label for p in by.get(META, [])]
+    return build_recording('sensorlogger', accel, gyro,
+                           absolute("absolute UTC stamps from the 'time' column "
+                                    '(epoch ns)').description, sources, notes)
