@@ -8,7 +8,6 @@ from pathlib import Path
 import signal
 import tempfile
 import threading
-import warnings
 
 from hypothesis import given, HealthCheck, settings
 from hypothesis import strategies as st
@@ -19,16 +18,13 @@ from imu_planar_odom.io.errors import BagError, OptionError, OutputError, Termin
 from imu_planar_odom.io.noise import estimate_rest_covariance
 from imu_planar_odom.io.recording import ImuRecording
 from mcap.reader import make_reader
+from mcap_decode import read_ros2_messages
 import numpy as np
 import pytest
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
 import yaml
 
-with warnings.catch_warnings():
-    # mcap_ros2.reader warns on import that it is deprecated; it is still the reference reader.
-    warnings.simplefilter('ignore', DeprecationWarning)
-    from mcap_ros2.reader import read_ros2_messages
 
 T0_NS = 1_719_687_296_123_456_789
 JAZZY = get_typestore(Stores.ROS2_JAZZY)
