@@ -14,8 +14,8 @@ from pathlib import Path
 import sys
 from typing import Sequence
 
-from imu_planar_odom.cli.csv2bag import (_argtype, ACCEL_UNITS, GYRO_UNITS, parse_columns,
-                                         parse_start_time, TIME_UNITS)
+from imu_planar_odom.cli.arguments import (
+    ACCEL_UNITS, argtype, GYRO_UNITS, parse_columns, parse_start_time, TIME_UNITS)
 from imu_planar_odom.cli.progress import Progress
 from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.errors import ConfigError
@@ -158,12 +158,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--format', default='auto',
                         help='phone export: the app (auto, sensorlogger, phyphox, sensorlog, '
                              'matlab, generic)')
-    parser.add_argument('--columns', type=_argtype(parse_columns, 'columns'),
+    parser.add_argument('--columns', type=argtype(parse_columns, 'columns'),
                         metavar='t=COL,ax=COL,...', help='generic CSV: column mapping')
     parser.add_argument('--accel-unit', default='m/s2', choices=ACCEL_UNITS)
     parser.add_argument('--gyro-unit', default='rad/s', choices=GYRO_UNITS)
     parser.add_argument('--time-unit', default='s', choices=TIME_UNITS)
-    parser.add_argument('--start-time', type=_argtype(parse_start_time, 'start time'),
+    parser.add_argument('--start-time', type=argtype(parse_start_time, 'start time'),
                         metavar='ISO8601_OR_EPOCH_S',
                         help='phone export without an absolute start: UTC time of t = 0')
     parser.add_argument('--bag-out', type=Path, metavar='OUT_BAG',
