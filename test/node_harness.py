@@ -11,7 +11,7 @@ import time
 from typing import Callable
 
 from imu_planar_odom.io.recording import ImuRecording
-from imu_planar_odom.ros.conversions import ns_to_stamp
+from imu_planar_odom.ros.conversions import fill_imu, new_imu
 from nav_msgs.msg import Odometry, Path
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -25,16 +25,8 @@ RELIABLE_ALL = QoSProfile(history=QoSHistoryPolicy.KEEP_ALL,
 
 def imu_messages(rec: ImuRecording, frame_id: str = 'imu_link') -> list[Imu]:
     """Return one Imu message per sample of ``rec``."""
-    out = []
-    for t, a, g in zip(rec.stamp_ns.tolist(), rec.accel.tolist(), rec.gyro.tolist()):
-        m = Imu()
-        m.header.frame_id = frame_id
-        ns_to_stamp(t, m.header.stamp)
-        m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z = a
-        m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z = g
-        m.orientation_covariance[0] = -1.0
-        out.append(m)
-    return out
+    return [fill_imu(new_imu(frame_id), t, a, g)
+            for t, a, g in zip(rec.stamp_ns.tolist(), rec.accel.tolist(), rec.gyro.tolist())]
 
 
 class Harness:

@@ -59,26 +59,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _messages(bag: object) -> list:
     """Return one Imu message per sample of ``bag`` (an :class:`ImuBag`)."""
-    from imu_planar_odom.ros.conversions import ns_to_stamp
-    from sensor_msgs.msg import Imu
+    from imu_planar_odom.ros.conversions import fill_imu, new_imu
 
-    rec = bag.recording
-    cov = bag.covariances
-    accel_cov = [float(v) for v in cov.accel.ravel()]
-    gyro_cov = [float(v) for v in cov.gyro.ravel()]
-    orient_cov = [float(v) for v in cov.orientation.ravel()]
-    out = []
-    for t, a, g in zip(rec.stamp_ns.tolist(), rec.accel.tolist(), rec.gyro.tolist()):
-        m = Imu()
-        m.header.frame_id = bag.frame_id
-        ns_to_stamp(t, m.header.stamp)
-        m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z = a
-        m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z = g
-        m.linear_acceleration_covariance = accel_cov
-        m.angular_velocity_covariance = gyro_cov
-        m.orientation_covariance = orient_cov
-        out.append(m)
-    return out
+    rec, cov = bag.recording, bag.covariances
+    return [fill_imu(new_imu(bag.frame_id, cov.accel.ravel(), cov.gyro.ravel(),
+                             cov.orientation.ravel()), t, a, g)
+            for t, a, g in zip(rec.stamp_ns.tolist(), rec.accel.tolist(), rec.gyro.tolist())]
 
 
 def _wait_for_subscriber(pub: object, wait_s: float) -> bool:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 import math
 
 from builtin_interfaces.msg import Time
@@ -30,6 +31,40 @@ def imu_values(msg: Imu) -> tuple[int, float, float, float, float, float, float]
     a = msg.linear_acceleration
     w = msg.angular_velocity
     return stamp_to_ns(msg.header.stamp), a.x, a.y, a.z, w.x, w.y, w.z
+
+
+def fill_imu(msg: Imu, stamp_ns: int, accel: Sequence[float], gyro: Sequence[float]) -> Imu:
+    """
+    Write one sample into ``msg``: stamp (ns), specific force (m/s²), rate (rad/s), phone frame.
+
+    Frame id and covariances are left as they are, so a message can be reused per sample.
+    """
+    ns_to_stamp(stamp_ns, msg.header.stamp)
+    a, w = msg.linear_acceleration, msg.angular_velocity
+    a.x, a.y, a.z = accel
+    w.x, w.y, w.z = gyro
+    return msg
+
+
+def new_imu(frame_id: str, accel_cov: Sequence[float] | None = None,
+            gyro_cov: Sequence[float] | None = None,
+            orientation_cov: Sequence[float] | None = None) -> Imu:
+    """
+    Return an Imu message with its frame and covariances (row-major 3x3) set.
+
+    Without ``orientation_cov`` the orientation is marked unknown (element 0 = -1, REP-145).
+    """
+    msg = Imu()
+    msg.header.frame_id = frame_id
+    if accel_cov is not None:
+        msg.linear_acceleration_covariance = [float(v) for v in accel_cov]
+    if gyro_cov is not None:
+        msg.angular_velocity_covariance = [float(v) for v in gyro_cov]
+    if orientation_cov is not None:
+        msg.orientation_covariance = [float(v) for v in orientation_cov]
+    else:
+        msg.orientation_covariance[0] = -1.0
+    return msg
 
 
 def yaw_to_quaternion(yaw: float, out: Quaternion | None = None) -> Quaternion:

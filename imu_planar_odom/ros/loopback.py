@@ -14,7 +14,7 @@ from typing import Callable
 
 from imu_planar_odom.core.bias import RestBias
 from imu_planar_odom.io.recording import ImuRecording
-from imu_planar_odom.ros.conversions import ns_to_stamp, quaternion_to_yaw, stamp_to_ns
+from imu_planar_odom.ros.conversions import fill_imu, new_imu, quaternion_to_yaw, stamp_to_ns
 from imu_planar_odom.ros.node import TrackerNode
 from nav_msgs.msg import Odometry, Path
 import numpy as np
@@ -88,17 +88,11 @@ def run_node_on_recording(rec: ImuRecording, params: dict[str, object] | None = 
 
         spin_until(lambda: pub.get_subscription_count() >= 1
                    and feeder.count_publishers('odom') >= 1, 'DDS discovery')
-        msg = Imu()
-        msg.header.frame_id = 'imu_link'
-        msg.orientation_covariance[0] = -1.0
+        msg = new_imu('imu_link')
         n = len(rec)
         for i, (t, a, g) in enumerate(zip(rec.stamp_ns.tolist(), rec.accel.tolist(),
                                           rec.gyro.tolist())):
-            ns_to_stamp(t, msg.header.stamp)
-            la, av = msg.linear_acceleration, msg.angular_velocity
-            la.x, la.y, la.z = a
-            av.x, av.y, av.z = g
-            pub.publish(msg)
+            pub.publish(fill_imu(msg, t, a, g))
             if i % 100 == 99:
                 executor.spin_once(timeout_sec=0.0)
                 if progress is not None:
