@@ -29,6 +29,7 @@ setup(
             f'replay = {PACKAGE}.cli.replay:main',
             f'track = {PACKAGE}.cli.track:main',
             f'demo = {PACKAGE}.cli.demo:main',
+            f'simulate = {PACKAGE}.cli.simulate:main',
         ],
     },
 )

@@ -1,9 +1,10 @@
 """
 ``demo``: the tracker node on a synthetic phone recording, with ground truth (``make demo``).
 
-A phone lies still for 2 s, then rides a closed rounded square of 1 m sides (four left turns)
-and stops, read at 100 Hz with iPhone-4-like biases and noise from a seeded generator. The
-recording is published over DDS to a real ``tracker`` node in this process (Algorithm 1); the
+A phone lies still for 2 s, then rides a closed rounded square of 1 m straight sides (four
+left turns) and stops, read at 100 Hz with iPhone-4-like biases and noise from a seeded
+generator: the bag ``bags/demo_loop`` that the project carries (``simulate loop``). Its
+messages are published over DDS to a real ``tracker`` node in this process (Algorithm 1); the
 demo prints the node's calibration, final pose and path length against the truth, compares
 Algorithm 2 run offline on the same samples, and draws the trajectories as PNGs.
 """
@@ -15,22 +16,38 @@ import math
 from pathlib import Path
 import sys
 
-from imu_planar_odom.sim.motion import loop, SensorErrors, simulate
+from imu_planar_odom.cli.simulate import PHONE_ERRORS, simulate_recording
 
-# iPhone 4 class sensors (paper, table 1): accelerometer bias within ±20 mg, here ~6 mg on the
-# axes of motion; the gyro bias of the order the paper measured (5e-3 rad/s).
-DEMO_ERRORS = SensorErrors(accel_bias=(0.04, -0.06, 0.12), gyro_bias=(0.002, -0.001, 0.005),
-                           accel_noise=0.012, gyro_noise=0.002)
+DEMO_BAG = Path('bags/demo_loop')
+DEMO_SEED = 2026
 
 
-def run(out: Path, seed: int, plot: bool) -> int:
+def run(bag: Path, out: Path, plot: bool) -> int:
     """Run the demo; return an exit code."""
     from imu_planar_odom.core.config import TrackerConfig
     from imu_planar_odom.core.offline import track_arrays
+    from imu_planar_odom.io.bag_reader import read_imu_bag
+    from imu_planar_odom.io.errors import IoError
     from imu_planar_odom.ros.loopback import run_node_on_recording
+    import numpy as np
 
-    motion = loop(side=1.0, v_max=0.4)
-    rec, truth = simulate(motion, rate_hz=100.0, rest_s=2.0, errors=DEMO_ERRORS, seed=seed)
+    sim, truth = simulate_recording('loop', seed=DEMO_SEED)
+    if bag.exists():
+        try:
+            rec = read_imu_bag(bag).recording
+        except IoError as err:
+            print(f'error: {err}', file=sys.stderr)
+            return 2
+        same = (np.array_equal(rec.stamp_ns, sim.stamp_ns)
+                and np.array_equal(rec.accel, sim.accel) and np.array_equal(rec.gyro, sim.gyro))
+        if not same:
+            print(f'error: {bag} is not the simulated loop (seed {DEMO_SEED}); regenerate it '
+                  f'with: simulate loop -o {bag} --force', file=sys.stderr)
+            return 2
+        print(f'demo: reading {bag}')
+    else:
+        print(f'demo: {bag} not found (installed package?): simulating it in memory')
+        rec = sim
     print(f'demo: synthetic phone recording: {len(rec)} samples at {rec.rate_hz:.0f} Hz over '
           f'{rec.duration_s:.1f} s; 2.0 s rest, then a closed rounded square of 1 m '
           f'straight sides (true path {truth.d[-1]:.3f} m), phone +y forward')
@@ -39,7 +56,7 @@ def run(out: Path, seed: int, plot: bool) -> int:
         print('error: the node never calibrated', file=sys.stderr)
         return 1
     print(f'node: calibrated: {run_.bias.describe()}')
-    true_b = DEMO_ERRORS
+    true_b = PHONE_ERRORS
     print(f'      true biases: a_fwd={true_b.accel_bias[1]:+.5f} m/s², '
           f'a_left={-true_b.accel_bias[0]:+.5f} m/s², w_z={true_b.gyro_bias[2]:+.6f} rad/s')
     i = int(truth.stamp_ns.searchsorted(run_.stamp_ns[-1]))
@@ -79,12 +96,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog='demo', description=__doc__.split('\n\n')[1].replace('\n', ' '),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    parser.add_argument('--bag', type=Path, default=DEMO_BAG,
+                        help='the carried demo bag (simulated in memory when absent)')
     parser.add_argument('--out', type=Path, default=Path('out/demo'),
                         help='folder for the PNG plots')
-    parser.add_argument('--seed', type=int, default=2026, help='noise generator seed')
     parser.add_argument('--no-plot', action='store_true', help='skip the PNG plots')
     args = parser.parse_args(argv)
-    return run(args.out, args.seed, not args.no_plot)
+    return run(args.bag, args.out, not args.no_plot)
 
 
 if __name__ == '__main__':

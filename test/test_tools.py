@@ -1,0 +1,41 @@
+"""The carried demo bag, ``simulate`` and ``demo`` end to end."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from imu_planar_odom.cli.demo import DEMO_BAG, DEMO_SEED, main as demo_main
+from imu_planar_odom.cli.simulate import main as simulate_main
+from imu_planar_odom.cli.track import main as track_main
+from imu_planar_odom.io.trajectory_csv import read_trajectory_csv
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_carried_demo_bag_is_the_simulated_loop(tmp_path: Path) -> None:
+    out = tmp_path / DEMO_BAG.name
+    assert simulate_main(['loop', '-o', str(out), '--seed', str(DEMO_SEED)]) == 0
+    carried = ROOT / DEMO_BAG / f'{DEMO_BAG.name}.mcap'
+    assert carried.read_bytes() == (out / f'{DEMO_BAG.name}.mcap').read_bytes()
+
+
+def test_simulate_truth_scores_track(tmp_path: Path) -> None:
+    bag, truth_csv, traj_csv = tmp_path / 'wheel', tmp_path / 'truth.csv', tmp_path / 't.csv'
+    assert simulate_main(['wheel', '-o', str(bag), '--truth', str(truth_csv)]) == 0
+    assert simulate_main(['wheel', '-o', str(bag)]) == 2  # exists, no --force
+    assert track_main([str(bag), '-o', str(traj_csv), '--quiet']) == 0
+    truth, traj = read_trajectory_csv(truth_csv), read_trajectory_csv(traj_csv)
+    idx = np.searchsorted(truth['t'], traj['t'])
+    err = np.hypot(traj['x'] - truth['x'][idx], traj['y'] - truth['y'][idx])
+    assert err.max() < 0.1  # ten turns of the 22 cm wheel, biases removed at rest
+    assert traj['d'][-1] == pytest.approx(truth['d'][-1], rel=0.02)
+
+
+def test_demo_runs_the_node_and_draws(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    assert demo_main(['--bag', str(ROOT / DEMO_BAG), '--out', str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert 'node: calibrated: bias a_fwd=' in out and 'Algorithm 1 matches the node to' in out
+    assert (tmp_path / 'trajectory.png').stat().st_size > 10_000
+    assert (tmp_path / 'speed_heading.png').stat().st_size > 10_000
