@@ -36,3 +36,9 @@ def test_every_key_has_a_comment_with_default_and_unit() -> None:
 def test_core_parameters_mirror_tracker_config() -> None:
     core = {p.name: p.default for p in PARAMS if p.core}
     assert TrackerConfig(**core) == TrackerConfig()
+
+
+def test_readme_documents_every_parameter() -> None:
+    readme = (YAML.parents[1] / 'README.md').read_text()
+    for p in PARAMS:
+        assert f'| `{p.name}` |' in readme, p.name

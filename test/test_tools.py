@@ -39,3 +39,17 @@ def test_demo_runs_the_node_and_draws(tmp_path: Path, capsys: pytest.CaptureFixt
     assert 'node: calibrated: bias a_fwd=' in out and 'Algorithm 1 matches the node to' in out
     assert (tmp_path / 'trajectory.png').stat().st_size > 10_000
     assert (tmp_path / 'speed_heading.png').stat().st_size > 10_000
+
+
+def test_track_runs_without_rclpy(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+    script = ('import sys\n'
+              "for m in ('rclpy', 'sensor_msgs', 'nav_msgs'):\n"
+              '    sys.modules[m] = None\n'
+              'from imu_planar_odom.cli.track import main\n'
+              f"sys.exit(main([{str(ROOT / DEMO_BAG)!r}, '-o', {str(tmp_path / 't.csv')!r}]))\n")
+    out = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True,
+                         check=False)
+    assert out.returncode == 0, out.stderr
+    assert 'algorithm 1:' in out.stdout and (tmp_path / 't.csv').exists()

@@ -20,6 +20,7 @@ from imu_planar_odom.cli.progress import Progress
 from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.errors import ConfigError
 from imu_planar_odom.io.errors import IoError
+from imu_planar_odom.ros.params import BY_NAME
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
 
@@ -46,19 +47,6 @@ examples:
 """
 
 _CORE_FLAGS = {f.name: '--' + f.name.replace('_', '-') for f in fields(TrackerConfig)}
-_CORE_HELP = {
-    'algorithm': 'integrator: 1 = accel + gyro (eqs. 2-3), 2 = accel only (eqs. 4-7)',
-    'forward_axis': 'phone axis pointing forward: +y (paper), -y, +x, -x',
-    'rest_duration': 'rest window averaged for the biases, s',
-    'rest_accel_std_max': 'stillness: max accelerometer std per axis, m/s^2',
-    'rest_gyro_std_max': 'stillness: max gyroscope std per axis, rad/s',
-    'rest_gyro_bias_max': 'stillness: max |mean| gyroscope per axis, rad/s',
-    'max_tilt_deg': 'warn when the rest tilt exceeds this, deg',
-    'min_speed': 'Algorithm 2 holds the heading below this speed, m/s',
-    'max_dt': 'stamp gaps longer than this are not integrated across, s',
-    'time_jump_reset': 'a jump back in time longer than this recalibrates, s',
-    'initial_yaw': 'heading at the start, rad, CCW from odom +x',
-}
 
 
 def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str | None = None,
@@ -137,8 +125,14 @@ class _Refused(Exception):
     """An output that exists without --force."""
 
 
+def _param_help(name: str) -> str:
+    """Return the node parameter's description with its unit, for the same-named flag."""
+    spec = BY_NAME[name]
+    return f'{spec.description} [{spec.unit}]' if spec.unit else spec.description
+
+
 def build_parser() -> argparse.ArgumentParser:
-    """Return the argument parser of ``track``."""
+    """Return the argument parser of ``track`` (core flags mirror the node's parameters)."""
     parser = argparse.ArgumentParser(prog='track', description=_DESCRIPTION, epilog=_EPILOG,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('inputs', nargs='+', type=Path, metavar='INPUT',
@@ -152,7 +146,7 @@ def build_parser() -> argparse.ArgumentParser:
         if f.name == 'forward_axis':
             extra = {'choices': ('+y', '-y', '+x', '-x')}
         parser.add_argument(_CORE_FLAGS[f.name], type=kind, default=getattr(defaults, f.name),
-                            dest=f.name, help=f'{_CORE_HELP[f.name]} (default: %(default)s)',
+                            dest=f.name, help=f'{_param_help(f.name)} (default: %(default)s)',
                             **extra)
     parser.add_argument('--topic', help='bag input: the Imu topic, when the bag has several')
     parser.add_argument('--format', default='auto',
