@@ -566,3 +566,21 @@ def test_writer_rejects_bad_input(tmp_path: Path) -> None:
     with pytest.raises(OutputError, match='nothing to write'):
         write_imu_bag(tmp_path / 'e', empty)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_odometry_bag_path_is_capped(tmp_path: Path) -> None:
+    """No Path message holds more than path_max_poses, and the last ends at the last pose."""
+    n = 3000
+    stamp = T0_NS + np.arange(n, dtype=np.int64) * 10_000_000
+    ang = np.linspace(0.0, 20.0 * math.pi, n)
+    x, y = np.cos(ang), np.sin(ang)
+    out = tmp_path / 'capped'
+    write_odometry_bag(out, stamp, x, y, ang, np.ones(n), np.ones(n), path_period_s=0.5,
+                       path_max_poses=50)
+    paths = [m.ros_msg for m in read_ros2_messages(str(mcap_file(out)), topics=['/path'])]
+    assert paths and max(len(p.poses) for p in paths) <= 50
+    last = paths[-1].poses
+    assert len(last) >= 25 and last[0].pose.position.x == pytest.approx(1.0)
+    with pytest.raises(OptionError, match='path_max_poses'):
+        write_odometry_bag(tmp_path / 'bad', stamp, x, y, ang, np.ones(n), np.ones(n),
+                           path_max_poses=1)

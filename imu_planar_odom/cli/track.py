@@ -107,7 +107,8 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
                             np.full(len(tr), 1e6), tr.var_yaw], axis=1)
             summary = write_odometry_bag(bag_out, tr.stamp_ns, tr.x, tr.y, tr.yaw, tr.v,
                                          tr.yaw_rate, pose_cov_diag=cov, force=force,
-                                         path_min_distance_m=0.01)
+                                         path_period_s=1.0, path_min_distance_m=0.01,
+                                         path_max_poses=1000)
             say(f'wrote {bag_out} ({summary.message_count} messages: /odom, /path)')
         if plot_dir is not None:
             from imu_planar_odom.viz.plots import plot_tracks, Track

@@ -305,13 +305,15 @@ class _PathBuilder:
 
     A pose is kept when it lies at least ``min_distance_m`` from the last kept pose (the first
     is always kept); each published path is the kept poses plus the current pose when that was
-    not kept, so the path always ends where the odometry is.
+    not kept, so the path always ends where the odometry is. At ``max_poses`` every second kept
+    pose is dropped (the node's rule), so a path message never exceeds ``max_poses``.
     """
 
-    def __init__(self, frame_id: str, min_distance_m: float) -> None:
+    def __init__(self, frame_id: str, min_distance_m: float, max_poses: int) -> None:
         """Start with no poses."""
         self.frame_id = frame_id
         self.min_distance_m = min_distance_m
+        self.max_poses = max_poses
         self.kept: list[object] = []
         self.last_xy: tuple[float, float] | None = None
 
@@ -323,6 +325,8 @@ class _PathBuilder:
         if keep:
             self.kept.append(pose)
             self.last_xy = xy
+            if len(self.kept) >= self.max_poses:
+                self.kept = [*self.kept[:-1:2], self.kept[-1]][-(self.max_poses - 1):]
             poses = list(self.kept)
         else:
             poses = [*self.kept, pose]
@@ -334,6 +338,7 @@ def write_odometry_bag(out: Path, stamp_ns: np.ndarray, x: np.ndarray, y: np.nda
                        odom_frame: str = 'odom', base_frame: str = 'base_link',
                        odom_topic: str = '/odom', path_topic: str | None = '/path',
                        path_period_s: float = 0.2, path_min_distance_m: float = 0.0,
+                       path_max_poses: int = 10000,
                        pose_cov_diag: np.ndarray | None = None, force: bool = False,
                        twist_cov_diag: np.ndarray | None = None,
                        progress: _Progress | None = None) -> BagSummary:
@@ -350,9 +355,9 @@ def write_odometry_bag(out: Path, stamp_ns: np.ndarray, x: np.ndarray, y: np.nda
     further multiple of ``path_period_s`` of stamp time from the first stamp (one path per
     period at most), frame ``odom_frame``, poses cumulative from the start. Each path message
     adds the current pose, kept only if it lies at least ``path_min_distance_m`` from the last
-    kept pose (otherwise it appears only as the end of that one message). The total size of
-    the path messages grows with the square of the run: about (T / period)² / 2 poses for a
-    T-second run (18 000 paths and 1.6e8 poses for an hour at 0.2 s).
+    kept pose (otherwise it appears only as the end of that one message). ``path_max_poses``
+    caps each message, so the path messages of a T-second run hold at most
+    (T / period)·path_max_poses poses in all (``track`` uses 1 s and 1000: 3.6e6 per hour).
 
     :param out: the rosbag2 directory to create.
     :param stamp_ns: int64, shape (N,), UTC epoch ns.
@@ -367,6 +372,8 @@ def write_odometry_bag(out: Path, stamp_ns: np.ndarray, x: np.ndarray, y: np.nda
     :param path_topic: Path topic, or None for no path.
     :param path_period_s: stamp time between path messages, s (> 0).
     :param path_min_distance_m: distance between kept path poses, m (>= 0).
+    :param path_max_poses: cap on the poses of one path message (>= 2); see the node's
+        ``path_max_poses``.
     :param pose_cov_diag: shape (N, 6), pose covariance diagonals (m², rad²), or None.
     :param force: replace an existing ``out``.
     :param twist_cov_diag: shape (N, 6), twist covariance diagonals ((m/s)², (rad/s)²), or None.
@@ -400,8 +407,11 @@ def write_odometry_bag(out: Path, stamp_ns: np.ndarray, x: np.ndarray, y: np.nda
                           f'{path_min_distance_m} m')
 
     types = TYPESTORE.types
+    if isinstance(path_max_poses, bool) or not isinstance(path_max_poses, int) \
+            or path_max_poses < 2:
+        raise OptionError(f'path_max_poses: need an integer >= 2, got {path_max_poses!r}')
     period_ns = max(1, int(round(path_period_s * 1e9)))
-    builder = _PathBuilder(odom_frame, path_min_distance_m)
+    builder = _PathBuilder(odom_frame, path_min_distance_m, path_max_poses)
     step = _progress_step(n)
     n_path = 0
     next_path_ns: int | None = None
