@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 import subprocess
 import sys
 
@@ -14,6 +15,7 @@ from node_harness import Harness, imu_messages, RELIABLE_ALL
 import numpy as np
 from sensor_msgs.msg import Imu
 
+CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'tracker.yaml'
 ERRORS = SensorErrors(accel_bias=(0.05, -0.04, 0.1), gyro_bias=(0.001, -0.002, 0.006),
                       accel_noise=0.01, gyro_noise=0.002)
 
@@ -23,7 +25,7 @@ def test_tracker_process_turns_imu_stream_into_odometry(ros_context: object) -> 
     expected = track_arrays(rec.stamp_ns, rec.accel, rec.gyro, TrackerConfig()).trajectory
     proc = subprocess.Popen(
         [sys.executable, '-m', 'imu_planar_odom.cli.tracker', '--ros-args',
-         '-p', 'imu_qos:=reliable', '-p', 'path_max_poses:=100', '-r', 'imu:=/phone/imu'],
+         '--params-file', str(CONFIG), '-p', 'imu_qos:=reliable', '-p', 'path_max_poses:=100', '-r', 'imu:=/phone/imu'],
         env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     h = Harness(ros_context)
     try:
@@ -42,3 +44,16 @@ def test_tracker_process_turns_imu_stream_into_odometry(ros_context: object) -> 
         out, _ = proc.communicate(timeout=30)
     assert proc.returncode == 0, out
     assert 'calibrated: bias' in out
+
+
+def test_tracker_process_exits_with_one_line_on_bad_parameters() -> None:
+    for args, what in ([('-p', 'algorithm:=3'), 'algorithm'],
+                       [('-p', 'forward_axis:=z'), 'forward_axis'],
+                       [('-p', 'publish_tf:=true'), 'tf2_ros']):
+        out = subprocess.run([sys.executable, '-m', 'imu_planar_odom.cli.tracker', '--ros-args',
+                              '--params-file', str(CONFIG), *args], capture_output=True,
+                             text=True, timeout=60, check=False)
+        assert out.returncode == 2, out
+        lines = out.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith('error: ') and what in lines[0]
+        assert 'Traceback' not in out.stdout + out.stderr
