@@ -25,7 +25,8 @@ def test_tracker_process_turns_imu_stream_into_odometry(ros_context: object) -> 
     expected = track_arrays(rec.stamp_ns, rec.accel, rec.gyro, TrackerConfig()).trajectory
     proc = subprocess.Popen(
         [sys.executable, '-m', 'imu_planar_odom.cli.tracker', '--ros-args',
-         '--params-file', str(CONFIG), '-p', 'imu_qos:=reliable', '-p', 'path_max_poses:=100', '-r', 'imu:=/phone/imu'],
+         '--params-file', str(CONFIG), '-p', 'imu_qos:=reliable', '-p', 'path_max_poses:=100',
+         '-r', 'imu:=/phone/imu'],
         env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     h = Harness(ros_context)
     try:
