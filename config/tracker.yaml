@@ -47,7 +47,7 @@
     # A pose joins the Path once this far from the last one [m]. Range 0..1000. Default: 0.01.
     path_min_distance: 0.01
     # Path cap: when full, every second pose is dropped (the whole track stays, coarser) [poses].
-    # Range 2..1e+06. Default: 10000.
+    # Range 3..1e+06. Default: 10000.
     path_max_poses: 10000
     # Broadcast odom -> base_link on /tf (needs tf2_ros). Read-only. Default: false.
     publish_tf: false

@@ -583,4 +583,4 @@ def test_odometry_bag_path_is_capped(tmp_path: Path) -> None:
     assert len(last) >= 25 and last[0].pose.position.x == pytest.approx(1.0)
     with pytest.raises(OptionError, match='path_max_poses'):
         write_odometry_bag(tmp_path / 'bad', stamp, x, y, ang, np.ones(n), np.ones(n),
-                           path_max_poses=1)
+                           path_max_poses=2)

@@ -5,6 +5,9 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from imu_planar_odom.core.bias import find_rest_window, MIN_REST_SAMPLES
 from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.errors import ConfigError
 from imu_planar_odom.core.offline import track_arrays
@@ -158,3 +161,55 @@ def test_config_rejects_bad_values() -> None:
         with pytest.raises(ConfigError, match=field):
             TrackerConfig(**{field: value})
     assert dataclasses.replace(TrackerConfig(), algorithm=2).algorithm == 2
+
+
+def test_rest_window_never_bridges_a_gap() -> None:
+    # Two still samples 30 s apart span the window but are not a rest of 1 s.
+    rec, _ = simulate(straight(), errors=ERRORS, seed=7, rest_s=3.0)
+    t = rec.stamp_ns.copy()
+    t[50:] += 30_000_000_000  # a 30 s hole after 0.5 s of rest
+    cfg = TrackerConfig()
+    tracker = PlanarTracker(cfg)
+    _run(tracker, t, rec.accel, rec.gyro)
+    b = tracker.bias
+    assert b.start_ns >= t[50] and b.samples >= 100  # calibrated after the hole, on 1 s
+    c, batch_bias, _ = find_rest_window(t, rec.accel, rec.gyro, cfg)
+    assert batch_bias == b
+
+
+def test_rest_window_needs_ten_samples() -> None:
+    rec, _ = simulate(straight(), rate_hz=5.0, errors=ERRORS, seed=8, rest_s=3.0)
+    tracker = PlanarTracker(TrackerConfig(rest_duration=0.5))
+    _run(tracker, rec.stamp_ns, rec.accel, rec.gyro)
+    assert tracker.bias.samples == MIN_REST_SAMPLES  # 1.8 s at 5 Hz, not 3 samples in 0.5 s
+
+
+@settings(deadline=None, max_examples=25)
+@given(seed=st.integers(0, 2**31 - 1), algorithm=st.sampled_from([1, 2]))
+def test_streaming_equals_batch_on_random_faulty_streams(seed: int, algorithm: int) -> None:
+    # Repeated and backward stamps, big jumps back, gaps, NaNs, face-down stretches, motion.
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(50, 2000))
+    dt = rng.choice([10_000_000, 0, -5_000_000, 700_000_000, -3_000_000_000, 20_000_000], n,
+                    p=[0.85, 0.03, 0.03, 0.03, 0.03, 0.03])
+    t = (1_700_000_000_000_000_000 + np.cumsum(dt)).astype(np.int64)
+    a = rng.normal(0.0, 0.01, (n, 3))
+    a[:, 2] += 9.81
+    k = int(rng.integers(0, n))
+    a[k:k + int(rng.integers(0, 500)), 2] *= -1.0
+    g = rng.normal(0.0, 0.003, (n, 3))
+    m = int(rng.integers(0, n))
+    a[m:m + 200, 1] += 0.5
+    g[m:m + 200, 2] += 0.3
+    a[rng.random(n) < 0.01, int(rng.integers(0, 3))] = np.nan
+    cfg = TrackerConfig(algorithm=algorithm, rest_duration=0.3)
+    tracker = PlanarTracker(cfg)
+    streamed = _poses(_run(tracker, t, a, g))
+    result = track_arrays(t, a, g, cfg)
+    tr = result.trajectory
+    assert result.counters.as_dict() == tracker.counters.as_dict()
+    assert len(tr) == len(streamed)
+    if len(tr):
+        batch = np.stack([tr.stamp_ns, tr.x, tr.y, tr.yaw, tr.v, tr.d], axis=1)
+        assert np.array_equal(batch[:, 0], streamed[:, 0])
+        assert np.allclose(batch[:, 1:], streamed[:, 1:], rtol=1e-7, atol=1e-9)

@@ -8,7 +8,7 @@ from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.offline import track_arrays
 from imu_planar_odom.ros.conversions import quaternion_to_yaw, stamp_to_ns
 from imu_planar_odom.ros.errors import StartupError
-from imu_planar_odom.ros.node import TrackerNode
+from imu_planar_odom.ros.node import capped, TrackerNode
 from imu_planar_odom.sim.motion import circle, SensorErrors, simulate, straight
 from node_harness import Harness, imu_messages
 import numpy as np
@@ -159,3 +159,38 @@ def test_bad_algorithm_refused_at_start_and_live(ros_context: object) -> None:
         assert result.successful and node.tracker.cfg.algorithm == 2
     finally:
         node.destroy_node()
+
+
+def test_path_cap_keeps_the_start_and_the_newest() -> None:
+    poses = list(range(1500))
+    for cap in (3, 7, 100, 1000):
+        out = capped(poses, cap)
+        assert len(out) < cap and out[0] == 0 and out[-1] == 1499
+        assert out == sorted(out)
+    assert capped([0, 1], 3) == [0, 1]
+
+
+def test_lowering_path_max_poses_live_keeps_the_start(ros_context: object) -> None:
+    rec, _ = simulate(circle(radius=0.3, v_max=0.6, turns=3.0), errors=ERRORS, seed=3)
+    node = _node(ros_context, path_min_distance=0.0, path_max_poses=5000)
+    h = Harness(ros_context, [node])
+    try:
+        h.wait_matched()
+        n_out = len(track_arrays(rec.stamp_ns, rec.accel, rec.gyro, TrackerConfig()).trajectory)
+        h.feed(imu_messages(rec), expect=lambda n: n >= n_out)
+        assert node.set_parameters([Parameter('path_max_poses', value=20)])[0].successful
+        last_stamp = h.odom[-1].header.stamp
+        h.spin_until(lambda: h.paths and len(h.paths[-1].poses) <= 20, 'the capped path')
+        poses = h.paths[-1].poses
+        assert len(poses) <= 20
+        assert stamp_to_ns(poses[0].header.stamp) == int(offline_first_stamp(rec))
+        assert poses[-1].header.stamp == last_stamp
+    finally:
+        h.close()
+        node.destroy_node()
+
+
+def offline_first_stamp(rec: object) -> int:
+    """Return the stamp of the first published pose (the calibration instant), ns."""
+    return int(track_arrays(rec.stamp_ns, rec.accel, rec.gyro,
+                            TrackerConfig()).trajectory.stamp_ns[0])

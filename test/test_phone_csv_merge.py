@@ -8,7 +8,8 @@ import tempfile
 from hypothesis import given, settings, strategies as st
 from imu_planar_odom.io.errors import InputError
 from imu_planar_odom.io.phone_csv import read_recording
-from imu_planar_odom.io.phone_csv.merge import build_recording, make_stream, MERGE_CHOICE
+from imu_planar_odom.io.phone_csv.merge import (build_recording, GAP_FACTOR, make_stream,
+                                                MERGE_CHOICE)
 from imu_planar_odom.io.phone_csv.table import sniff_separator
 import numpy as np
 import pytest
@@ -72,6 +73,17 @@ def test_gap_is_noted() -> None:
     assert any('gaps longer' in n and '510.0 ms' in n for n in rec.notes)
 
 
+def test_accelerometer_hole_is_not_interpolated() -> None:
+    tg = T0 + np.arange(1000) * 10_000_000                       # 10 s of gyro at 100 Hz
+    ta = T0 + np.concatenate([np.arange(200), np.arange(700, 1000)]) * 10_000_000  # 2-7 s lost
+    rec = build_recording('generic', stream('accelerometer', ta, linear(ta)),
+                          stream('gyroscope', tg, np.zeros((tg.size, 3))), 'x', [])
+    assert len(rec) == 500  # the 500 gyro samples strictly inside the hole are gone
+    assert np.diff(rec.stamp_ns).max() == 5_010_000_000  # the hole stays a gap for max_dt
+    assert any('dropped 500 gyroscope samples' in n for n in rec.notes)
+    np.testing.assert_allclose(rec.accel, linear(rec.stamp_ns), atol=1e-9)
+
+
 @settings(deadline=None, max_examples=60)
 @given(acc_dt=st.lists(st.integers(0, 30_000_000), min_size=2, max_size=60),
        gyr_dt=st.lists(st.integers(0, 30_000_000), min_size=2, max_size=60),
@@ -86,9 +98,19 @@ def test_merge_property(acc_dt: list[int], gyr_dt: list[int], shift: int) -> Non
         with pytest.raises(InputError, match='do not overlap'):
             build_recording('generic', acc, gyr, 'x', [])
         return
+    # Gyro stamps strictly inside a hole of the accelerometer (a step longer than GAP_FACTOR
+    # median steps) are dropped rather than interpolated across.
+    a = acc.stamp_ns
+    steps = np.diff(a)
+    limit = GAP_FACTOR * float(np.median(steps)) if steps.size >= 2 else float('inf')
+    holes = [(int(a[k]), int(a[k + 1])) for k in range(steps.size) if steps[k] > limit]
+    kept = [t for t in np.unique(gyr_t)[overlap].tolist()
+            if not any(lo < t < hi for lo, hi in holes)]
+    if not kept:
+        return
     rec = build_recording('generic', acc, gyr, 'x', [])
     assert np.all(np.diff(rec.stamp_ns) > 0)
-    np.testing.assert_array_equal(rec.stamp_ns, np.unique(gyr_t)[overlap])
+    np.testing.assert_array_equal(rec.stamp_ns, np.array(kept, dtype=np.int64))
     np.testing.assert_array_equal(rec.gyro[:, 0], (rec.stamp_ns - T0).astype(np.float64))
     np.testing.assert_allclose(rec.accel, linear(rec.stamp_ns), atol=1e-9)
 

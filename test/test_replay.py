@@ -114,3 +114,34 @@ def test_replay_rate0_without_subscriber_fails(tmp_path: Path,
     proc = _replay(bag, '--rate', '0', '--wait', '0.5', '--ros-args', '-r', 'imu:=/nobody')
     out = proc.communicate(timeout=60)[0]
     assert proc.returncode == 1 and 'no subscriber on /nobody' in out
+
+
+def test_replay_rate0_refuses_a_best_effort_subscriber(ros_context: object,
+                                                       sim_bag: tuple[Path, int]) -> None:
+    # The tracker's default imu_qos (sensor_data) would silently lose most of a fast replay.
+    bag, _ = sim_bag
+    node = TrackerNode(context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    proc = _replay(bag, '--rate', '0')
+    deadline = time.monotonic() + HANG_GUARD_S
+    try:
+        while proc.poll() is None:
+            assert time.monotonic() < deadline, 'replay did not stop'
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+    out = proc.communicate()[0]
+    assert proc.returncode == 1 and 'best effort' in out and 'imu_qos:=reliable' in out
+
+
+def test_malformed_ros_args_give_one_error_line(tmp_path: Path) -> None:
+    for module in ('replay', 'tracker'):
+        args = [str(tmp_path)] if module == 'replay' else []
+        out = subprocess.run([sys.executable, '-m', f'imu_planar_odom.cli.{module}', *args,
+                              '--ros-args', '-p', 'algorithm'], capture_output=True, text=True,
+                             timeout=60, check=False)
+        assert out.returncode == 2, out
+        lines = out.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith('error: bad --ros-args'), out.stderr

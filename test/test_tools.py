@@ -53,3 +53,13 @@ def test_track_runs_without_rclpy(tmp_path: Path) -> None:
                          check=False)
     assert out.returncode == 0, out.stderr
     assert 'algorithm 1:' in out.stdout and (tmp_path / 't.csv').exists()
+
+
+def test_track_output_has_ordinary_permissions(tmp_path: Path) -> None:
+    import os
+    old = os.umask(0o022)
+    try:
+        assert track_main([str(ROOT / DEMO_BAG), '-o', str(tmp_path / 't.csv'), '--quiet']) == 0
+    finally:
+        os.umask(old)
+    assert (tmp_path / 't.csv').stat().st_mode & 0o777 == 0o644

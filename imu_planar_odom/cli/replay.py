@@ -11,6 +11,7 @@ wait for every message to be acknowledged.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Iterator
 from pathlib import Path
 import sys
 import time
@@ -57,14 +58,35 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _messages(bag: object) -> list:
-    """Return one Imu message per sample of ``bag`` (an :class:`ImuBag`)."""
+def _messages(bag: object) -> Iterator:
+    """Yield one Imu message per sample of ``bag`` (an :class:`ImuBag`), built on demand."""
     from imu_planar_odom.ros.conversions import fill_imu, new_imu
 
     rec, cov = bag.recording, bag.covariances
-    return [fill_imu(new_imu(bag.frame_id, cov.accel.ravel(), cov.gyro.ravel(),
-                             cov.orientation.ravel()), t, a, g)
-            for t, a, g in zip(rec.stamp_ns.tolist(), rec.accel.tolist(), rec.gyro.tolist())]
+    accel_cov, gyro_cov = cov.accel.ravel().tolist(), cov.gyro.ravel().tolist()
+    orient_cov = cov.orientation.ravel().tolist()
+    for t, a, g in zip(rec.stamp_ns.tolist(), rec.accel.tolist(), rec.gyro.tolist()):
+        yield fill_imu(new_imu(bag.frame_id, accel_cov, gyro_cov, orient_cov), t, a, g)
+
+
+def lossy_subscribers(node: object, topic: str) -> list[str]:
+    """
+    Return the matched subscriptions on ``topic`` that can lose messages, described.
+
+    Best-effort subscriptions drop what they cannot take; reliable keep-last ones overwrite
+    unread messages once their queue is full. ``--rate 0`` needs reliable keep-all.
+    """
+    from rclpy.qos import QoSHistoryPolicy, QoSReliabilityPolicy
+
+    lossy = []
+    for info in node.get_subscriptions_info_by_topic(topic):
+        qos = info.qos_profile
+        if qos.reliability == QoSReliabilityPolicy.BEST_EFFORT:
+            lossy.append(f'{info.node_namespace.rstrip("/")}/{info.node_name} (best effort)')
+        elif qos.history == QoSHistoryPolicy.KEEP_LAST:
+            lossy.append(f'{info.node_namespace.rstrip("/")}/{info.node_name} (keep last '
+                         f'{qos.depth})')
+    return lossy
 
 
 def _wait_for_subscriber(pub: object, wait_s: float) -> bool:
@@ -91,8 +113,7 @@ def play(node: object, bag: object, rate: float, wait_s: float, quiet: bool) -> 
         qos = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=100,
                          reliability=QoSReliabilityPolicy.RELIABLE)
     pub = node.create_publisher(Imu, 'imu', qos)
-    msgs = _messages(bag)
-    n = len(msgs)
+    n = len(bag.recording)
     topic = pub.topic_name
     if not _wait_for_subscriber(pub, wait_s):
         if lossless:
@@ -102,12 +123,23 @@ def play(node: object, bag: object, rate: float, wait_s: float, quiet: bool) -> 
         if not quiet:
             print(f'warning: no subscriber on {topic} after {wait_s:g} s; publishing anyway',
                   file=sys.stderr)
+    if lossless:
+        lossy = lossy_subscribers(node, topic)
+        best_effort = [d for d in lossy if 'best effort' in d]
+        if best_effort:
+            print(f'error: --rate 0 is lossless only into reliable subscriptions, but '
+                  f'{", ".join(best_effort)} on {topic} is best effort (start the tracker with '
+                  '-p imu_qos:=reliable)', file=sys.stderr)
+            return EXIT_FAILURE
+        if lossy and not quiet:
+            print(f'warning: {", ".join(lossy)} on {topic} may drop messages it does not take '
+                  'in time', file=sys.stderr)
     log = bag.log_time_ns
     ack = Duration(seconds=60)
     sent = 0
     t_wall0 = time.monotonic()
     with Progress(f'replaying {bag.topic} -> {topic}', quiet=quiet) as progress:
-        for i, m in enumerate(msgs):
+        for i, m in enumerate(_messages(bag)):
             if not lossless:
                 due = t_wall0 + (int(log[i]) - int(log[0])) * 1e-9 / rate
                 delay = due - time.monotonic()
@@ -142,6 +174,9 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(remove_ros_args(args_all)[1:])
     except SystemExit as err:
         return err.code if isinstance(err.code, int) else EXIT_USAGE
+    except RuntimeError as err:  # rclpy's RCLInvalidROSArgsError
+        print(f'error: bad --ros-args: {" ".join(str(err).split())}', file=sys.stderr)
+        return EXIT_USAGE
     if args.rate < 0 or args.rate != args.rate:
         print(f'error: --rate must be >= 0, got {args.rate:g}', file=sys.stderr)
         return EXIT_USAGE

@@ -77,8 +77,15 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
         say(f'input: {where}: {len(rec)} samples at {rec.rate_hz:.1f} Hz over '
             f'{rec.duration_s:.2f} s')
         result = track_arrays(rec.stamp_ns, rec.accel, rec.gyro, cfg)
+        seen: dict[str, int] = {}
         for m in result.messages:
-            say(f'warning: {m}')
+            kind = m.split(':')[0]
+            seen[kind] = seen.get(kind, 0) + 1
+            if seen[kind] == 1:
+                say(f'warning: {m}')
+        for kind, count in seen.items():
+            if count > 1:
+                say(f'warning: ... {kind}: {count} times in all')
         if not result.biases:
             print(f'error: {where}: no still window of rest_duration {cfg.rest_duration:g} s '
                   f'(accel std <= {cfg.rest_accel_std_max:g} m/s^2, gyro std <= '
@@ -87,6 +94,11 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
             return EXIT_FAILURE
         for b in result.biases:
             say(f'calibrated: {b.describe()}')
+            late_s = (b.start_ns - int(rec.stamp_ns[0])) * 1e-9
+            if late_s > 1.0 and b is result.biases[0]:
+                say(f'warning: the first still window starts {late_s:.2f} s into the recording: '
+                    f'if the phone moved before that, the rest before the motion was shorter '
+                    f'than --rest-duration {cfg.rest_duration:g} s and that motion is lost')
             if b.tilt_exceeded:
                 say(f'warning: phone tilted {b.tilt_deg:.1f} deg > max_tilt_deg '
                     f'{cfg.max_tilt_deg:g} deg: gravity leaks into the planar axes')
@@ -103,10 +115,16 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
         if bag_out is not None:
             from imu_planar_odom.io.bag_writer import write_odometry_bag
             import numpy as np
-            cov = np.stack([tr.var_xy, tr.var_xy, np.full(len(tr), 1e6), np.full(len(tr), 1e6),
-                            np.full(len(tr), 1e6), tr.var_yaw], axis=1)
+            from imu_planar_odom.core.covariance import (NoiseModel, UNOBSERVED_VARIANCE,
+                                                         yaw_rate_variance)
+            big = np.full(len(tr), UNOBSERVED_VARIANCE)
+            rate_var = np.array([yaw_rate_variance(NoiseModel.from_bias(
+                result.biases[k], cfg.algorithm, cfg.min_speed)) for k in tr.segment])
+            pose_cov = np.stack([tr.var_xy, tr.var_xy, big, big, big, tr.var_yaw], axis=1)
+            twist_cov = np.stack([tr.var_v, big, big, big, big, rate_var], axis=1)
             summary = write_odometry_bag(bag_out, tr.stamp_ns, tr.x, tr.y, tr.yaw, tr.v,
-                                         tr.yaw_rate, pose_cov_diag=cov, force=force,
+                                         tr.yaw_rate, pose_cov_diag=pose_cov,
+                                         twist_cov_diag=twist_cov, force=force,
                                          path_period_s=1.0, path_min_distance_m=0.01,
                                          path_max_poses=1000)
             say(f'wrote {bag_out} ({summary.message_count} messages: /odom, /path)')

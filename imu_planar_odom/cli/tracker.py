@@ -43,7 +43,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog='tracker', description=DESCRIPTION, epilog=EPILOG.format(table=help_table()),
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.parse_args(remove_ros_args(args)[1:])
+    try:
+        parser.parse_args(remove_ros_args(args)[1:])
+    except RuntimeError as err:  # rclpy's RCLInvalidROSArgsError
+        print(f'error: bad --ros-args: {" ".join(str(err).split())}', file=sys.stderr)
+        return 2
 
     from imu_planar_odom.ros.errors import StartupError
     from imu_planar_odom.ros.node import TrackerNode

@@ -24,6 +24,9 @@ from imu_planar_odom.core.errors import FaceDownError
 from imu_planar_odom.core.frames import axis_map
 import numpy as np
 
+#: A rest window holds at least this many samples, however short ``rest_duration`` is.
+MIN_REST_SAMPLES = 10
+
 
 @dataclass(frozen=True)
 class RestBias:
@@ -115,9 +118,10 @@ class RestWindowEstimator:
     """
     Streaming rest-window detector: feed samples, get a :class:`RestBias` once still.
 
-    The window holds the fewest latest samples spanning at least ``rest_duration``; its
-    stillness is judged from running sums (constant cost per sample), its biases from the
-    samples themselves (once, at completion).
+    The window holds the fewest latest samples that span at least ``rest_duration`` and number
+    at least :data:`MIN_REST_SAMPLES`; its stillness is judged from running sums (constant cost
+    per sample), its biases from the samples themselves (once, at completion). The pipeline
+    calls :meth:`reset` at a stamp gap longer than ``max_dt``, so a window never bridges one.
     """
 
     def __init__(self, cfg: TrackerConfig) -> None:
@@ -160,14 +164,14 @@ class RestWindowEstimator:
         win = self._win
         win.append(sample)
         span = self._span_ns
-        while len(win) > 2 and stamp_ns - win[1][0] >= span:
+        while len(win) > MIN_REST_SAMPLES and stamp_ns - win[1][0] >= span:
             old = win.popleft()
             for k in range(6):
                 d = old[k + 1] - shift[k]
                 s1[k] -= d
                 s2[k] -= d * d
         n = len(win)
-        if n < 2 or stamp_ns - win[0][0] < span:
+        if n < MIN_REST_SAMPLES or stamp_ns - win[0][0] < span:
             return None
         for k in range(6):
             var = (s2[k] - s1[k] * s1[k] / n) / (n - 1)
@@ -186,13 +190,13 @@ class RestWindowEstimator:
 
 
 def find_rest_window(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
-                     cfg: TrackerConfig, start: int = 0
-                     ) -> tuple[int, RestBias | None, list[str]]:
+                     cfg: TrackerConfig) -> tuple[int, RestBias | None, list[str]]:
     """
-    Find the first still window at or after ``start``: the batch twin of the estimator.
+    Find the first still window: the batch twin of the estimator inside the pipeline.
 
-    Decides exactly like :class:`RestWindowEstimator` fed the same samples, with cumulative
-    sums over the whole array instead of running sums.
+    Decides like :class:`RestWindowEstimator` fed the same samples with a reset at every stamp
+    gap longer than ``max_dt`` and after every face-down refusal, using cumulative sums over
+    the whole array (computed once: a long face-down stretch costs linear time).
 
     :param stamp_ns: (N,) int64 strictly increasing stamps, ns.
     :param accel: (N, 3) m/s², phone frame.
@@ -200,39 +204,67 @@ def find_rest_window(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
     :returns: (index of the window's last sample, its biases, face-down refusal messages);
         (N, None, refusals) when no still window exists.
     """
+    t = stamp_ns
+    n_all = t.shape[0]
     refusals: list[str] = []
-    n_all = stamp_ns.shape[0]
+    if n_all == 0:
+        return 0, None, refusals
     span = cfg.rest_duration_ns
+    data = np.concatenate([accel, gyro], axis=1)
+    shift = data[0]
+    shifted = data - shift
+    zero = np.zeros((1, 6))
+    c1 = np.concatenate([zero, np.cumsum(shifted, axis=0)])
+    c2 = np.concatenate([zero, np.cumsum(shifted * shifted, axis=0)])
     limits = np.array([cfg.rest_accel_std_max ** 2] * 3 + [cfg.rest_gyro_std_max ** 2] * 3)
-    while start < n_all:
-        data = np.concatenate([accel[start:], gyro[start:]], axis=1)
-        shifted = data - data[0]
-        zero = np.zeros((1, 6))
-        c1 = np.concatenate([zero, np.cumsum(shifted, axis=0)])
-        c2 = np.concatenate([zero, np.cumsum(shifted * shifted, axis=0)])
-        t = stamp_ns[start:]
-        idx = np.arange(t.shape[0])
-        # Window of sample i: from the latest s with t[i] - t[s] >= span (at most i - 1).
-        s = np.searchsorted(t, t - span, side='right') - 1
-        s = np.minimum(s, idx - 1)
-        complete = s >= 0
-        s = np.maximum(s, 0)
-        n = (idx - s + 1).astype(np.float64)
-        s1 = c1[idx + 1] - c1[s]
-        s2 = c2[idx + 1] - c2[s]
+    idx = np.arange(n_all)
+    # Oldest sample the window may keep: the latest s with t[n] - t[s] >= span, but no fewer
+    # than MIN_REST_SAMPLES samples; never before a gap (the gap's sample starts afresh).
+    base = np.minimum(np.searchsorted(t, t - span, side='right') - 1,
+                      idx - MIN_REST_SAMPLES + 1)
+    gap_start = np.zeros(n_all, dtype=np.int64)
+    gaps = np.flatnonzero(np.diff(t) > cfg.max_dt_ns) + 1
+    gap_start[gaps] = gaps
+    floor0 = np.maximum(base, np.maximum.accumulate(gap_start))
+
+    def evaluate(sel: np.ndarray, floor: int) -> tuple[np.ndarray, np.ndarray]:
+        """Return (still, window start) for the windows ending at ``sel``."""
+        s = np.maximum(floor0[sel], floor)
+        n = (sel - s + 1).astype(np.float64)
+        s1 = c1[sel + 1] - c1[s]
+        s2 = c2[sel + 1] - c2[s]
         with np.errstate(invalid='ignore', divide='ignore'):
             var = (s2 - s1 * s1 / n[:, None]) / (n[:, None] - 1)
-        gyro_mean = s1[:, 3:] / n[:, None] + data[0, 3:]
-        still = (complete & np.all(var <= limits, axis=1)
+        gyro_mean = s1[:, 3:] / n[:, None] + shift[3:]
+        still = ((n >= MIN_REST_SAMPLES) & (t[sel] - t[s] >= span)
+                 & np.all(var <= limits, axis=1)
                  & np.all(np.abs(gyro_mean) <= cfg.rest_gyro_bias_max, axis=1))
-        hits = np.flatnonzero(still)
-        if hits.size == 0:
+        return still, s
+
+    still0, start0 = evaluate(idx, 0)
+    # next_still[i]: the first j >= i whose unfloored window is still (n_all if none).
+    next_still = np.minimum.accumulate(np.where(still0, idx, n_all)[::-1])[::-1]
+    next_still = np.append(next_still, n_all)
+    floor = 0
+    while True:
+        # Windows that would reach back before the floor (just after a refusal) shrink.
+        m = max(int(np.searchsorted(floor0, floor)), floor) if floor else 0
+        j, s_j = n_all, 0
+        if m > floor:
+            sel = np.arange(floor, m)
+            st, ss = evaluate(sel, floor)
+            hits = np.flatnonzero(st)
+            if hits.size:
+                j, s_j = int(sel[hits[0]]), int(ss[hits[0]])
+        if j == n_all:
+            j = int(next_still[m])
+            if j < n_all:
+                s_j = int(start0[j])
+        if j >= n_all:
             return n_all, None, refusals
-        i = int(hits[0])
-        a, b = start + int(s[i]), start + i + 1
+        a, b = s_j, j + 1
         try:
-            return b - 1, bias_from_window(stamp_ns[a:b], accel[a:b], gyro[a:b], cfg), refusals
+            return j, bias_from_window(t[a:b], accel[a:b], gyro[a:b], cfg), refusals
         except FaceDownError as err:
             refusals.append(str(err))
-            start = b
-    return n_all, None, refusals
+            floor = b

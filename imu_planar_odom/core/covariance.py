@@ -9,9 +9,11 @@ over the rest window, bias standard errors se_a, se_w, and T the time since inte
     var_yaw = min(var_v / max(v², min_speed²), pi²)          Algorithm 2, rad²
     std_xy  = Σ dt·sqrt(var_v + v²·var_yaw)                  each of x and y, m
 
-The position term adds standard deviations (errors fully correlated in time), so it errs on the
-large side. x and y get the same variance; the published pose covariance puts var_xy on x and
-y, var_yaw on yaw, and a large value (1e6) on the unobserved z, roll and pitch.
+The published yaw rate has variance sigma_w² + se_w² (Algorithm 1) or is unobserved
+(Algorithm 2). The position term adds standard deviations (errors fully correlated in time),
+so it errs on the large side. x and y get the same variance; the published pose covariance
+puts var_xy on x and y, var_yaw on yaw, and a large value (1e6) on the unobserved z, roll and
+pitch.
 """
 
 from __future__ import annotations
@@ -51,6 +53,18 @@ class NoiseModel:
         return cls(sigma_a=bias.a_fwd_std, sigma_w=bias.gyro_std[2],
                    se_a=max(bias.a_fwd_se, bias.a_left_se), se_w=bias.w_z_se,
                    algorithm=algorithm, min_speed=min_speed)
+
+
+def yaw_rate_variance(model: NoiseModel) -> float:
+    """
+    Return the variance of the published yaw rate, (rad/s)².
+
+    Algorithm 1 publishes the bias-corrected gyro: its per-sample noise plus the bias error.
+    Algorithm 2 differentiates arg V, which the rest window says nothing about: unobserved.
+    """
+    if model.algorithm == 1:
+        return model.sigma_w ** 2 + model.se_w ** 2
+    return UNOBSERVED_VARIANCE
 
 
 class DiagonalCovariance:

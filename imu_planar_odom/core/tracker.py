@@ -7,7 +7,8 @@ Per sample (stamps in integer ns, phone-frame m/s² and rad/s):
 2. A stamp earlier than the previous accepted one by more than ``time_jump_reset``: a looping
    bag or a restarted phone; calibration restarts from scratch, pose back to the origin
    (``time_jumps``). Any other stamp not after the previous one: dropped (``not_after``).
-3. Calibrating: the sample goes to the rest-window estimator. A face-down window is refused
+3. Calibrating: the sample goes to the rest-window estimator (which starts afresh after a
+   stamp gap longer than ``max_dt``). A face-down window is refused
    (``face_down``) and the estimator waits for a face-up rest. Once still, the biases are fixed
    and integration starts at the window's last stamp, at the origin with heading
    ``initial_yaw``, at rest.
@@ -137,6 +138,8 @@ class PlanarTracker:
                 c.not_after += 1
                 return Update(Status.NOT_AFTER, stamp_ns)
         if self.bias is None:
+            if last is not None and stamp_ns - last > self._max_dt_ns:
+                self._estimator.reset()  # a rest window never bridges a gap
             self._last_ns = stamp_ns
             return self._calibrate(stamp_ns, ax, ay, az, wx, wy, wz, jumped)
         dt_ns = stamp_ns - last

@@ -325,8 +325,8 @@ class _PathBuilder:
         if keep:
             self.kept.append(pose)
             self.last_xy = xy
-            if len(self.kept) >= self.max_poses:
-                self.kept = [*self.kept[:-1:2], self.kept[-1]][-(self.max_poses - 1):]
+            while len(self.kept) >= self.max_poses and len(self.kept) > 2:
+                self.kept = [*self.kept[:-1:2], self.kept[-1]]
             poses = list(self.kept)
         else:
             poses = [*self.kept, pose]
@@ -372,7 +372,7 @@ def write_odometry_bag(out: Path, stamp_ns: np.ndarray, x: np.ndarray, y: np.nda
     :param path_topic: Path topic, or None for no path.
     :param path_period_s: stamp time between path messages, s (> 0).
     :param path_min_distance_m: distance between kept path poses, m (>= 0).
-    :param path_max_poses: cap on the poses of one path message (>= 2); see the node's
+    :param path_max_poses: cap on the poses of one path message (>= 3); see the node's
         ``path_max_poses``.
     :param pose_cov_diag: shape (N, 6), pose covariance diagonals (m², rad²), or None.
     :param force: replace an existing ``out``.
@@ -408,8 +408,8 @@ def write_odometry_bag(out: Path, stamp_ns: np.ndarray, x: np.ndarray, y: np.nda
 
     types = TYPESTORE.types
     if isinstance(path_max_poses, bool) or not isinstance(path_max_poses, int) \
-            or path_max_poses < 2:
-        raise OptionError(f'path_max_poses: need an integer >= 2, got {path_max_poses!r}')
+            or path_max_poses < 3:
+        raise OptionError(f'path_max_poses: need an integer >= 3, got {path_max_poses!r}')
     period_ns = max(1, int(round(path_period_s * 1e9)))
     builder = _PathBuilder(odom_frame, path_min_distance_m, path_max_poses)
     step = _progress_step(n)

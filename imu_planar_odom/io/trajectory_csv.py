@@ -42,6 +42,9 @@ def write_trajectory_csv(path: Path, traj: Trajectory, force: bool = False) -> N
     except OSError as err:
         raise OutputError(f'{path}: cannot write: {err}') from err
     try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.fchmod(fd, 0o666 & ~umask)  # as open() would, not mkstemp's 0600
         with os.fdopen(fd, 'w', encoding='utf-8', newline='\n') as f:
             f.write('\n'.join(lines) + '\n')
         os.replace(tmp, path)

@@ -20,6 +20,7 @@ from __future__ import annotations
 from typing import Any
 
 from imu_planar_odom.core.config import TrackerConfig
+from imu_planar_odom.core.covariance import NoiseModel, yaw_rate_variance
 from imu_planar_odom.core.errors import ConfigError
 from imu_planar_odom.core.tracker import PlanarTracker, Status, Update
 from imu_planar_odom.ros.conversions import (fill_odometry, imu_values, new_odometry,
@@ -76,7 +77,9 @@ class TrackerNode(Node):
                                                _descriptor(spec)).value
             except (InvalidParameterTypeException, InvalidParameterValueException,
                     ParameterException) as err:
-                raise StartupError(f'parameter {spec.name}: {_one_line(err)}') from err
+                hint = (f' (write {spec.name}:={float(spec.default)!r} style floats)'
+                        if isinstance(spec.default, float) and 'INTEGER' in str(err) else '')
+                raise StartupError(f'parameter {spec.name}: {_one_line(err)}{hint}') from err
             problem = check_param(spec.name, value)
             if problem:
                 raise StartupError(f'parameter {problem}')
@@ -154,6 +157,9 @@ class TrackerNode(Node):
             self._odom_msg = new_odometry(values['odom_frame'], values['base_frame'])
             self._clear_path()
         self._values = values
+        if self._path_poses and len(self._path_poses) >= values['path_max_poses']:
+            self._path_poses = capped(self._path_poses, values['path_max_poses'])
+            self._path_dirty = True  # republish the coarser path
         return SetParametersResult(successful=True)
 
     # -- per sample ------------------------------------------------------------------------
@@ -182,13 +188,7 @@ class TrackerNode(Node):
         if last is None or (s.x - last[0]) ** 2 + (s.y - last[1]) ** 2 >= min_d * min_d:
             self._path_poses.append(pose_stamped(self._values['odom_frame'], u.stamp_ns, s))
             self._path_last = (s.x, s.y)
-            if len(self._path_poses) >= self._values['path_max_poses']:
-                # Keep every second pose and the newest: O(1) amortised per sample, and the
-                # path still spans the whole run. One place stays for the current pose.
-                newest = self._path_poses[-1]
-                self._path_poses = self._path_poses[:-1:2] + [newest]
-                if len(self._path_poses) >= self._values['path_max_poses']:
-                    self._path_poses = self._path_poses[-(self._values['path_max_poses'] - 1):]
+            self._path_poses = capped(self._path_poses, self._values['path_max_poses'])
 
     def _send_tf(self, odom: Odometry) -> None:
         """Broadcast odom -> base_link from an Odometry message."""
@@ -206,6 +206,9 @@ class TrackerNode(Node):
         log = self.get_logger()
         bias = self._tracker.bias
         log.info(f'calibrated: {u.message}')
+        cfg = self._tracker.cfg
+        self._odom_msg.twist.covariance[35] = yaw_rate_variance(
+            NoiseModel.from_bias(bias, cfg.algorithm, cfg.min_speed))
         if bias is not None and bias.tilt_exceeded:
             log.warning(f'phone tilted {bias.tilt_deg:.1f} deg > max_tilt_deg '
                         f'{self._values["max_tilt_deg"]:g} deg: gravity leaks into a_x, a_y '
@@ -266,6 +269,18 @@ class TrackerNode(Node):
     def tracker(self) -> PlanarTracker:
         """Return the core pipeline (for tests and diagnostics)."""
         return self._tracker
+
+
+def capped(poses: list, max_poses: int) -> list:
+    """
+    Return ``poses`` with fewer than ``max_poses`` entries (one place stays for the current pose).
+
+    Drops every second pose, keeping the first and the newest, until it fits: O(1) amortised
+    per appended pose, and the path still spans the whole run, coarser.
+    """
+    while len(poses) >= max_poses and len(poses) > 2:
+        poses = poses[:-1:2] + [poses[-1]]
+    return poses
 
 
 def _one_line(err: Exception) -> str:

@@ -84,7 +84,7 @@ PARAMS: tuple[ParamSpec, ...] = tuple(_core_specs()) + (
     ParamSpec('path_min_distance', 0.01, 'm', 'a pose joins the Path once this far from the '
               'last one', 0.0, 1000.0),
     ParamSpec('path_max_poses', 10000, 'poses', 'Path cap: when full, every second pose is '
-              'dropped (the whole track stays, coarser)', 2, 1000000),
+              'dropped (the whole track stays, coarser)', 3, 1000000),
     ParamSpec('publish_tf', False, '', 'broadcast odom -> base_link on /tf (needs tf2_ros)',
               read_only=True),
 )

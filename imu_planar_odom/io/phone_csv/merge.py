@@ -9,6 +9,9 @@ integrated twice and is already low-pass filtered in practice, so linear interpo
 samples 10-20 ms apart changes it far less than its noise. Keeping only the overlap avoids
 extrapolating either sensor.
 
+Gyroscope stamps inside a hole of the accelerometer (a step longer than :data:`GAP_FACTOR`
+median periods) are dropped instead of interpolated across, so the hole stays a gap.
+
 Before merging each stream is checked: time must not go backwards (an :class:`InputError` at
 the file and line, with both values and their unit) and exact duplicate stamps are dropped
 (keeping the first) and counted in the notes.
@@ -171,6 +174,28 @@ def _gap_note(stamp_ns: np.ndarray) -> str | None:
             f'longest is {dt[worst] * 1e-6:.1f} ms at t={t:.3f} s')
 
 
+def inside_holes(base_ns: np.ndarray, other: Stream) -> np.ndarray:
+    """
+    Return a mask of ``base_ns`` stamps that fall inside a hole of ``other``.
+
+    A hole is an interval between two consecutive ``other`` samples longer than
+    :data:`GAP_FACTOR` times ``other``'s median period: interpolating across it would invent
+    data, so such stamps are dropped and the gap stays visible to the tracker (``max_dt``).
+    """
+    dt = np.diff(other.stamp_ns)
+    if dt.shape[0] < 2:
+        return np.zeros(base_ns.shape[0], dtype=bool)
+    holes = np.flatnonzero(dt > GAP_FACTOR * float(np.median(dt)))
+    if holes.size == 0:
+        return np.zeros(base_ns.shape[0], dtype=bool)
+    # Index of the ``other`` sample at or before each stamp; strictly inside the hole only.
+    k = np.searchsorted(other.stamp_ns, base_ns, side='right') - 1
+    in_hole = np.zeros(dt.shape[0] + 1, dtype=bool)
+    in_hole[holes] = True
+    k = np.clip(k, 0, dt.shape[0])
+    return in_hole[k] & (base_ns != other.stamp_ns[k])
+
+
 def build_recording(fmt: str, accel: Stream, gyro: Stream, anchor: str,
                     sources: Sequence[str], notes: Sequence[str] = ()) -> ImuRecording:
     """
@@ -185,6 +210,8 @@ def build_recording(fmt: str, accel: Stream, gyro: Stream, anchor: str,
     :raises InputError: the two streams do not overlap in time.
     """
     mask = overlap(gyro, accel)
+    holes = mask & inside_holes(gyro.stamp_ns, accel)
+    mask &= ~holes
     stamp = np.ascontiguousarray(gyro.stamp_ns[mask])
     acc = np.ascontiguousarray(interpolate(accel, stamp), dtype=np.float64)
     gyr = np.ascontiguousarray(gyro.values[mask], dtype=np.float64)
@@ -198,6 +225,9 @@ def build_recording(fmt: str, accel: Stream, gyro: Stream, anchor: str,
     if before or after:
         out.append(f'kept the overlap of both sensors: dropped {before} gyroscope samples before '
                    f'the first and {after} after the last accelerometer sample')
+    if holes.any():
+        out.append(f'dropped {int(holes.sum())} gyroscope samples that fall in gaps of the '
+                   f'accelerometer ({accel.label}) rather than interpolate across them')
     gap = _gap_note(stamp)
     if gap:
         out.append(gap)
