@@ -8,9 +8,9 @@ from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.offline import track_arrays
 from imu_planar_odom.ros.conversions import quaternion_to_yaw, stamp_to_ns
 from imu_planar_odom.ros.errors import StartupError
+from imu_planar_odom.ros.loopback import imu_messages, Loopback
 from imu_planar_odom.ros.node import capped, TrackerNode
 from imu_planar_odom.sim.motion import circle, SensorErrors, simulate, straight
-from node_harness import Harness, imu_messages
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
@@ -41,7 +41,7 @@ def test_odometry_matches_truth_and_offline(ros_context: object, algorithm: int,
     offline = track_arrays(rec.stamp_ns, rec.accel, rec.gyro,
                            TrackerConfig(algorithm=algorithm)).trajectory
     node = _node(ros_context, algorithm=algorithm)
-    h = Harness(ros_context, [node])
+    h = Loopback(ros_context, [node])
     try:
         h.wait_matched()
         h.feed(imu_messages(rec), expect=lambda n: n >= len(offline))
@@ -75,7 +75,7 @@ def test_worked_example_signs_through_the_node(ros_context: object) -> None:
     moving = rec.gyro[:, 2] > 0.4
     assert np.all(rec.accel[moving, 0] < 0)
     node = _node(ros_context)
-    h = Harness(ros_context, [node])
+    h = Loopback(ros_context, [node])
     try:
         h.wait_matched()
         n_out = len(track_arrays(rec.stamp_ns, rec.accel, rec.gyro, TrackerConfig()).trajectory)
@@ -92,7 +92,7 @@ def test_worked_example_signs_through_the_node(ros_context: object) -> None:
 def test_path_is_bounded_and_decimated(ros_context: object) -> None:
     rec, _ = simulate(circle(radius=0.22, v_max=1.0, turns=5.0), errors=ERRORS, seed=9)
     node = _node(ros_context, path_max_poses=40, path_min_distance=0.02, path_period=0.05)
-    h = Harness(ros_context, [node])
+    h = Loopback(ros_context, [node])
     try:
         h.wait_matched()
         n_out = len(track_arrays(rec.stamp_ns, rec.accel, rec.gyro, TrackerConfig()).trajectory)
@@ -115,12 +115,12 @@ def test_path_is_bounded_and_decimated(ros_context: object) -> None:
 def test_reset_service_recalibrates(ros_context: object) -> None:
     rec, _ = simulate(straight(), errors=ERRORS, seed=4)
     node = _node(ros_context)
-    h = Harness(ros_context, [node])
+    h = Loopback(ros_context, [node])
     client = h.node.create_client(Trigger, '/tracker/reset')
     try:
         h.wait_matched()
         h.spin_until(client.service_is_ready, 'the reset service')
-        half = imu_messages(rec)[:500]
+        half = list(imu_messages(rec))[:500]
         h.feed(half, expect=lambda n: n >= 400)
         assert node.tracker.calibrated and h.odom[-1].pose.pose.position.x > 0.1
         future = client.call_async(Trigger.Request())
@@ -131,7 +131,7 @@ def test_reset_service_recalibrates(ros_context: object) -> None:
         # A fresh rest after the reset: calibration again, starting from the origin.
         rest, _ = simulate(straight(), errors=ERRORS, seed=5,
                            start_ns=int(rec.stamp_ns[499]) + 10_000_000)
-        h.feed(imu_messages(rest)[:150], expect=lambda n: n > count)
+        h.feed(list(imu_messages(rest))[:150], expect=lambda n: n > count)
         first = h.odom[count].pose.pose.position
         assert (first.x, first.y) == (0.0, 0.0)
     finally:
@@ -173,7 +173,7 @@ def test_path_cap_keeps_the_start_and_the_newest() -> None:
 def test_lowering_path_max_poses_live_keeps_the_start(ros_context: object) -> None:
     rec, _ = simulate(circle(radius=0.3, v_max=0.6, turns=3.0), errors=ERRORS, seed=3)
     node = _node(ros_context, path_min_distance=0.0, path_max_poses=5000)
-    h = Harness(ros_context, [node])
+    h = Loopback(ros_context, [node])
     try:
         h.wait_matched()
         n_out = len(track_arrays(rec.stamp_ns, rec.accel, rec.gyro, TrackerConfig()).trajectory)

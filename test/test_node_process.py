@@ -10,10 +10,9 @@ import sys
 from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.offline import track_arrays
 from imu_planar_odom.ros.conversions import stamp_to_ns
+from imu_planar_odom.ros.loopback import imu_messages, Loopback
 from imu_planar_odom.sim.motion import loop, SensorErrors, simulate
-from node_harness import Harness, imu_messages, RELIABLE_ALL
 import numpy as np
-from sensor_msgs.msg import Imu
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'tracker.yaml'
 ERRORS = SensorErrors(accel_bias=(0.05, -0.04, 0.1), gyro_bias=(0.001, -0.002, 0.006),
@@ -28,9 +27,8 @@ def test_tracker_process_turns_imu_stream_into_odometry(ros_context: object) -> 
          '--params-file', str(CONFIG), '-p', 'imu_qos:=reliable', '-p', 'path_max_poses:=100',
          '-r', 'imu:=/phone/imu'],
         env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    h = Harness(ros_context)
+    h = Loopback(ros_context, imu_topic='/phone/imu')  # the tracker's remapped topic
     try:
-        h.pub = h.node.create_publisher(Imu, '/phone/imu', RELIABLE_ALL)  # the remapped topic
         h.wait_matched()
         h.feed(imu_messages(rec), expect=lambda n: n >= len(expected))
         got = h.odom[-1]

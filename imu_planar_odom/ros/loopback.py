@@ -1,16 +1,19 @@
 """
 Run the real ``tracker`` node in-process on a recording.
 
-Its Imu messages are published over DDS and the Odometry the node publishes is collected.
-Used by ``demo``; no ROS install is needed beyond the wheels.
+:class:`Loopback` puts a feeder/collector node beside the node under test on one executor of a
+private Context: it publishes Imu messages over DDS (reliable, keep all) and collects the
+Odometry and Path the node publishes. Waits are conditions checked between ``spin_once`` calls,
+bounded by a hang guard, never sleeps. ``demo`` and the node tests use it; no ROS install is
+needed beyond the wheels.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 import os
 import time
-from typing import Callable
 
 from imu_planar_odom.core.bias import RestBias
 from imu_planar_odom.io.recording import ImuRecording
@@ -26,8 +29,73 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 from sensor_msgs.msg import Imu
 
-_RELIABLE_ALL = QoSProfile(history=QoSHistoryPolicy.KEEP_ALL,
-                           reliability=QoSReliabilityPolicy.RELIABLE)
+RELIABLE_ALL = QoSProfile(history=QoSHistoryPolicy.KEEP_ALL,
+                          reliability=QoSReliabilityPolicy.RELIABLE)
+
+
+def imu_messages(rec: ImuRecording, frame_id: str = 'imu_link') -> Iterable[Imu]:
+    """Yield one Imu message per sample of ``rec`` (phone frame, m/s², rad/s)."""
+    for t, a, g in zip(rec.stamp_ns.tolist(), rec.accel.tolist(), rec.gyro.tolist()):
+        yield fill_imu(new_imu(frame_id), t, a, g)
+
+
+class Loopback:
+    """A feeder/collector node beside ``nodes`` on one executor of ``context``."""
+
+    def __init__(self, context: Context, nodes: Sequence[Node] = (), imu_topic: str = 'imu',
+                 hang_guard_s: float = 120.0) -> None:
+        """Create the helper node, its Imu publisher and Odometry/Path collectors."""
+        self.node = Node('tracker_loopback', context=context)
+        self.pub = self.node.create_publisher(Imu, imu_topic, RELIABLE_ALL)
+        self.odom: list[Odometry] = []
+        self.paths: list[Path] = []
+        self.node.create_subscription(Odometry, 'odom', self.odom.append, RELIABLE_ALL)
+        self.node.create_subscription(Path, 'path', self.paths.append, 10)
+        self.executor = SingleThreadedExecutor(context=context)
+        for n in [self.node, *nodes]:
+            self.executor.add_node(n)
+        self.hang_guard_s = hang_guard_s
+
+    def spin_until(self, condition: Callable[[], bool], what: str) -> None:
+        """
+        Spin until ``condition()`` holds.
+
+        :raises TimeoutError: ``what`` did not happen within the hang guard.
+        """
+        deadline = time.monotonic() + self.hang_guard_s
+        while not condition():
+            if time.monotonic() > deadline:
+                raise TimeoutError(f'gave up waiting for {what} after {self.hang_guard_s:g} s')
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def wait_matched(self) -> None:
+        """Wait until a node hears our Imu and we hear an Odometry publisher."""
+        self.spin_until(lambda: self.pub.get_subscription_count() >= 1
+                        and self.node.count_publishers('odom') >= 1, 'DDS discovery')
+
+    def feed(self, messages: Iterable[Imu], expect: Callable[[int], bool] | None = None,
+             chunk: int = 100, progress: Callable[[int], None] | None = None) -> None:
+        """
+        Publish ``messages``, spinning every ``chunk`` so no queue overflows.
+
+        :param expect: then spin until ``expect(number of Odometry received)`` holds.
+        :param progress: called with the number published so far, every ``chunk``.
+        """
+        sent = 0
+        for m in messages:
+            self.pub.publish(m)
+            sent += 1
+            if sent % chunk == 0:
+                self.executor.spin_once(timeout_sec=0.0)
+                if progress is not None:
+                    progress(sent)
+        if expect is not None:
+            self.spin_until(lambda: expect(len(self.odom)), 'the Odometry of every sample')
+
+    def close(self) -> None:
+        """Shut the executor down and destroy the helper node."""
+        self.executor.shutdown()
+        self.node.destroy_node()
 
 
 @dataclass(frozen=True)
@@ -66,56 +134,37 @@ def run_node_on_recording(rec: ImuRecording, params: dict[str, object] | None = 
     rclpy.init(context=ctx, domain_id=int(os.environ.get('ROS_DOMAIN_ID', '0')))
     overrides = [Parameter('imu_qos', value='reliable')]
     overrides += [Parameter(k, value=v) for k, v in (params or {}).items()]
-    node = feeder = executor = None
+    node = loop = None
     try:
         node = TrackerNode(context=ctx, parameter_overrides=overrides)
-        feeder = Node('tracker_feeder', context=ctx)
-        pub = feeder.create_publisher(Imu, 'imu', _RELIABLE_ALL)
-        odom: list[Odometry] = []
-        paths: list[Path] = []
-        feeder.create_subscription(Odometry, 'odom', odom.append, _RELIABLE_ALL)
-        feeder.create_subscription(Path, 'path', paths.append, 10)
-        executor = SingleThreadedExecutor(context=ctx)
-        executor.add_node(node)
-        executor.add_node(feeder)
-        deadline = time.monotonic() + hang_guard_s
-
-        def spin_until(cond: Callable[[], bool], what: str) -> None:
-            while not cond():
-                if time.monotonic() > deadline:
-                    raise TimeoutError(f'no {what} within {hang_guard_s:g} s')
-                executor.spin_once(timeout_sec=0.05)
-
-        spin_until(lambda: pub.get_subscription_count() >= 1
-                   and feeder.count_publishers('odom') >= 1, 'DDS discovery')
-        msg = new_imu('imu_link')
+        loop = Loopback(ctx, [node], hang_guard_s=hang_guard_s)
+        loop.wait_matched()
         n = len(rec)
-        for i, (t, a, g) in enumerate(zip(rec.stamp_ns.tolist(), rec.accel.tolist(),
-                                          rec.gyro.tolist())):
-            pub.publish(fill_imu(msg, t, a, g))
-            if i % 100 == 99:
-                executor.spin_once(timeout_sec=0.0)
-                if progress is not None:
-                    progress(i + 1, n)
+        msg = new_imu('imu_link')
+        loop.feed((fill_imu(msg, t, a, g) for t, a, g in zip(
+            rec.stamp_ns.tolist(), rec.accel.tolist(), rec.gyro.tolist())),
+            progress=(lambda k: progress(k, n)) if progress is not None else None)
         c = node.tracker.counters
-        spin_until(lambda: c.received >= n, 'delivery of every Imu message')
+        loop.spin_until(lambda: c.received >= n, 'delivery of every Imu message')
         published = c.integrated + c.calibrations
-        spin_until(lambda: len(odom) >= published, 'Odometry for every integrated sample')
+        loop.spin_until(lambda: len(loop.odom) >= published,
+                        'Odometry for every integrated sample')
+        odom = loop.odom
         if odom:
-            spin_until(lambda: paths and paths[-1].header.stamp == odom[-1].header.stamp,
-                       'the final Path')
+            loop.spin_until(lambda: loop.paths
+                            and loop.paths[-1].header.stamp == odom[-1].header.stamp,
+                            'the final Path')
         state = node.tracker.state
         return NodeRun(
             stamp_ns=np.array([stamp_to_ns(m.header.stamp) for m in odom], dtype=np.int64),
             x=np.array([m.pose.pose.position.x for m in odom]),
             y=np.array([m.pose.pose.position.y for m in odom]),
             yaw=np.array([quaternion_to_yaw(m.pose.pose.orientation) for m in odom]),
-            path_poses=len(paths[-1].poses) if paths else 0, bias=node.tracker.bias,
+            path_poses=len(loop.paths[-1].poses) if loop.paths else 0, bias=node.tracker.bias,
             d=state.d if state is not None else 0.0, counters=c.as_dict())
     finally:
-        if executor is not None:
-            executor.shutdown()
-        for n_ in (feeder, node):
-            if n_ is not None:
-                n_.destroy_node()
+        if loop is not None:
+            loop.close()
+        if node is not None:
+            node.destroy_node()
         rclpy.try_shutdown(context=ctx)
