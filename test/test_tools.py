@@ -63,3 +63,20 @@ def test_track_output_has_ordinary_permissions(tmp_path: Path) -> None:
     finally:
         os.umask(old)
     assert (tmp_path / 't.csv').stat().st_mode & 0o777 == 0o644
+
+
+def test_track_bag_out_has_the_node_covariance_layout(tmp_path: Path) -> None:
+    from imu_planar_odom.ros.conversions import new_odometry
+    from mcap_decode import read_ros2_messages
+    out = tmp_path / 'odom_bag'
+    assert track_main([str(ROOT / DEMO_BAG), '-o', str(tmp_path / 't.csv'), '--bag-out',
+                       str(out), '--quiet']) == 0
+    odom = [m.ros_msg for m in read_ros2_messages(next(out.glob('*.mcap')), ['/odom'])]
+    node_msg = new_odometry('odom', 'base_link')
+    last = odom[-1]
+    pose, twist = np.array(last.pose.covariance)[::7], np.array(last.twist.covariance)[::7]
+    assert pose[0] == pose[1] > 0 and pose[5] > 0 and twist[0] > 0 and twist[5] > 0
+    # The unobserved slots are those the node publishes as unobserved.
+    for got, node in ((pose, node_msg.pose.covariance), (twist, node_msg.twist.covariance)):
+        constant = np.array(node)[::7] > 0
+        assert np.array_equal(got[constant], np.array(node)[::7][constant])

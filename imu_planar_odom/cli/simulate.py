@@ -62,6 +62,7 @@ def command(name: str, out: Path, seed: int, rate_hz: float, rest_s: float,
             write_trajectory_csv(truth_csv, Trajectory(
                 stamp_ns=truth.stamp_ns, x=truth.x, y=truth.y, yaw=truth.yaw, v=truth.v,
                 yaw_rate=zeros, d=truth.d, var_xy=zeros, var_yaw=zeros, var_v=zeros,
+                var_yaw_rate=zeros,
                 segment=zeros.astype(np.int64)), force=force)
     except IoError as err:
         print(f'error: {err}', file=sys.stderr)

@@ -114,14 +114,9 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
         say(f'wrote {out}')
         if bag_out is not None:
             from imu_planar_odom.io.bag_writer import write_odometry_bag
-            import numpy as np
-            from imu_planar_odom.core.covariance import (NoiseModel, UNOBSERVED_VARIANCE,
-                                                         yaw_rate_variance)
-            big = np.full(len(tr), UNOBSERVED_VARIANCE)
-            rate_var = np.array([yaw_rate_variance(NoiseModel.from_bias(
-                result.biases[k], cfg.algorithm, cfg.min_speed)) for k in tr.segment])
-            pose_cov = np.stack([tr.var_xy, tr.var_xy, big, big, big, tr.var_yaw], axis=1)
-            twist_cov = np.stack([tr.var_v, big, big, big, big, rate_var], axis=1)
+            from imu_planar_odom.core.covariance import odometry_diagonals
+            pose_cov, twist_cov = odometry_diagonals(tr.var_xy, tr.var_yaw, tr.var_v,
+                                                     tr.var_yaw_rate)
             summary = write_odometry_bag(bag_out, tr.stamp_ns, tr.x, tr.y, tr.yaw, tr.v,
                                          tr.yaw_rate, pose_cov_diag=pose_cov,
                                          twist_cov_diag=twist_cov, force=force,

@@ -25,6 +25,7 @@ from imu_planar_odom.core.bias import RestBias
 import numpy as np
 
 UNOBSERVED_VARIANCE = 1e6
+ArrayOrFloat = np.ndarray | float
 
 
 @dataclass(frozen=True)
@@ -65,6 +66,23 @@ def yaw_rate_variance(model: NoiseModel) -> float:
     if model.algorithm == 1:
         return model.sigma_w ** 2 + model.se_w ** 2
     return UNOBSERVED_VARIANCE
+
+
+def odometry_diagonals(var_xy: ArrayOrFloat, var_yaw: ArrayOrFloat, var_v: ArrayOrFloat,
+                       var_yaw_rate: ArrayOrFloat) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Return the diagonals of the Odometry pose and twist covariances, the one layout for all.
+
+    Pose over (x, y, z, roll, pitch, yaw): var_xy, var_xy, then unobserved z, roll, pitch,
+    then var_yaw. Twist in the child frame over (vx, vy, vz, wx, wy, wz): var_v, an unobserved
+    lateral speed, vz, wx, wy, then var_yaw_rate. Scalars give shape (6,), arrays (N, 6).
+    """
+    var_xy, var_yaw, var_v, var_yaw_rate = np.broadcast_arrays(
+        *(np.asarray(v, dtype=np.float64) for v in (var_xy, var_yaw, var_v, var_yaw_rate)))
+    big = np.full(var_xy.shape, UNOBSERVED_VARIANCE)
+    pose = np.stack([var_xy, var_xy, big, big, big, var_yaw], axis=-1)
+    twist = np.stack([var_v, big, big, big, big, var_yaw_rate], axis=-1)
+    return pose, twist
 
 
 class DiagonalCovariance:

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from imu_planar_odom.core.algorithms import ALGORITHMS, PlanarState
 from imu_planar_odom.core.bias import find_rest_window, RestBias
 from imu_planar_odom.core.config import TrackerConfig
-from imu_planar_odom.core.covariance import covariance_batch, NoiseModel
+from imu_planar_odom.core.covariance import covariance_batch, NoiseModel, yaw_rate_variance
 from imu_planar_odom.core.frames import axis_map
 from imu_planar_odom.core.tracker import Counters
 import numpy as np
@@ -31,7 +31,8 @@ class Trajectory:
     :param v: (N,) speed along base_link +x, m/s.
     :param yaw_rate: (N,) rad/s about +z.
     :param d: (N,) path length, m.
-    :param var_xy: (N,) variance of x and of y, m²; ``var_yaw`` rad²; ``var_v`` (m/s)².
+    :param var_xy: (N,) variance of x and of y, m²; ``var_yaw`` rad²; ``var_v`` (m/s)²;
+        ``var_yaw_rate`` (rad/s)² (one value per calibration).
     :param segment: (N,) index of the calibration the row belongs to (0, 1, ... after resets).
     """
 
@@ -45,6 +46,7 @@ class Trajectory:
     var_xy: np.ndarray
     var_yaw: np.ndarray
     var_v: np.ndarray
+    var_yaw_rate: np.ndarray
     segment: np.ndarray
 
     def __len__(self) -> int:
@@ -69,7 +71,8 @@ class OfflineResult:
     messages: list[str] = field(default_factory=list)
 
 
-_COLUMNS = ('x', 'y', 'yaw', 'v', 'yaw_rate', 'd', 'var_xy', 'var_yaw', 'var_v')
+_COLUMNS = ('x', 'y', 'yaw', 'v', 'yaw_rate', 'd', 'var_xy', 'var_yaw', 'var_v',
+            'var_yaw_rate')
 
 
 def track_arrays(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
@@ -158,7 +161,8 @@ def _track_segment(t: np.ndarray, accel: np.ndarray, gyro: np.ndarray, cfg: Trac
     first = {'x': start.x, 'y': start.y, 'yaw': start.yaw, 'v': start.v,
              'yaw_rate': start.yaw_rate, 'd': start.d, 'var_xy': 0.0, 'var_yaw': 0.0,
              'var_v': 0.0}
-    for k in _COLUMNS:
+    for k in _COLUMNS[:-1]:
         rows[k] = np.concatenate([[first[k]], rows[k][ok]])
+    rows['var_yaw_rate'] = np.full(rows['stamp_ns'].shape[0], yaw_rate_variance(model))
     rows['segment'] = np.full(rows['stamp_ns'].shape[0], index, dtype=np.int64)
     return bias, rows

@@ -8,7 +8,7 @@ import math
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, Quaternion
 from imu_planar_odom.core.algorithms import PlanarState
-from imu_planar_odom.core.covariance import UNOBSERVED_VARIANCE
+from imu_planar_odom.core.covariance import odometry_diagonals
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu
 
@@ -85,9 +85,9 @@ def new_odometry(odom_frame: str, base_frame: str) -> Odometry:
     msg = Odometry()
     msg.header.frame_id = odom_frame
     msg.child_frame_id = base_frame
-    for cov in (msg.pose.covariance, msg.twist.covariance):
-        cov[14] = cov[21] = cov[28] = UNOBSERVED_VARIANCE  # z, roll, pitch (or vz, wx, wy)
-    msg.twist.covariance[7] = UNOBSERVED_VARIANCE  # lateral speed is not estimated
+    pose, twist = odometry_diagonals(0.0, 0.0, 0.0, 0.0)
+    msg.pose.covariance[::7] = pose
+    msg.twist.covariance[::7] = twist
     return msg
 
 
@@ -106,7 +106,7 @@ def fill_odometry(msg: Odometry, stamp_ns: int, s: PlanarState, var_xy: float, v
     yaw_to_quaternion(s.yaw, pose.orientation)
     msg.twist.twist.linear.x = s.v
     msg.twist.twist.angular.z = s.yaw_rate
-    cov = msg.pose.covariance
+    cov = msg.pose.covariance  # the variable slots of odometry_diagonals' layout
     cov[0] = cov[7] = var_xy
     cov[35] = var_yaw
     msg.twist.covariance[0] = var_v
