@@ -80,3 +80,17 @@ def test_track_bag_out_has_the_node_covariance_layout(tmp_path: Path) -> None:
     for got, node in ((pose, node_msg.pose.covariance), (twist, node_msg.twist.covariance)):
         constant = np.array(node)[::7] > 0
         assert np.array_equal(got[constant], np.array(node)[::7][constant])
+
+
+def test_track_never_overwrites_its_input(tmp_path: Path,
+                                          capsys: pytest.CaptureFixture) -> None:
+    import shutil
+    bag = tmp_path / 'bag'
+    shutil.copytree(ROOT / DEMO_BAG, bag)
+    before = sorted(p.name for p in bag.iterdir())
+    assert track_main([str(bag), '-o', str(tmp_path / 't.csv'), '--bag-out', str(bag),
+                       '--force']) == 2
+    err = capsys.readouterr().err
+    assert err.startswith('error: ') and 'is or contains the input' in err
+    assert sorted(p.name for p in bag.iterdir()) == before
+    assert not (tmp_path / 't.csv').exists()

@@ -20,6 +20,7 @@ from typing import TextIO
 from imu_planar_odom.cli.arguments import (
     ACCEL_UNITS, argtype, GYRO_UNITS, parse_columns, parse_start_time, TIME_UNITS)
 from imu_planar_odom.cli.progress import Progress
+from imu_planar_odom.io.atomic import check_output
 from imu_planar_odom.io.bag_writer import (
     BagSummary, OFFERED_QOS, validate_frame_id, validate_topic, write_imu_bag)
 from imu_planar_odom.io.errors import IoError, TerminatedError
@@ -178,16 +179,6 @@ def _utc(ns: int) -> str:
     return dt.strftime('%Y-%m-%dT%H:%M:%S') + f'.{frac:09d}Z ({ns} ns since epoch)'
 
 
-def _overlaps(out: Path, inputs: Sequence[Path | str]) -> Path | None:
-    """Return an input that is ``out`` or lies inside it (``--force`` would delete it)."""
-    target = out.resolve()
-    for item in inputs:
-        path = Path(item).resolve()
-        if path == target or target in path.parents:
-            return Path(item)
-    return None
-
-
 def command(inputs: Sequence[Path | str], out: Path, *, fmt: str = 'auto',
             columns: Mapping[str, str] | None = None, accel_unit: str = 'm/s2',
             gyro_unit: str = 'rad/s', time_unit: str = 's', start_time_ns: int | None = None,
@@ -231,12 +222,8 @@ def command(inputs: Sequence[Path | str], out: Path, *, fmt: str = 'auto',
     out = Path(out)
     if not inputs:
         return fail('no input given: pass the export files or folder')
-    if (out.exists() or out.is_symlink()) and not force:
-        return fail(f'{out}: already exists; pass --force to replace it')
-    clash = _overlaps(out, inputs)
-    if clash is not None:
-        return fail(f'{out}: is or contains the input {clash}; choose another output path')
     try:
+        check_output(out, force, inputs)
         validate_topic(topic)
         validate_frame_id(frame_id, '--frame-id')
     except IoError as err:

@@ -47,6 +47,7 @@ def command(name: str, out: Path, seed: int, rate_hz: float, rest_s: float,
             truth_csv: Path | None, force: bool) -> int:
     """Write the bag (and the truth); print ``error: …`` and return 2 on failure."""
     from imu_planar_odom.core.offline import Trajectory
+    from imu_planar_odom.io.atomic import check_output
     from imu_planar_odom.io.bag_writer import write_imu_bag
     from imu_planar_odom.io.errors import IoError
     from imu_planar_odom.io.trajectory_csv import write_trajectory_csv
@@ -54,8 +55,9 @@ def command(name: str, out: Path, seed: int, rate_hz: float, rest_s: float,
 
     rec, truth = simulate_recording(name, seed, rate_hz, rest_s)
     try:
-        if truth_csv is not None and truth_csv.exists() and not force:
-            raise IoError(f'{truth_csv}: already exists; pass --force to replace it')
+        if truth_csv is not None:
+            check_output(truth_csv, force)
+        check_output(out, force)
         summary = write_imu_bag(out, rec, force=force)
         if truth_csv is not None:
             zeros = np.zeros(len(rec))

@@ -60,15 +60,15 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
     :returns: 0 on success, 1 if no rest window was found, 2 on bad input or output.
     """
     from imu_planar_odom.core.offline import track_arrays
+    from imu_planar_odom.io.atomic import check_output
     from imu_planar_odom.io.sources import load_recording
     from imu_planar_odom.io.trajectory_csv import write_trajectory_csv
 
     say = (lambda *_: None) if quiet else (lambda text: print(text))
     try:
-        if out.exists() and not force:
-            raise _Refused(f'{out}: already exists; pass --force to replace it')
-        if bag_out is not None and bag_out.exists() and not force:
-            raise _Refused(f'{bag_out}: already exists; pass --force to replace it')
+        check_output(out, force, inputs)
+        if bag_out is not None:
+            check_output(bag_out, force, inputs)
         with Progress('reading', quiet=quiet) as progress:
             rec, where = load_recording(inputs, topic=topic, fmt=fmt, columns=columns,
                                         accel_unit=accel_unit, gyro_unit=gyro_unit,
@@ -129,14 +129,10 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
             files = plot_tracks([Track(label, tr.stamp_ns, tr.x, tr.y, tr.yaw, tr.v)],
                                 plot_dir, f'{label}: {Path(inputs[0]).name}')
             say('wrote ' + ', '.join(str(f) for f in files))
-    except (IoError, _Refused) as err:
+    except IoError as err:
         print(f'error: {err}', file=sys.stderr)
         return EXIT_USAGE
     return EXIT_OK
-
-
-class _Refused(Exception):
-    """An output that exists without --force."""
 
 
 def _param_help(name: str) -> str:

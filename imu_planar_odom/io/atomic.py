@@ -9,7 +9,7 @@ on SIGINT or SIGTERM (turned into exceptions for the duration), it is removed.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 import os
 from pathlib import Path
@@ -84,6 +84,27 @@ def _exists(path: Path) -> bool:
     return path.exists() or path.is_symlink()
 
 
+def check_output(out: Path | str, force: bool, inputs: Sequence[Path | str] = ()) -> None:
+    """
+    Refuse an output path before any work: it exists without ``force``, or it is an input.
+
+    :param out: the file or directory to be written.
+    :param force: an existing ``out`` may be replaced.
+    :param inputs: paths that will be read; ``out`` must not be one or contain one, since
+        replacing it would delete the recording.
+    :raises OutputError: with the path and what to do.
+    """
+    out = Path(out)
+    if _exists(out) and not force:
+        raise OutputError(f'{out}: already exists; pass --force to replace it')
+    target = out.resolve()
+    for item in inputs:
+        path = Path(item).resolve()
+        if path == target or target in path.parents:
+            raise OutputError(f'{out}: is or contains the input {item}; choose another output '
+                              'path')
+
+
 def _remove(path: Path) -> None:
     """Remove a file, symlink or directory tree at ``path``; ignore it if already gone."""
     if path.is_symlink() or path.is_file():
@@ -148,8 +169,7 @@ def atomic_output_dir(out: Path, force: bool = False, create: bool = True) -> It
         or the body created nothing at the yielded path.
     """
     out = Path(out)
-    if _exists(out) and not force:
-        raise OutputError(f'{out}: already exists; pass force (--force) to replace it')
+    check_output(out, force)
     if out.name in ('', '.', '..'):
         raise OutputError(f'{out}: not a usable output directory name')
     parent = out.parent

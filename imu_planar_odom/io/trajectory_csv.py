@@ -14,6 +14,7 @@ from pathlib import Path
 import tempfile
 
 from imu_planar_odom.core.offline import Trajectory
+from imu_planar_odom.io.atomic import check_output
 from imu_planar_odom.io.errors import InputError, OutputError
 import numpy as np
 
@@ -27,8 +28,7 @@ def write_trajectory_csv(path: Path, traj: Trajectory, force: bool = False) -> N
     :raises OutputError: ``path`` exists and not ``force``, or it cannot be written.
     """
     path = Path(path)
-    if path.exists() and not force:
-        raise OutputError(f'{path}: already exists; pass --force to replace it')
+    check_output(path, force)
     sec, nsec = np.divmod(traj.stamp_ns, 1_000_000_000)
     lines = [HEADER]
     lines.extend(f'{s}.{n:09d},{x:.9f},{y:.9f},{yaw:.9f},{v:.9f},{d:.9f}'
