@@ -10,11 +10,11 @@ import subprocess
 import sys
 
 from imu_planar_odom.cli.csv2bag import (
-    command, find_gaps, main, parse_columns, parse_start_time, parse_variances)
+    command, main, parse_columns, parse_start_time, parse_variances)
 from imu_planar_odom.cli.progress import Progress
 from imu_planar_odom.io.bag_reader import read_imu_bag
 from imu_planar_odom.io.errors import InputError, TerminatedError
-from imu_planar_odom.io.recording import ImuRecording
+from imu_planar_odom.io.recording import find_gaps, ImuRecording
 import numpy as np
 import pytest
 
@@ -90,7 +90,7 @@ def test_auto_format_and_gaps(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     assert 'format:      matlab' in stdout
     # 1 s of both sensors missing; the gyro sample that falls in the accelerometer's hole is
     # dropped too (not interpolated across), so the gap reads 1.01-1.02 s.
-    assert re.search(r'gaps: +1 intervals > 3 x median dt 10 ms \(largest 1\.0[12]0 s\)', stdout)
+    assert re.search(r'gaps: +1 intervals > 5 x median dt 10 ms \(largest 1\.0[12]0 s\)', stdout)
 
 
 def test_explicit_covariances(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -304,14 +304,14 @@ def test_parse_variances_and_columns() -> None:
 
 
 def test_find_gaps() -> None:
-    """Intervals above 3x the median count as gaps."""
-    stamps = np.cumsum([0] + [10] * 20 + [31] + [10] * 5 + [100]).astype(np.int64) * 10**6
-    count, median, largest = find_gaps(stamps)
-    assert count == 2
-    assert median == pytest.approx(0.010)
-    assert largest == pytest.approx(0.100)
-    assert find_gaps(stamps[:1]) == (0, 0.0, 0.0)
-    assert find_gaps(stamps, factor=20.0)[0] == 0
+    """Intervals above GAP_FACTOR (5) x the median count as gaps."""
+    stamps = np.cumsum([0] + [10] * 20 + [51] + [10] * 5 + [100]).astype(np.int64) * 10**6
+    gaps, median = find_gaps(stamps)
+    assert gaps.tolist() == [20, 26]
+    assert median == pytest.approx(10e6)
+    assert find_gaps(stamps[:2])[0].size == 0
+    assert find_gaps(stamps, factor=20.0)[0].size == 0
+    assert find_gaps(np.cumsum([0] + [10] * 20 + [49]).astype(np.int64))[0].size == 0
 
 
 class _Tty(io.StringIO):

@@ -24,13 +24,10 @@ from imu_planar_odom.io.atomic import check_output
 from imu_planar_odom.io.bag_writer import (
     BagSummary, OFFERED_QOS, validate_frame_id, validate_topic, write_imu_bag)
 from imu_planar_odom.io.errors import IoError, TerminatedError
-from imu_planar_odom.io.noise import estimate_rest_covariance
+from imu_planar_odom.io.noise import REST_WINDOW_S
 from imu_planar_odom.io.phone_csv import FORMATS, read_recording
-from imu_planar_odom.io.recording import ImuRecording
+from imu_planar_odom.io.recording import find_gaps, GAP_FACTOR, ImuRecording
 import numpy as np
-
-#: An interval longer than this many median intervals counts as a gap in the summary.
-GAP_FACTOR = 3.0
 
 EXIT_OK = 0
 EXIT_FAILURE = 1
@@ -60,23 +57,6 @@ def parse_variances(text: str, unit: str) -> np.ndarray:
     if not all(math.isfinite(v) and v >= 0 for v in values):
         raise ValueError(f'variances must be finite and >= 0 {unit}, got {text!r}')
     return np.diag(values * 3 if len(values) == 1 else values).astype(np.float64)
-
-
-def find_gaps(stamp_ns: np.ndarray, factor: float = GAP_FACTOR) -> tuple[int, float, float]:
-    """
-    Count the sample intervals longer than ``factor`` times the median interval.
-
-    :param stamp_ns: int64, shape (N,), sample times, ns.
-    :param factor: threshold in median intervals.
-    :returns: ``(count, median_dt_s, largest_gap_s)``; zeros for fewer than two samples.
-    """
-    if stamp_ns.shape[0] < 2:
-        return 0, 0.0, 0.0
-    dt = np.diff(stamp_ns)
-    median = float(np.median(dt))
-    gaps = dt[dt > factor * median]
-    largest = float(gaps.max()) * 1e-9 if gaps.size else 0.0
-    return int(gaps.size), median * 1e-9, largest
 
 
 def _qos_text() -> str:
@@ -144,7 +124,9 @@ def format_summary(rec: ImuRecording, summary: BagSummary, fmt: str, units: str,
     :param covariance: where the covariances came from.
     :returns: the summary text without a trailing newline.
     """
-    count, median_dt, largest = find_gaps(rec.stamp_ns)
+    gaps_at, median_ns = find_gaps(rec.stamp_ns)
+    count, median_dt = int(gaps_at.size), median_ns * 1e-9
+    largest = float(np.diff(rec.stamp_ns)[gaps_at].max()) * 1e-9 if count else 0.0
     if count:
         gaps = (f'{count} intervals > {GAP_FACTOR:g} x median dt {median_dt * 1e3:.3g} ms '
                 f'(largest {largest:.3f} s)')
@@ -248,7 +230,7 @@ def command(inputs: Sequence[Path | str], out: Path, *, fmt: str = 'auto',
         print(format_summary(rec, summary,
                              fmt if fmt != 'auto' else f'{rec.source_format} (detected)',
                              _units_text(rec, accel_unit, gyro_unit, time_unit),
-                             frame_id, _covariance_text(rec, accel_cov, gyro_cov)),
+                             frame_id, _covariance_text(summary, accel_cov, gyro_cov)),
               file=stdout)
     return EXIT_OK
 
@@ -261,20 +243,14 @@ def _units_text(rec: ImuRecording, accel_unit: str, gyro_unit: str, time_unit: s
     return f'as exported by {rec.source_format}; {written}'
 
 
-def _covariance_text(rec: ImuRecording, accel_cov: np.ndarray | None,
+def _covariance_text(summary: BagSummary, accel_cov: np.ndarray | None,
                      gyro_cov: np.ndarray | None) -> str:
-    """Return where the covariances came from, with their standard deviations."""
-    if (accel_cov is None or gyro_cov is None) and len(rec) >= 2:
-        est_a, est_g = estimate_rest_covariance(rec.stamp_ns, rec.accel, rec.gyro)
-    else:
-        est_a = est_g = np.zeros((3, 3))
+    """Return where the written covariances came from, with their standard deviations."""
     parts = []
-    for name, given, est, unit in (('accel', accel_cov, est_a, 'm/s²'),
-                                   ('gyro', gyro_cov, est_g, 'rad/s')):
-        if given is not None:
-            parts.append(f'{name} given ({_sigma_text(given, unit)})')
-        else:
-            parts.append(f'{name} from the stillest 1 s ({_sigma_text(est, unit)})')
+    for name, given, written, unit in (('accel', accel_cov, summary.accel_cov, 'm/s²'),
+                                       ('gyro', gyro_cov, summary.gyro_cov, 'rad/s')):
+        origin = 'given' if given is not None else f'from the stillest {REST_WINDOW_S:g} s'
+        parts.append(f'{name} {origin} ({_sigma_text(written, unit)})')
     return '; '.join(parts)
 
 

@@ -88,6 +88,8 @@ class BagSummary:
     :param message_count: messages in the bag over all topics.
     :param first_stamp_ns: earliest log time (= header stamp), UTC epoch ns.
     :param last_stamp_ns: latest log time, UTC epoch ns.
+    :param accel_cov: Imu bags: the linear acceleration covariance written, 3x3, (m/s²)².
+    :param gyro_cov: Imu bags: the angular velocity covariance written, 3x3, (rad/s)².
     """
 
     path: Path
@@ -96,6 +98,8 @@ class BagSummary:
     message_count: int
     first_stamp_ns: int
     last_stamp_ns: int
+    accel_cov: np.ndarray | None = None
+    gyro_cov: np.ndarray | None = None
 
     @property
     def topic(self) -> str:
@@ -272,6 +276,7 @@ def write_imu_bag(out: Path, rec: ImuRecording, topic: str = '/imu', frame_id: s
         if progress is not None:
             progress(n, n)
     return BagSummary(path=Path(out), topics=(topic,), message_counts=(n,), message_count=n,
+                      accel_cov=acov.reshape(3, 3), gyro_cov=gcov.reshape(3, 3),
                       first_stamp_ns=int(stamps.min()), last_stamp_ns=int(stamps.max()))
 
 

@@ -12,6 +12,10 @@ from __future__ import annotations
 import numpy as np
 
 
+#: Length of the stillest window searched by default, s.
+REST_WINDOW_S = 1.0
+
+
 def _window_length(stamp_ns: np.ndarray, window_s: float) -> int:
     """Return the window length in samples for ``window_s`` at the median sample interval."""
     n = stamp_ns.shape[0]
@@ -45,7 +49,8 @@ def _sliding_variance(x: np.ndarray, w: int) -> np.ndarray:
 
 
 def estimate_rest_covariance(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
-                             window_s: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+                             window_s: float = REST_WINDOW_S
+                             ) -> tuple[np.ndarray, np.ndarray]:
     """
     Estimate accelerometer and gyroscope noise covariances from the stillest window.
 

@@ -13,6 +13,27 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
+#: A sample interval longer than this many median intervals is a gap (readers, summaries).
+GAP_FACTOR = 5.0
+
+
+def find_gaps(stamp_ns: np.ndarray, factor: float = GAP_FACTOR) -> tuple[np.ndarray, float]:
+    """
+    Return the sample intervals longer than ``factor`` times the median interval.
+
+    :param stamp_ns: int64, shape (N,), increasing sample times, ns.
+    :returns: (indices k of the intervals stamp_ns[k] -> stamp_ns[k + 1] that are gaps, the
+        median interval in ns); no gaps and 0 for fewer than three samples.
+    """
+    if stamp_ns.shape[0] < 3:
+        return np.zeros(0, dtype=np.int64), 0.0
+    dt = np.diff(stamp_ns)
+    median = float(np.median(dt))
+    if median <= 0:
+        return np.zeros(0, dtype=np.int64), median
+    return np.flatnonzero(dt > factor * median), median
+
+
 @dataclass(frozen=True)
 class ImuRecording:
     """

@@ -23,16 +23,13 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from imu_planar_odom.io.errors import InputError
-from imu_planar_odom.io.recording import ImuRecording
+from imu_planar_odom.io.recording import find_gaps, GAP_FACTOR, ImuRecording
 import numpy as np
 
 #: The ``time_base`` clause that states the merge choice.
 MERGE_CHOICE = ("samples are on the gyroscope's stamps, the accelerometer linearly interpolated "
                 'onto them and only the overlap of both kept (heading is integrated from the '
                 'gyroscope, so its samples stay unaltered)')
-
-#: A gap longer than this many median sample periods is reported in the notes.
-GAP_FACTOR = 5.0
 
 
 @dataclass(frozen=True)
@@ -160,18 +157,15 @@ def add_streams(base: Stream, other: Stream, sensor: str) -> tuple[Stream, str]:
 
 
 def _gap_note(stamp_ns: np.ndarray) -> str | None:
-    """Return a note about the longest gap when it exceeds :data:`GAP_FACTOR` median periods."""
-    if stamp_ns.shape[0] < 3:
+    """Return a note about the gaps (:func:`find_gaps`), or ``None`` when there are none."""
+    gaps, med = find_gaps(stamp_ns)
+    if gaps.size == 0:
         return None
     dt = np.diff(stamp_ns)
-    med = float(np.median(dt))
-    worst = int(np.argmax(dt))
-    if med <= 0 or dt[worst] <= GAP_FACTOR * med:
-        return None
-    n = int(np.count_nonzero(dt > GAP_FACTOR * med))
+    worst = int(gaps[np.argmax(dt[gaps])])
     t = (stamp_ns[worst] - stamp_ns[0]) * 1e-9
-    return (f'{n} gaps longer than {GAP_FACTOR:g}x the median period {med * 1e-6:.3g} ms; the '
-            f'longest is {dt[worst] * 1e-6:.1f} ms at t={t:.3f} s')
+    return (f'{gaps.size} gaps longer than {GAP_FACTOR:g}x the median period {med * 1e-6:.3g} '
+            f'ms; the longest is {dt[worst] * 1e-6:.1f} ms at t={t:.3f} s')
 
 
 def inside_holes(base_ns: np.ndarray, other: Stream) -> np.ndarray:
@@ -182,12 +176,10 @@ def inside_holes(base_ns: np.ndarray, other: Stream) -> np.ndarray:
     :data:`GAP_FACTOR` times ``other``'s median period: interpolating across it would invent
     data, so such stamps are dropped and the gap stays visible to the tracker (``max_dt``).
     """
-    dt = np.diff(other.stamp_ns)
-    if dt.shape[0] < 2:
-        return np.zeros(base_ns.shape[0], dtype=bool)
-    holes = np.flatnonzero(dt > GAP_FACTOR * float(np.median(dt)))
+    holes, _ = find_gaps(other.stamp_ns)
     if holes.size == 0:
         return np.zeros(base_ns.shape[0], dtype=bool)
+    dt = np.diff(other.stamp_ns)
     # Index of the ``other`` sample at or before each stamp; strictly inside the hole only.
     k = np.searchsorted(other.stamp_ns, base_ns, side='right') - 1
     in_hole = np.zeros(dt.shape[0] + 1, dtype=bool)
