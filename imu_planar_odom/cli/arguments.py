@@ -7,9 +7,15 @@ from collections.abc import Callable
 from datetime import datetime, timezone
 from decimal import Decimal, InvalidOperation
 
-ACCEL_UNITS = ('m/s2', 'g')
-GYRO_UNITS = ('rad/s', 'deg/s')
-TIME_UNITS = ('s', 'ms', 'us', 'ns')
+from imu_planar_odom.io.phone_csv.options import ACCEL_UNITS as _ACCEL, FORMATS
+from imu_planar_odom.io.phone_csv.options import GYRO_UNITS as _GYRO, TIME_UNITS as _TIME
+
+#: The reader's unit names, as command-line choices.
+ACCEL_UNITS = tuple(_ACCEL)
+GYRO_UNITS = tuple(_GYRO)
+TIME_UNITS = tuple(_TIME)
+#: ``--format`` choices.
+FORMAT_CHOICES = ('auto', *FORMATS)
 
 _EPOCH = datetime(1970, 1, 1, tzinfo=timezone.utc)
 

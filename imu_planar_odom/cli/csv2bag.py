@@ -18,14 +18,15 @@ import textwrap
 from typing import TextIO
 
 from imu_planar_odom.cli.arguments import (
-    ACCEL_UNITS, argtype, GYRO_UNITS, parse_columns, parse_start_time, TIME_UNITS)
+    ACCEL_UNITS, argtype, FORMAT_CHOICES, GYRO_UNITS, parse_columns, parse_start_time,
+    TIME_UNITS)
 from imu_planar_odom.cli.progress import Progress
 from imu_planar_odom.io.atomic import check_output
 from imu_planar_odom.io.bag_writer import (
     BagSummary, OFFERED_QOS, validate_frame_id, validate_topic, write_imu_bag)
 from imu_planar_odom.io.errors import IoError, TerminatedError
 from imu_planar_odom.io.noise import REST_WINDOW_S
-from imu_planar_odom.io.phone_csv import FORMATS, read_recording
+from imu_planar_odom.io.phone_csv import read_recording
 from imu_planar_odom.io.recording import find_gaps, GAP_FACTOR, ImuRecording
 import numpy as np
 
@@ -322,7 +323,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help='export folder or CSV files of one recording')
     parser.add_argument('-o', '--output', required=True, type=Path, metavar='OUT_BAG',
                         help='rosbag2 directory to create')
-    parser.add_argument('--format', default='auto', choices=('auto', *FORMATS),
+    parser.add_argument('--format', default='auto', choices=FORMAT_CHOICES,
                         help='the app that exported the CSV (default: auto)')
     parser.add_argument('--columns', type=columns, metavar='t=COL,ax=COL,...',
                         help='generic format: header names of t, ax, ay, az, gx, gy, gz')

@@ -15,7 +15,8 @@ import sys
 from typing import Sequence
 
 from imu_planar_odom.cli.arguments import (
-    ACCEL_UNITS, argtype, GYRO_UNITS, parse_columns, parse_start_time, TIME_UNITS)
+    ACCEL_UNITS, argtype, FORMAT_CHOICES, GYRO_UNITS, parse_columns, parse_start_time,
+    TIME_UNITS)
 from imu_planar_odom.cli.progress import Progress
 from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.errors import ConfigError
@@ -159,9 +160,8 @@ def build_parser() -> argparse.ArgumentParser:
                             dest=f.name, help=f'{_param_help(f.name)} (default: %(default)s)',
                             **extra)
     parser.add_argument('--topic', help='bag input: the Imu topic, when the bag has several')
-    parser.add_argument('--format', default='auto',
-                        help='phone export: the app (auto, sensorlogger, phyphox, sensorlog, '
-                             'matlab, generic)')
+    parser.add_argument('--format', default='auto', choices=FORMAT_CHOICES,
+                        help='phone export: the app (default: auto, from headers and names)')
     parser.add_argument('--columns', type=argtype(parse_columns, 'columns'),
                         metavar='t=COL,ax=COL,...', help='generic CSV: column mapping')
     parser.add_argument('--accel-unit', default='m/s2', choices=ACCEL_UNITS)

@@ -65,16 +65,24 @@ class ImuBag:
     covariances: ImuCovariances
 
 
+def is_bag(path: Path | str) -> bool:
+    """Return True when ``path`` is a rosbag2 directory or a bare storage file."""
+    path = Path(path)
+    if path.is_dir():
+        return (path / 'metadata.yaml').is_file()
+    return path.suffix in STORAGE_SUFFIXES
+
+
 def _check_path(path: Path) -> None:
     """Raise BagError unless ``path`` looks like something rosbags can open."""
     if not path.exists():
         raise BagError(f'{path}: no such file or directory')
+    if is_bag(path):
+        return
     if path.is_dir():
-        if not (path / 'metadata.yaml').is_file():
-            raise BagError(f'{path}: not a rosbag2 directory (it has no metadata.yaml)')
-    elif path.suffix not in STORAGE_SUFFIXES:
-        raise BagError(f'{path}: not a rosbag2 bag (expected a directory with metadata.yaml or '
-                       f'a {" or ".join(STORAGE_SUFFIXES)} storage file)')
+        raise BagError(f'{path}: not a rosbag2 directory (it has no metadata.yaml)')
+    raise BagError(f'{path}: not a rosbag2 bag (expected a directory with metadata.yaml or '
+                   f'a {" or ".join(STORAGE_SUFFIXES)} storage file)')
 
 
 @contextmanager

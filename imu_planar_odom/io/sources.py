@@ -10,18 +10,10 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
-from imu_planar_odom.io.bag_reader import read_imu_bag, STORAGE_SUFFIXES
+from imu_planar_odom.io.bag_reader import is_bag, read_imu_bag
 from imu_planar_odom.io.errors import InputError
 from imu_planar_odom.io.phone_csv import read_recording
 from imu_planar_odom.io.recording import ImuRecording
-
-
-def is_bag(path: Path) -> bool:
-    """Return True when ``path`` is a rosbag2 directory or a bare storage file."""
-    path = Path(path)
-    if path.is_dir():
-        return (path / 'metadata.yaml').is_file()
-    return path.suffix in STORAGE_SUFFIXES
 
 
 def load_recording(inputs: Sequence[Path | str], topic: str | None = None,

@@ -20,7 +20,7 @@ from pathlib import Path
 import re
 
 from imu_planar_odom.io.errors import InputError, MissingSensorError, MultipleRecordingsError
-from imu_planar_odom.io.phone_csv.merge import build_recording, make_stream, Stream
+from imu_planar_odom.io.phone_csv.merge import build_recording, make_stream, Stream, WITH_G_MIN
 from imu_planar_odom.io.phone_csv.options import ReadOptions
 from imu_planar_odom.io.phone_csv.table import (
     Cell, Converter, header_summary, Probe, ProgressMeter, read_columns, to_float, to_int)
@@ -32,8 +32,8 @@ _GYRO_NAME = re.compile(r'angular|gyro', re.IGNORECASE)
 _OTHER_NAME = re.compile(r'magnet|orient|position', re.IGNORECASE)
 
 #: Mean norm, in the file's unit, separating an accelerometer with gravity (≈ 9.8 m/s²) from a
-#: gyroscope (rad/s, far below 9.8 on a phone moved by hand).
-NORM_SPLIT = 4.9
+#: gyroscope (rad/s, far below 9.8 on a phone moved by hand): the readers' one threshold.
+NORM_SPLIT = WITH_G_MIN
 
 _DATE_FORMATS = ('%d-%b-%Y', '%Y-%m-%d', '%d.%m.%Y', '%m/%d/%Y')
 _EXAMPLE = '25-Nov-2025 12:07:58.679'

@@ -32,6 +32,16 @@ MERGE_CHOICE = ("samples are on the gyroscope's stamps, the accelerometer linear
                 'gyroscope, so its samples stay unaltered)')
 
 
+#: Median norm, m/s², above which an accelerometer stream includes gravity (≈ 9.8 at rest);
+#: below it the stream is linear acceleration, in g, or (MATLAB) a gyroscope in rad/s.
+WITH_G_MIN = 4.9
+
+
+def median_norm(values: np.ndarray) -> float:
+    """Return the median of the per-sample norms of (N, 3) values (their own unit)."""
+    return float(np.median(np.linalg.norm(values, axis=1)))
+
+
 @dataclass(frozen=True)
 class Stream:
     """

@@ -24,7 +24,8 @@ import math
 import re
 
 from imu_planar_odom.io.errors import InputError, MissingSensorError, MultipleRecordingsError
-from imu_planar_odom.io.phone_csv.merge import build_recording, make_stream, Stream
+from imu_planar_odom.io.phone_csv.merge import (build_recording, make_stream, median_norm,
+                                                Stream, WITH_G_MIN)
 from imu_planar_odom.io.phone_csv.options import ReadOptions
 from imu_planar_odom.io.phone_csv.table import (
     Converter, header_summary, parse_number, Probe, ProgressMeter, read_columns, read_small,
@@ -44,9 +45,6 @@ _UNITS = {'m/s^2': ('accel', 1.0), 'm/s²': ('accel', 1.0), 'm/s2': ('accel', 1.
 
 #: Header prefix -> kind of a column block.
 _KINDS = {'acceleration': 'with_g', 'linear acceleration': 'linear', 'gyroscope': 'gyro'}
-
-#: Median norm (m/s²) above which an ``X (m/s^2)`` accelerometer is taken as including gravity.
-WITH_G_MIN = 4.9
 
 _META_TIME = ['event', 'experiment time', 'system time']
 
@@ -212,8 +210,7 @@ def read(probes: Sequence[Probe], opts: ReadOptions, meter: ProgressMeter) -> Im
     linear: list[tuple[Block, Stream]] = []
     for b, s in streams:
         if b.kind == 'accel':
-            norm = float(np.median(np.linalg.norm(s.values, axis=1)))
-            (with_g if norm > WITH_G_MIN else linear).append((b, s))
+            (with_g if median_norm(s.values) > WITH_G_MIN else linear).append((b, s))
         elif b.kind == 'with_g':
             with_g.append((b, s))
         elif b.kind == 'linear':

@@ -16,7 +16,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from imu_planar_odom.io.errors import MissingSensorError, MultipleRecordingsError
-from imu_planar_odom.io.phone_csv.merge import add_streams, build_recording, make_stream, Stream
+from imu_planar_odom.io.phone_csv.merge import (add_streams, build_recording, make_stream,
+                                                median_norm, Stream, WITH_G_MIN)
 from imu_planar_odom.io.phone_csv.options import ReadOptions, STANDARD_GRAVITY
 from imu_planar_odom.io.phone_csv.table import (
     header_summary, Probe, ProgressMeter, read_columns, to_float, to_int)
@@ -27,9 +28,6 @@ import numpy as np
 #: File stems (lower case) this reader uses.
 TOTAL, ACCEL, GRAVITY, GYRO, META = ('totalacceleration', 'accelerometer', 'gravity',
                                      'gyroscope', 'metadata')
-
-#: Below this median norm (m/s²) an accelerometer "with gravity" must be in g, or lack gravity.
-WITH_G_MIN = 4.9
 
 
 def classify(p: Probe) -> str | None:
@@ -66,11 +64,6 @@ def _read_xyz(p: Probe, sensor: str, meter: ProgressMeter) -> Stream:
     values = np.column_stack([cols.values[ix], cols.values[iy], cols.values[iz]])
     return make_stream(sensor, p.label, t, t, values, cols.lines, p.header[it],
                        'ns since the epoch')
-
-
-def _median_norm(s: Stream) -> float:
-    """Return the median norm of a stream's samples."""
-    return float(np.median(np.linalg.norm(s.values, axis=1)))
 
 
 def read(probes: Sequence[Probe], opts: ReadOptions, meter: ProgressMeter) -> ImuRecording:
@@ -116,7 +109,7 @@ def read(probes: Sequence[Probe], opts: ReadOptions, meter: ProgressMeter) -> Im
     else:
         accel = _read_xyz(by[ACCEL][0], 'accelerometer', meter)
         sources.append(accel.label)
-        with_g = _median_norm(accel) > WITH_G_MIN
+        with_g = median_norm(accel.values) > WITH_G_MIN
         notes.append('Accelerometer.csv without Gravity.csv or TotalAcceleration.csv: '
                      + ('its median norm is near g, so it is taken as including gravity'
                         if with_g else 'linear acceleration (no gravity): a_z rest ≈ 0, '
@@ -128,7 +121,7 @@ def read(probes: Sequence[Probe], opts: ReadOptions, meter: ProgressMeter) -> Im
         assumed = ' (no standardisation field: assumed off)' if standardised is None else ''
         notes.append(f'iOS recording without standardisation{assumed}: accelerations '
                      'sign-flipped on all three axes to the ROS/Android convention')
-        if with_g and _median_norm(accel) < WITH_G_MIN:
+        if with_g and median_norm(accel.values) < WITH_G_MIN:
             accel = accel.with_values(accel.values * STANDARD_GRAVITY)
             notes.append(f'accelerations had a median norm below {WITH_G_MIN} m/s², so they '
                          f'were taken as g and scaled by {STANDARD_GRAVITY}')
