@@ -14,6 +14,7 @@ file and the 1-based line.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+import dataclasses
 from pathlib import Path
 
 from imu_planar_odom.io.phone_csv import generic, matlab, phyphox, sensorlog, sensorlogger
@@ -78,7 +79,5 @@ def read_recording(
     if ignored:
         shown = ', '.join(ignored[:5]) + (f', ... ({len(ignored)} files)'
                                           if len(ignored) > 5 else '')
-        rec = ImuRecording(stamp_ns=rec.stamp_ns, accel=rec.accel, gyro=rec.gyro,
-                           source_format=rec.source_format, time_base=rec.time_base,
-                           sources=rec.sources, notes=rec.notes + (f'ignored {shown}',))
+        rec = dataclasses.replace(rec, notes=rec.notes + (f'ignored {shown}',))
     return rec

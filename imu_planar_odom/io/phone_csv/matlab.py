@@ -14,7 +14,7 @@ Magnetic field, orientation and position files are ignored.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from datetime import datetime, timezone
 from pathlib import Path
 import re
@@ -167,8 +167,7 @@ def read(probes: Sequence[Probe], opts: ReadOptions, meter: ProgressMeter) -> Im
         sensor = 'accelerometer' if role == 'accel' else 'gyroscope'
         notes.append(f'{p.label}: the name does not say the sensor; mean norm {r.norm:.3g} '
                      f'reads as the {sensor}')
-        reads[role].append(_Read(Stream(sensor, r.stream.label, r.stream.stamp_ns,
-                                        r.stream.values, r.stream.duplicates), r.norm, r.strings))
+        reads[role].append(_Read(replace(r.stream, sensor=sensor), r.norm, r.strings))
     seen = header_summary(probes)
     for role, sensor in (('accel', 'accelerometer'), ('gyro', 'gyroscope')):
         if not reads[role]:
