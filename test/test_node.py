@@ -194,3 +194,16 @@ def offline_first_stamp(rec: object) -> int:
     """Return the stamp of the first published pose (the calibration instant), ns."""
     return int(track_arrays(rec.stamp_ns, rec.accel, rec.gyro,
                             TrackerConfig()).trajectory.stamp_ns[0])
+
+
+def test_loopback_keeps_up_with_a_kilohertz_recording() -> None:
+    # 8001 messages published from the thread that also spins the node: without flow control
+    # the keep-all queues fill and messages are lost (this once timed out at 8001).
+    from imu_planar_odom.cli.simulate import simulate_recording
+    from imu_planar_odom.ros.loopback import run_node_on_recording
+    rec, _ = simulate_recording('straight', rate_hz=1000.0)
+    run = run_node_on_recording(rec)
+    offline = track_arrays(rec.stamp_ns, rec.accel, rec.gyro, TrackerConfig()).trajectory
+    assert run.counters['received'] == len(rec)
+    assert np.array_equal(run.stamp_ns, offline.stamp_ns)
+    assert np.allclose(run.x, offline.x, atol=1e-9) and np.allclose(run.y, offline.y, atol=1e-9)

@@ -74,9 +74,15 @@ class Loopback:
                         and self.node.count_publishers('odom') >= 1, 'DDS discovery')
 
     def feed(self, messages: Iterable[Imu], expect: Callable[[int], bool] | None = None,
-             chunk: int = 100, progress: Callable[[int], None] | None = None) -> None:
+             chunk: int = 100, progress: Callable[[int], None] | None = None,
+             taken: Callable[[], int] | None = None) -> None:
         """
-        Publish ``messages``, spinning every ``chunk`` so no queue overflows.
+        Publish ``messages`` in chunks, spinning between them so no DDS queue fills up.
+
+        Everything runs on this one thread, so a publisher that outruns the subscriber would
+        block on a full keep-all history and fail: after each chunk the executor spins until
+        ``taken()`` (messages the node under test has taken) is within one chunk of what was
+        sent, or, without ``taken``, runs the callbacks that are ready.
 
         :param expect: then spin until ``expect(number of Odometry received)`` holds.
         :param progress: called with the number published so far, every ``chunk``.
@@ -86,7 +92,11 @@ class Loopback:
             self.pub.publish(m)
             sent += 1
             if sent % chunk == 0:
-                self.executor.spin_once(timeout_sec=0.0)
+                if taken is not None:
+                    self.spin_until(lambda: taken() >= sent - chunk, 'the node to keep up')
+                else:
+                    for _ in range(3 * chunk):
+                        self.executor.spin_once(timeout_sec=0.0)
                 if progress is not None:
                     progress(sent)
         if expect is not None:
@@ -143,7 +153,8 @@ def run_node_on_recording(rec: ImuRecording, params: dict[str, object] | None = 
         msg = new_imu('imu_link')
         loop.feed((fill_imu(msg, t, a, g) for t, a, g in zip(
             rec.stamp_ns.tolist(), rec.accel.tolist(), rec.gyro.tolist())),
-            progress=(lambda k: progress(k, n)) if progress is not None else None)
+            progress=(lambda k: progress(k, n)) if progress is not None else None,
+            taken=lambda: node.tracker.counters.received)
         c = node.tracker.counters
         loop.spin_until(lambda: c.received >= n, 'delivery of every Imu message')
         published = c.integrated + c.calibrations
