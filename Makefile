@@ -37,6 +37,7 @@ demo: $(STAMP)
 
 benchmark: $(STAMP)
 	$(PY) benchmarks/bench_step.py
+	$(PY) benchmarks/bench_node.py
 
 colcon-check: $(STAMP)
 	bash .ci/colcon_check
