@@ -17,7 +17,8 @@ interrupted write leaves nothing at the output path.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 import math
 from pathlib import Path
@@ -185,9 +186,23 @@ def _yaw_quaternion(yaw: float) -> object:
         x=0.0, y=0.0, z=math.sin(0.5 * yaw), w=math.cos(0.5 * yaw))
 
 
-def _open_writer(path: Path) -> Writer:
-    """Return a rosbags Writer for a version-9 MCAP bag at ``path`` (not yet opened)."""
-    return Writer(path, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
+@contextmanager
+def _open_bag(out: Path, force: bool,
+              custom_data: dict[str, str] | None = None) -> Iterator[Writer]:
+    """
+    Yield an open rosbags Writer (version-9 MCAP) staged beside ``out``, renamed at the end.
+
+    :raises OutputError: ``out`` exists without ``force``, or rosbags or the OS fail to write.
+    """
+    with atomic_output_dir(out, force=force, create=False) as staged:
+        writer = Writer(staged, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
+        for key, value in (custom_data or {}).items():
+            writer.set_custom_data(key, value)
+        try:
+            with writer:
+                yield writer
+        except (WriterError, OSError) as err:
+            raise OutputError(f'{out}: cannot write the bag: {err}') from err
 
 
 def _progress_step(n: int) -> int:
@@ -248,33 +263,28 @@ def write_imu_bag(out: Path, rec: ImuRecording, topic: str = '/imu', frame_id: s
     stamp_list = stamps.tolist()
     accel = rec.accel.tolist()
     gyro = rec.gyro.tolist()
-    with atomic_output_dir(out, force=force, create=False) as staged:
-        writer = _open_writer(staged)
-        writer.set_custom_data('imu_planar_odom.source_format', rec.source_format)
-        writer.set_custom_data('imu_planar_odom.time_base', rec.time_base)
-        writer.set_custom_data('imu_planar_odom.sources', '\n'.join(rec.sources))
-        try:
-            with writer:
-                conn = writer.add_connection(topic, IMU_TYPE, typestore=TYPESTORE,
-                                             offered_qos_profiles=[OFFERED_QOS])
-                for i in range(n):
-                    stamp = stamp_list[i]
-                    msg = imu_cls(
-                        header=_header(stamp, frame_id),
-                        orientation=quat_cls(x=0.0, y=0.0, z=0.0, w=0.0),
-                        orientation_covariance=ocov,
-                        angular_velocity=_vector3(*gyro[i]),
-                        angular_velocity_covariance=gcov,
-                        linear_acceleration=_vector3(*accel[i]),
-                        linear_acceleration_covariance=acov,
-                    )
-                    writer.write(conn, stamp, TYPESTORE.serialize_cdr(msg, IMU_TYPE))
-                    if progress is not None and (i + 1) % step == 0:
-                        progress(i + 1, n)
-        except (WriterError, OSError) as err:
-            raise OutputError(f'{out}: cannot write the bag: {err}') from err
-        if progress is not None:
-            progress(n, n)
+    custom = {'imu_planar_odom.source_format': rec.source_format,
+              'imu_planar_odom.time_base': rec.time_base,
+              'imu_planar_odom.sources': '\n'.join(rec.sources)}
+    with _open_bag(out, force, custom) as writer:
+        conn = writer.add_connection(topic, IMU_TYPE, typestore=TYPESTORE,
+                                     offered_qos_profiles=[OFFERED_QOS])
+        for i in range(n):
+            stamp = stamp_list[i]
+            msg = imu_cls(
+                header=_header(stamp, frame_id),
+                orientation=quat_cls(x=0.0, y=0.0, z=0.0, w=0.0),
+                orientation_covariance=ocov,
+                angular_velocity=_vector3(*gyro[i]),
+                angular_velocity_covariance=gcov,
+                linear_acceleration=_vector3(*accel[i]),
+                linear_acceleration_covariance=acov,
+            )
+            writer.write(conn, stamp, TYPESTORE.serialize_cdr(msg, IMU_TYPE))
+            if progress is not None and (i + 1) % step == 0:
+                progress(i + 1, n)
+    if progress is not None:
+        progress(n, n)
     return BagSummary(path=Path(out), topics=(topic,), message_counts=(n,), message_count=n,
                       accel_cov=acov.reshape(3, 3), gyro_cov=gcov.reshape(3, 3),
                       first_stamp_ns=int(stamps.min()), last_stamp_ns=int(stamps.max()))
@@ -421,50 +431,43 @@ def write_odometry_bag(out: Path, stamp_ns: np.ndarray, x: np.ndarray, y: np.nda
     n_path = 0
     next_path_ns: int | None = None
     stamp_list = stamps.tolist()
-    with atomic_output_dir(out, force=force, create=False) as staged:
-        writer = _open_writer(staged)
-        try:
-            with writer:
-                odom_conn = writer.add_connection(odom_topic, ODOMETRY_TYPE, typestore=TYPESTORE,
-                                                  offered_qos_profiles=[OFFERED_QOS])
-                path_conn = None
-                if path_topic is not None:
-                    path_conn = writer.add_connection(path_topic, PATH_TYPE,
-                                                      typestore=TYPESTORE,
-                                                      offered_qos_profiles=[OFFERED_QOS])
-                for i in range(n):
-                    stamp = stamp_list[i]
-                    pose = types['geometry_msgs/msg/Pose'](
-                        position=types['geometry_msgs/msg/Point'](
-                            x=float(xs[i]), y=float(ys[i]), z=0.0),
-                        orientation=_yaw_quaternion(float(yaws[i])))
-                    twist = types['geometry_msgs/msg/Twist'](
-                        linear=_vector3(float(vs[i]), 0.0, 0.0),
-                        angular=_vector3(0.0, 0.0, float(rates[i])))
-                    msg = types[ODOMETRY_TYPE](
-                        header=_header(stamp, odom_frame),
-                        child_frame_id=base_frame,
-                        pose=types['geometry_msgs/msg/PoseWithCovariance'](
-                            pose=pose, covariance=pose_cov[i]),
-                        twist=types['geometry_msgs/msg/TwistWithCovariance'](
-                            twist=twist, covariance=twist_cov[i]),
-                    )
-                    writer.write(odom_conn, stamp, TYPESTORE.serialize_cdr(msg, ODOMETRY_TYPE))
-                    if path_conn is not None and (next_path_ns is None or stamp >= next_path_ns):
-                        stamped = types['geometry_msgs/msg/PoseStamped'](
-                            header=_header(stamp, odom_frame), pose=pose)
-                        path = builder.path(stamp, stamped, (float(xs[i]), float(ys[i])))
-                        writer.write(path_conn, stamp, TYPESTORE.serialize_cdr(path, PATH_TYPE))
-                        n_path += 1
-                        # The next path is due on the grid start + k * period after this one.
-                        k = (stamp - stamp_list[0]) // period_ns + 1
-                        next_path_ns = stamp_list[0] + k * period_ns
-                    if progress is not None and (i + 1) % step == 0:
-                        progress(i + 1, n)
-        except (WriterError, OSError) as err:
-            raise OutputError(f'{out}: cannot write the bag: {err}') from err
-        if progress is not None:
-            progress(n, n)
+    xl, yl, yawl, vl, ratel = xs.tolist(), ys.tolist(), yaws.tolist(), vs.tolist(), rates.tolist()
+    with _open_bag(out, force) as writer:
+        odom_conn = writer.add_connection(odom_topic, ODOMETRY_TYPE, typestore=TYPESTORE,
+                                          offered_qos_profiles=[OFFERED_QOS])
+        path_conn = None
+        if path_topic is not None:
+            path_conn = writer.add_connection(path_topic, PATH_TYPE, typestore=TYPESTORE,
+                                              offered_qos_profiles=[OFFERED_QOS])
+        for i in range(n):
+            stamp = stamp_list[i]
+            pose = types['geometry_msgs/msg/Pose'](
+                position=types['geometry_msgs/msg/Point'](x=xl[i], y=yl[i], z=0.0),
+                orientation=_yaw_quaternion(yawl[i]))
+            twist = types['geometry_msgs/msg/Twist'](
+                linear=_vector3(vl[i], 0.0, 0.0), angular=_vector3(0.0, 0.0, ratel[i]))
+            msg = types[ODOMETRY_TYPE](
+                header=_header(stamp, odom_frame),
+                child_frame_id=base_frame,
+                pose=types['geometry_msgs/msg/PoseWithCovariance'](
+                    pose=pose, covariance=pose_cov[i]),
+                twist=types['geometry_msgs/msg/TwistWithCovariance'](
+                    twist=twist, covariance=twist_cov[i]),
+            )
+            writer.write(odom_conn, stamp, TYPESTORE.serialize_cdr(msg, ODOMETRY_TYPE))
+            if path_conn is not None and (next_path_ns is None or stamp >= next_path_ns):
+                stamped = types['geometry_msgs/msg/PoseStamped'](
+                    header=_header(stamp, odom_frame), pose=pose)
+                path = builder.path(stamp, stamped, (xl[i], yl[i]))
+                writer.write(path_conn, stamp, TYPESTORE.serialize_cdr(path, PATH_TYPE))
+                n_path += 1
+                # The next path is due on the grid start + k * period after this one.
+                k = (stamp - stamp_list[0]) // period_ns + 1
+                next_path_ns = stamp_list[0] + k * period_ns
+            if progress is not None and (i + 1) % step == 0:
+                progress(i + 1, n)
+    if progress is not None:
+        progress(n, n)
     topics: tuple[str, ...] = (odom_topic,)
     counts: tuple[int, ...] = (n,)
     if path_topic is not None:
