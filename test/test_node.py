@@ -6,9 +6,9 @@ import math
 
 from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.offline import track_arrays
-from imu_planar_odom.ros.conversions import quaternion_to_yaw, stamp_to_ns
+from imu_planar_odom.ros.conversions import imu_messages, quaternion_to_yaw, stamp_to_ns
 from imu_planar_odom.ros.errors import StartupError
-from imu_planar_odom.ros.loopback import imu_messages, Loopback
+from imu_planar_odom.ros.loopback import Loopback
 from imu_planar_odom.ros.node import capped, TrackerNode
 from imu_planar_odom.sim.motion import circle, SensorErrors, simulate, straight
 import numpy as np

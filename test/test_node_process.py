@@ -9,8 +9,8 @@ import sys
 
 from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.offline import track_arrays
-from imu_planar_odom.ros.conversions import stamp_to_ns
-from imu_planar_odom.ros.loopback import imu_messages, Loopback
+from imu_planar_odom.ros.conversions import imu_messages, stamp_to_ns
+from imu_planar_odom.ros.loopback import Loopback
 from imu_planar_odom.sim.motion import loop, SensorErrors, simulate
 import numpy as np
 

@@ -72,9 +72,8 @@ def run(bag: Path, out: Path, plot: bool) -> int:
         tr = track_arrays(rec.stamp_ns, rec.accel, rec.gyro,
                           TrackerConfig(algorithm=alg)).trajectory
         idx = truth.stamp_ns.searchsorted(tr.stamp_ns)
-        offline[alg] = (tr, float(max(abs(tr.x - truth.x[idx]).max(),
-                                      abs(tr.y - truth.y[idx]).max())))
-    same = float(max(abs(offline[1][0].x - run_.x).max(), abs(offline[1][0].y - run_.y).max()))
+        offline[alg] = (tr, float(np.hypot(tr.x - truth.x[idx], tr.y - truth.y[idx]).max()))
+    same = float(np.hypot(offline[1][0].x - run_.x, offline[1][0].y - run_.y).max())
     print(f'offline: Algorithm 1 matches the node to {same:.1e} m; worst error Algorithm 1 '
           f'{offline[1][1]:.3f} m, Algorithm 2 (accelerometer only) {offline[2][1]:.3f} m')
     if plot:

@@ -60,13 +60,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _messages(bag: object) -> Iterator:
     """Yield one Imu message per sample of ``bag`` (an :class:`ImuBag`), built on demand."""
-    from imu_planar_odom.ros.conversions import fill_imu, new_imu
+    from imu_planar_odom.ros.conversions import imu_messages
 
-    rec, cov = bag.recording, bag.covariances
-    accel_cov, gyro_cov = cov.accel.ravel().tolist(), cov.gyro.ravel().tolist()
-    orient_cov = cov.orientation.ravel().tolist()
-    for t, a, g in zip(rec.stamp_ns.tolist(), rec.accel.tolist(), rec.gyro.tolist()):
-        yield fill_imu(new_imu(bag.frame_id, accel_cov, gyro_cov, orient_cov), t, a, g)
+    cov = bag.covariances
+    return imu_messages(bag.recording, bag.frame_id, cov.accel.ravel(), cov.gyro.ravel(),
+                        cov.orientation.ravel())
 
 
 def lossy_subscribers(node: object, topic: str) -> list[str]:

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 import math
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, Quaternion
 from imu_planar_odom.core.algorithms import PlanarState
 from imu_planar_odom.core.covariance import odometry_diagonals
+from imu_planar_odom.io.recording import ImuRecording
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu
 
@@ -65,6 +66,17 @@ def new_imu(frame_id: str, accel_cov: Sequence[float] | None = None,
     else:
         msg.orientation_covariance[0] = -1.0
     return msg
+
+
+def imu_messages(rec: ImuRecording, frame_id: str = 'imu_link',
+                 accel_cov: Sequence[float] | None = None,
+                 gyro_cov: Sequence[float] | None = None,
+                 orientation_cov: Sequence[float] | None = None) -> Iterator[Imu]:
+    """Yield one new Imu message per sample of ``rec`` (phone frame, m/s², rad/s), lazily."""
+    covs = [None if c is None else [float(v) for v in c]
+            for c in (accel_cov, gyro_cov, orientation_cov)]
+    for t, a, g in zip(rec.stamp_ns.tolist(), rec.accel.tolist(), rec.gyro.tolist()):
+        yield fill_imu(new_imu(frame_id, *covs), t, a, g)
 
 
 def yaw_to_quaternion(yaw: float, out: Quaternion | None = None) -> Quaternion:

@@ -33,12 +33,6 @@ RELIABLE_ALL = QoSProfile(history=QoSHistoryPolicy.KEEP_ALL,
                           reliability=QoSReliabilityPolicy.RELIABLE)
 
 
-def imu_messages(rec: ImuRecording, frame_id: str = 'imu_link') -> Iterable[Imu]:
-    """Yield one Imu message per sample of ``rec`` (phone frame, m/s², rad/s)."""
-    for t, a, g in zip(rec.stamp_ns.tolist(), rec.accel.tolist(), rec.gyro.tolist()):
-        yield fill_imu(new_imu(frame_id), t, a, g)
-
-
 class Loopback:
     """A feeder/collector node beside ``nodes`` on one executor of ``context``."""
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from geometry_msgs.msg import TransformStamped
 from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.covariance import NoiseModel, yaw_rate_variance
 from imu_planar_odom.core.errors import ConfigError
@@ -192,7 +193,6 @@ class TrackerNode(Node):
 
     def _send_tf(self, odom: Odometry) -> None:
         """Broadcast odom -> base_link from an Odometry message."""
-        from geometry_msgs.msg import TransformStamped
         t = TransformStamped()
         t.header = odom.header
         t.child_frame_id = odom.child_frame_id
