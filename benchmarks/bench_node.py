@@ -10,15 +10,16 @@ from __future__ import annotations
 
 import time
 
-from imu_planar_odom.cli.simulate import simulate_recording
 from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.tracker import PlanarTracker
 from imu_planar_odom.ros.loopback import run_node_on_recording
+from imu_planar_odom.sim.phone import Sampling
+from imu_planar_odom.sim.scenarios import simulate_scenario
 
 
 def main() -> None:
     """Measure and print."""
-    rec, _ = simulate_recording('straight', rate_hz=1000.0)
+    rec = simulate_scenario('straight', Sampling(rate_hz=1000.0)).recording
     n = len(rec)
     t0 = time.perf_counter()
     run = run_node_on_recording(rec)

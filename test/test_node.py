@@ -199,9 +199,10 @@ def offline_first_stamp(rec: object) -> int:
 def test_loopback_keeps_up_with_a_kilohertz_recording() -> None:
     # 8001 messages published from the thread that also spins the node: without flow control
     # the keep-all queues fill and messages are lost (this once timed out at 8001).
-    from imu_planar_odom.cli.simulate import simulate_recording
+    from imu_planar_odom.sim.phone import Sampling
+    from imu_planar_odom.sim.scenarios import simulate_scenario
     from imu_planar_odom.ros.loopback import run_node_on_recording
-    rec, _ = simulate_recording('straight', rate_hz=1000.0)
+    rec = simulate_scenario('straight', Sampling(rate_hz=1000.0)).recording
     run = run_node_on_recording(rec)
     offline = track_arrays(rec.stamp_ns, rec.accel, rec.gyro, TrackerConfig()).trajectory
     assert run.counters['received'] == len(rec)

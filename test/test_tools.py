@@ -1,10 +1,10 @@
-"""The carried demo bag, ``simulate`` and ``demo`` end to end."""
+"""``simulate --truth``, ``track --truth`` and ``--plot``, and ``demo`` end to end."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from imu_planar_odom.cli.demo import DEMO_BAG, DEMO_SEED, main as demo_main
+from imu_planar_odom.cli.demo import main as demo_main
 from imu_planar_odom.cli.simulate import main as simulate_main
 from imu_planar_odom.cli.track import main as track_main
 from imu_planar_odom.io.trajectory_csv import read_trajectory_csv
@@ -12,33 +12,85 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+DEMO_BAG = Path('bags/demo_loop')
 
 
-def test_carried_demo_bag_is_the_simulated_loop(tmp_path: Path) -> None:
-    out = tmp_path / DEMO_BAG.name
-    assert simulate_main(['loop', '-o', str(out), '--seed', str(DEMO_SEED)]) == 0
-    carried = ROOT / DEMO_BAG / f'{DEMO_BAG.name}.mcap'
-    assert carried.read_bytes() == (out / f'{DEMO_BAG.name}.mcap').read_bytes()
-
-
-def test_simulate_truth_scores_track(tmp_path: Path) -> None:
+def test_simulate_truth_scores_track(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     bag, truth_csv, traj_csv = tmp_path / 'wheel', tmp_path / 'truth.csv', tmp_path / 't.csv'
     assert simulate_main(['wheel', '-o', str(bag), '--truth', str(truth_csv)]) == 0
     assert simulate_main(['wheel', '-o', str(bag)]) == 2  # exists, no --force
-    assert track_main([str(bag), '-o', str(traj_csv), '--quiet']) == 0
+    capsys.readouterr()
+    assert track_main([str(bag), '-o', str(traj_csv), '--truth', str(truth_csv)]) == 0
+    out = capsys.readouterr().out
     truth, traj = read_trajectory_csv(truth_csv), read_trajectory_csv(traj_csv)
     idx = np.searchsorted(truth['t'], traj['t'])
+    assert np.array_equal(truth['t'][idx], traj['t'])  # paired by stamp, exactly
     err = np.hypot(traj['x'] - truth['x'][idx], traj['y'] - truth['y'][idx])
     assert err.max() < 0.1  # ten turns of the 22 cm wheel, biases removed at rest
     assert traj['d'][-1] == pytest.approx(truth['d'][-1], rel=0.02)
+    rmse = float(np.sqrt(np.mean(err * err)))
+    assert f'position RMSE       {rmse:.3f} m' in out
+    assert f'end-point error     {err[-1]:.3f} m' in out
+    assert f'{traj["d"][-1] - truth["d"][-1]:+.3f} m' in out and 'final heading error' in out
 
 
-def test_demo_runs_the_node_and_draws(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
-    assert demo_main(['--bag', str(ROOT / DEMO_BAG), '--out', str(tmp_path)]) == 0
+def test_track_truth_that_does_not_meet_the_track(tmp_path: Path,
+                                                  capsys: pytest.CaptureFixture) -> None:
+    truth = tmp_path / 'truth.csv'
+    truth.write_text('t,x,y,yaw,v,d\n1.0,0,0,0,0,0\n2.0,1,0,0,1,1\n')
+    out = tmp_path / 't.csv'
+    assert track_main([str(ROOT / DEMO_BAG), '-o', str(out), '--truth', str(truth)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f'error: {truth}: no pose of the track lies inside')
+    assert err.count('\n') == 1
+    assert not out.exists()
+    truth.write_text('t,x,y,yaw,v,d\n1.0,0,0,0,0,0\n0.5,1,0,0,1,1\n')
+    assert track_main([str(ROOT / DEMO_BAG), '-o', str(out), '--truth', str(truth)]) == 2
+    assert f'{truth}:3: t = 0.5 s is not after' in capsys.readouterr().err
+
+
+def test_track_plot_draws_figures_5_to_7(tmp_path: Path) -> None:
+    truth = ROOT / 'bags' / 'demo_loop_truth.csv'
+    assert track_main([str(ROOT / DEMO_BAG), '-o', str(tmp_path / 't.csv'), '--truth',
+                       str(truth), '--plot', str(tmp_path / 'plots'), '--quiet']) == 0
+    names = sorted(p.name for p in (tmp_path / 'plots').iterdir())
+    assert names == ['fig5_speed.png', 'fig6_heading.png', 'fig7_path_length.png',
+                     'trajectory.png']
+
+
+def test_demo_runs_the_node_scores_and_draws(tmp_path: Path,
+                                             capsys: pytest.CaptureFixture) -> None:
+    assert demo_main(['--bags', str(ROOT / 'bags'), '--out', str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    assert 'node: calibrated: bias a_fwd=' in out and 'Algorithm 1 matches the node to' in out
-    assert (tmp_path / 'trajectory.png').stat().st_size > 10_000
-    assert (tmp_path / 'speed_heading.png').stat().st_size > 10_000
+    assert out.count('equals offline Algorithm 1 to 0.0e+00 m') == 4
+    table = (tmp_path / 'accuracy.md').read_text()
+    assert table in out
+    for row in ('| LEGO inner track (7.08 m) | 1: accel + gyro |',
+                '| LEGO inner track (7.08 m) | 2: accel only |',
+                '| bicycle wheel, r = 22 cm, ten turns | 1: accel + gyro |',
+                '| rounded square, 1 m sides (6.40 m) | 2: accel only |',
+                '| wheel: radius of the circles traced by Algorithm 1 | about 22 cm |',
+                '6.2·10⁻³ g, more than 30 % from the rest mean'):
+        assert row in table
+    for name in ('fig4_bias_speed', 'fig5_speed', 'fig6_heading', 'fig7_path_length',
+                 'fig8_lego_trajectories', 'fig9_wheel'):
+        assert (tmp_path / f'{name}.png').stat().st_size > 10_000
+
+
+def test_demo_without_carried_bags_simulates_them(tmp_path: Path,
+                                                  capsys: pytest.CaptureFixture) -> None:
+    assert demo_main(['--bags', str(tmp_path / 'none'), '--out', str(tmp_path / 'o'),
+                      '--no-plot', '--no-node']) == 0
+    carried = (tmp_path / 'o' / 'accuracy.md').read_text()
+    assert demo_main(['--bags', str(ROOT / 'bags'), '--out', str(tmp_path / 'c'),
+                      '--no-plot', '--no-node']) == 0
+    assert 'simulated in memory' in capsys.readouterr().out
+    # The carried bags are the simulator's output: the same table either way.
+    assert (tmp_path / 'c' / 'accuracy.md').read_text() == carried
+    # And the README shows that table as it is.
+    readme = (ROOT / 'README.md').read_text(encoding='utf-8')
+    rows = [line for line in carried.splitlines() if line.startswith('| ')]
+    assert len(rows) > 15 and [r for r in rows if r not in readme] == []
 
 
 def test_track_runs_without_rclpy(tmp_path: Path) -> None:

@@ -3,26 +3,29 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data:
     imu_planar_odom.source_format: simulated
-    imu_planar_odom.sources: loop
-    imu_planar_odom.time_base: simulated 100 Hz clock
+    imu_planar_odom.sources: simulate loop
+    imu_planar_odom.time_base: samples are on the gyroscope's stamps, the 
+      accelerometer linearly interpolated onto them and only the overlap of both
+      kept (heading is integrated from the gyroscope, so its samples stay 
+      unaltered); simulated phone clocks (simulate loop).
   duration:
-    nanoseconds: 20000000000
+    nanoseconds: 20980000000
   files:
   - duration:
-      nanoseconds: 20000000000
-    message_count: 2001
+      nanoseconds: 20980000000
+    message_count: 2099
     path: demo_loop.mcap
     starting_time:
-      nanoseconds_since_epoch: 1700000000000000000
-  message_count: 2001
+      nanoseconds_since_epoch: 1700000000005400000
+  message_count: 2099
   relative_file_paths:
   - demo_loop.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1700000000000000000
+    nanoseconds_since_epoch: 1700000000005400000
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 2001
+  - message_count: 2099
     topic_metadata:
       name: /imu
       offered_qos_profiles:

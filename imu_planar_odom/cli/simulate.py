@@ -1,10 +1,14 @@
 """
-``simulate``: write a synthetic phone recording of one of the paper's experiments as a bag.
+``simulate``: a synthetic phone recording of one of the paper's experiments, with ground truth.
 
-The phone rests, then moves (a straight run, the paper's 22 cm bicycle wheel, a closed rounded
-square), read at ``--rate`` Hz with iPhone-4-like biases and noise from a seeded generator.
-The bag holds ``sensor_msgs/Imu`` on ``/imu``; ``--truth`` also writes the ground truth in
-``track``'s CSV format (``t,x,y,yaw,v,d``), so a run can be scored.
+The phone rests, moves through the scenario, and rests again, read by iPhone 4 sensors (the
+paper's Table 1): fixed per-scenario biases, white noise, 1 mg and 70 m°/s digits, ±2 g and
+±2000 °/s ranges, and the gyroscope on a clock of its own. It is written as a rosbag2 bag of
+``sensor_msgs/Imu`` (the two sensors merged onto the gyroscope's stamps, as ``csv2bag`` does) or
+as a phyphox or Sensor Logger export folder that ``csv2bag`` and ``track`` read like a real one.
+``--truth`` writes the ground truth as ``t,x,y,yaw,v,d`` at the stamps of the gyroscope samples
+written (the merged recording's stamps), on the UTC time base ``csv2bag`` gives the output, so
+``track --truth`` pairs the poses by stamp.
 """
 
 from __future__ import annotations
@@ -13,93 +17,153 @@ import argparse
 from pathlib import Path
 import sys
 
-from imu_planar_odom.sim.motion import circle, loop, Motion, SensorErrors, straight
+from imu_planar_odom.sim.phone import PhoneModel, Sampling
+from imu_planar_odom.sim.scenarios import SCENARIOS
 
 EXIT_OK, EXIT_USAGE = 0, 2
 
-#: iPhone 4 class sensors (paper, table 1): accelerometer bias within ±20 mg (about 6 mg on
-#: the axes of motion here), a gyro bias of the order the paper measured (5e-3 rad/s).
-PHONE_ERRORS = SensorErrors(accel_bias=(0.04, -0.06, 0.12), gyro_bias=(0.002, -0.001, 0.005),
-                            accel_noise=0.012, gyro_noise=0.002)
+OUTPUT_FORMATS = ('bag', 'phyphox', 'sensorlogger')
 
-SCENARIOS = {
-    'loop': ('closed rounded square, 1 m straight sides, 0.4 m/s', lambda: loop(1.0, 0.4)),
-    'straight': ('2 m straight run at 0.5 m/s', lambda: straight(0.5, 1.0, 3.0)),
-    'wheel': ("the paper's bicycle wheel: r = 22 cm, ten turns at 1 m/s",
-              lambda: circle(0.22, 1.0, 10.0)),
-}
+_DEFAULT_MODEL = PhoneModel(accel_bias=(0.0, 0.0, 0.0), gyro_bias=(0.0, 0.0, 0.0))
 
 
-def scenario(name: str) -> Motion:
-    """Return the motion of scenario ``name`` (see :data:`SCENARIOS`)."""
-    return SCENARIOS[name][1]()
+def _epilog() -> str:
+    """Return the scenarios, their fixed biases and the error model, for ``--help``."""
+    m = _DEFAULT_MODEL
+    lines = ['scenarios (fixed biases: accelerometer a_x, a_y, a_z in mg; gyroscope w_x, w_y, '
+             'w_z in rad/s):']
+    for name, sc in SCENARIOS.items():
+        lines.append(f'  {name:11s}{sc.description}')
+        lines.append(f'  {"":11s}  bias a = ({", ".join(f"{b:+.1f}" for b in sc.accel_bias_mg)})'
+                     f' mg, w = ({", ".join(f"{b:+.3f}" for b in sc.gyro_bias)}) rad/s')
+    lines += [
+        '',
+        'error model (iPhone 4, paper Table 1), in this order: ideal reading; --tilt-shift-g '
+        'from the motion start on;',
+        f'bias; white noise ({m.accel_noise:g} m/s^2 and {m.gyro_noise:g} rad/s per axis); '
+        'clipping to +-2 g and +-2000 deg/s;',
+        'quantisation to 1 mg and 70 mdeg/s. The gyroscope samples '
+        f'{m.gyro_clock_offset_s * 1e3:g} ms after the accelerometer on its own clock; jittered '
+        'samples',
+        'are taken at the moved time and stamped with it. Phone frame: x right edge, y top '
+        'edge (forward), z out of the screen.',
+        '',
+        'examples:',
+        '  simulate lego-inner -o lego_bag --truth lego_truth.csv',
+        '  simulate wheel --format phyphox -o wheel_export --truth wheel_truth.csv && '
+        'csv2bag wheel_export -o wheel_bag',
+        "  simulate lego-inner --tilt-shift-g 0.002 -o tilted_bag   # the paper's >30 % offset",
+    ]
+    return '\n'.join(lines)
 
 
-def simulate_recording(name: str, seed: int = 2026, rate_hz: float = 100.0,
-                       rest_s: float = 2.0) -> tuple[object, object]:
-    """Return (recording, truth) of scenario ``name``; deterministic for a given seed."""
-    from imu_planar_odom.sim.motion import simulate
-    return simulate(scenario(name), rate_hz=rate_hz, rest_s=rest_s, errors=PHONE_ERRORS,
-                    seed=seed)
-
-
-def command(name: str, out: Path, seed: int, rate_hz: float, rest_s: float,
-            truth_csv: Path | None, force: bool) -> int:
-    """Write the bag (and the truth); print ``error: …`` and return 2 on failure."""
-    from imu_planar_odom.core.offline import Trajectory
+def command(name: str, out: Path, sampling: Sampling, fmt: str = 'bag',
+            truth_csv: Path | None = None, force: bool = False) -> int:
+    """Write the recording (and the truth); print ``error: …`` and return 2 on failure."""
     from imu_planar_odom.io.atomic import check_output
-    from imu_planar_odom.io.bag_writer import write_imu_bag
     from imu_planar_odom.io.errors import IoError
-    from imu_planar_odom.io.trajectory_csv import write_trajectory_csv
-    import numpy as np
+    from imu_planar_odom.io.trajectory_csv import write_pose_csv
+    from imu_planar_odom.sim.scenarios import simulate_scenario
 
-    rec, truth = simulate_recording(name, seed, rate_hz, rest_s)
+    run = simulate_scenario(name, sampling)
     try:
         if truth_csv is not None:
-            check_output(truth_csv, force)
+            check_output(truth_csv, force, [out])
         check_output(out, force)
-        summary = write_imu_bag(out, rec, force=force)
+        truth = run.truth
+        if fmt == 'bag':
+            from imu_planar_odom.io.bag_writer import write_imu_bag
+            wrote = str(write_imu_bag(out, run.recording, force=force).path)
+            samples = len(run.recording)
+        else:
+            from imu_planar_odom.io.phone_export import write_phone_export
+            from imu_planar_odom.sim.scenarios import SCENARIOS as TABLE
+            from imu_planar_odom.sim.motion import truth_at
+            s = run.streams
+            export = write_phone_export(fmt, out, sampling.start_ns, s.accel_ns, s.accel,
+                                        s.gyro_ns, s.gyro, force=force)
+            # The truth at the stamps the export's readers compute from its text.
+            truth = truth_at(TABLE[name].motion(), export.gyro_stamp_ns,
+                             sampling.motion_start_ns)
+            wrote = f'{fmt} export {export.folder} ({", ".join(export.files)})'
+            samples = int(export.gyro_stamp_ns.shape[0])
         if truth_csv is not None:
-            zeros = np.zeros(len(rec))
-            write_trajectory_csv(truth_csv, Trajectory(
-                stamp_ns=truth.stamp_ns, x=truth.x, y=truth.y, yaw=truth.yaw, v=truth.v,
-                yaw_rate=zeros, d=truth.d, var_xy=zeros, var_yaw=zeros, var_v=zeros,
-                var_yaw_rate=zeros,
-                segment=zeros.astype(np.int64)), force=force)
+            write_pose_csv(truth_csv, truth.stamp_ns, truth.x, truth.y, truth.yaw, truth.v,
+                           truth.d, force=force)
     except IoError as err:
         print(f'error: {err}', file=sys.stderr)
         return EXIT_USAGE
-    print(f'{name}: {SCENARIOS[name][0]}; {len(rec)} samples at {rate_hz:g} Hz, '
-          f'{rest_s:g} s rest; wrote {summary.path}'
-          + (f' and {truth_csv}' if truth_csv is not None else ''))
+    print(f'{name}: {SCENARIOS[name].description}')
+    print(f'  {samples} gyroscope samples at {sampling.rate_hz:g} Hz, {sampling.rest_s:g} s rest '
+          f'before and {sampling.rest_after_s:g} s after, true path {truth.d[-1]:.3f} m, seed '
+          f'{sampling.seed}' + (f', tilt shift {sampling.tilt_shift_g:g} g'
+                                if sampling.tilt_shift_g else '')
+          + (f', jitter {sampling.jitter:g}' if sampling.jitter else '')
+          + (f', drop {sampling.drop:g}' if sampling.drop else ''))
+    print(f'wrote {wrote}' + (f' and {truth_csv}' if truth_csv is not None else ''))
     return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser of ``simulate``."""
+    parser = argparse.ArgumentParser(
+        prog='simulate', description=__doc__.split('\n\n')[1].replace('\n', ' '),
+        epilog=_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('scenario', choices=list(SCENARIOS), help='the experiment')
+    parser.add_argument('-o', '--output', type=Path, required=True, metavar='OUT',
+                        help='rosbag2 directory (--format bag) or export folder to create')
+    parser.add_argument('--format', default='bag', choices=OUTPUT_FORMATS,
+                        help='bag: rosbag2 MCAP of sensor_msgs/Imu on /imu (frame imu_link); '
+                             "phyphox, sensorlogger: that app's CSV export folder "
+                             '(default: %(default)s)')
+    parser.add_argument('--truth', type=Path, metavar='CSV',
+                        help='also write the ground truth as t,x,y,yaw,v,d (s UTC, m, rad, '
+                             'm/s, m) at the gyroscope stamps')
+    parser.add_argument('--seed', type=int, default=2026,
+                        help='seed of the noise, jitter and drops (default: %(default)s)')
+    parser.add_argument('--rate', type=float, default=100.0,
+                        help='sample rate of each sensor, Hz (default: %(default)s)')
+    parser.add_argument('--rest', type=float, default=2.0,
+                        help='rest before the motion, s (default: %(default)s)')
+    parser.add_argument('--rest-after', type=float, default=2.0,
+                        help='rest after the motion, s (default: %(default)s)')
+    parser.add_argument('--tilt-shift-g', type=float, default=0.0, metavar='G',
+                        help='extra forward accelerometer offset of G g from the motion start on '
+                             '(a slightly tilted track the rest cannot see; default: '
+                             '%(default)s)')
+    parser.add_argument('--jitter', type=float, default=0.0, metavar='FRAC',
+                        help='move each sample time by up to +-FRAC of the period, uniformly '
+                             '(0 <= FRAC < 0.5; default: %(default)s)')
+    parser.add_argument('--drop', type=float, default=0.0, metavar='FRAC',
+                        help="drop this fraction of each sensor's samples at random "
+                             '(0 <= FRAC < 0.5; default: %(default)s)')
+    parser.add_argument('--force', action='store_true', help='replace existing outputs')
+    return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     """Parse arguments and write the recording; return the exit code."""
-    parser = argparse.ArgumentParser(
-        prog='simulate', description=__doc__.split('\n\n')[1].replace('\n', ' '),
-        epilog='scenarios:\n' + '\n'.join(f'  {k:9s} {v[0]}' for k, v in SCENARIOS.items()),
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('scenario', choices=sorted(SCENARIOS), help='the experiment')
-    parser.add_argument('-o', '--output', type=Path, required=True, metavar='OUT_BAG',
-                        help='rosbag2 directory to create')
-    parser.add_argument('--seed', type=int, default=2026, help='noise seed (default: 2026)')
-    parser.add_argument('--rate', type=float, default=100.0, help='sample rate, Hz')
-    parser.add_argument('--rest', type=float, default=2.0, help='rest before motion, s')
-    parser.add_argument('--truth', type=Path, metavar='CSV',
-                        help='also write the ground truth as t,x,y,yaw,v,d')
-    parser.add_argument('--force', action='store_true', help='replace existing outputs')
+    parser = build_parser()
     try:
         args = parser.parse_args(argv)
     except SystemExit as err:
         return err.code if isinstance(err.code, int) else EXIT_USAGE
-    if not 1.0 <= args.rate <= 10000.0 or not 0.0 <= args.rest <= 600.0:
-        print(f'error: --rate must be in [1, 10000] Hz and --rest in [0, 600] s, got '
-              f'{args.rate:g} Hz and {args.rest:g} s', file=sys.stderr)
-        return EXIT_USAGE
-    return command(args.scenario, args.output, args.seed, args.rate, args.rest, args.truth,
-                   args.force)
+    checks = [(1.0 <= args.rate <= 10000.0, f'--rate must be in [1, 10000] Hz, got {args.rate:g}'),
+              (0.0 <= args.rest <= 600.0, f'--rest must be in [0, 600] s, got {args.rest:g}'),
+              (0.0 <= args.rest_after <= 600.0,
+               f'--rest-after must be in [0, 600] s, got {args.rest_after:g}'),
+              (abs(args.tilt_shift_g) <= 0.1,
+               f'--tilt-shift-g must be within +-0.1 g, got {args.tilt_shift_g:g}'),
+              (0.0 <= args.jitter < 0.5, f'--jitter must be in [0, 0.5), got {args.jitter:g}'),
+              (0.0 <= args.drop < 0.5, f'--drop must be in [0, 0.5), got {args.drop:g}')]
+    for ok, message in checks:
+        if not ok:
+            print(f'error: {message}', file=sys.stderr)
+            return EXIT_USAGE
+    sampling = Sampling(rate_hz=args.rate, rest_s=args.rest, rest_after_s=args.rest_after,
+                        tilt_shift_g=args.tilt_shift_g, jitter=args.jitter, drop=args.drop,
+                        seed=args.seed)
+    return command(args.scenario, args.output, sampling, args.format, args.truth, args.force)
 
 
 if __name__ == '__main__':

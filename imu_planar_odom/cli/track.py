@@ -12,7 +12,7 @@ from dataclasses import fields
 import math
 from pathlib import Path
 import sys
-from typing import Sequence
+from typing import Sequence, TYPE_CHECKING
 
 from imu_planar_odom.cli.arguments import (
     ACCEL_UNITS, argtype, FORMAT_CHOICES, GYRO_UNITS, parse_columns, parse_start_time,
@@ -22,6 +22,10 @@ from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.errors import ConfigError
 from imu_planar_odom.io.errors import IoError
 from imu_planar_odom.ros.params import BY_NAME
+
+if TYPE_CHECKING:
+    from imu_planar_odom.core.offline import Trajectory
+    import numpy as np
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
 
@@ -43,6 +47,7 @@ odom is base_link when integration starts; base_link x = --forward-axis of the p
 _EPILOG = """\
 examples:
   track walk_bag --algorithm 1 -o traj.csv --plot plots/
+  track lego_bag -o traj.csv --truth lego_truth.csv   # score against simulate --truth
   track ~/Downloads/phyphox_export.zip --algorithm 2 --rest-duration 0.4 -o traj.csv \\
       --bag-out traj_bag        # /odom and /path for Foxglove
 """
@@ -54,10 +59,13 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
             fmt: str = 'auto', columns: dict[str, str] | None = None,
             accel_unit: str = 'm/s2', gyro_unit: str = 'rad/s', time_unit: str = 's',
             start_time_ns: int | None = None, bag_out: Path | None = None,
-            plot_dir: Path | None = None, force: bool = False, quiet: bool = False) -> int:
+            plot_dir: Path | None = None, truth_csv: Path | None = None, force: bool = False,
+            quiet: bool = False) -> int:
     """
     Run ``track``: read, calibrate, integrate, write; print ``error: …`` and return a code.
 
+    :param truth_csv: a ground truth ``t,x,y,yaw,v,d`` (UTC s, m, rad, m/s, m) to score the
+        track against and to draw in the plots.
     :returns: 0 on success, 1 if no rest window was found, 2 on bad input or output.
     """
     from imu_planar_odom.core.offline import track_arrays
@@ -70,6 +78,10 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
         check_output(out, force, inputs)
         if bag_out is not None:
             check_output(bag_out, force, inputs)
+        truth = None
+        if truth_csv is not None:
+            from imu_planar_odom.io.trajectory_csv import read_trajectory_csv
+            truth = read_trajectory_csv(truth_csv)
         with Progress('reading', quiet=quiet) as progress:
             rec, where = load_recording(inputs, topic=topic, fmt=fmt, columns=columns,
                                         accel_unit=accel_unit, gyro_unit=gyro_unit,
@@ -104,6 +116,7 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
                 say(f'warning: phone tilted {b.tilt_deg:.1f} deg > max_tilt_deg '
                     f'{cfg.max_tilt_deg:g} deg: gravity leaks into the planar axes')
         tr = result.trajectory
+        score_lines = _score(truth, truth_csv, tr) if truth is not None else []
         write_trajectory_csv(out, tr, force=force)
         c = result.counters
         dropped = {k: v for k, v in c.as_dict().items()
@@ -112,6 +125,8 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
             f'y={tr.y[-1]:+.3f} m, yaw={math.degrees(tr.yaw[-1]):+.1f} deg (unwrapped), '
             f'path length {tr.d[-1]:.3f} m'
             + (f'; {", ".join(f"{k}={v}" for k, v in dropped.items())}' if dropped else ''))
+        for line in score_lines:
+            say(line)
         say(f'wrote {out}')
         if bag_out is not None:
             from imu_planar_odom.io.bag_writer import write_odometry_bag
@@ -125,15 +140,45 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
                                          path_max_poses=1000)
             say(f'wrote {bag_out} ({summary.message_count} messages: /odom, /path)')
         if plot_dir is not None:
-            from imu_planar_odom.viz.plots import plot_tracks, Track
+            from imu_planar_odom.viz.plots import plot_recording, Track
             label = f'Algorithm {cfg.algorithm}'
-            files = plot_tracks([Track(label, tr.stamp_ns, tr.x, tr.y, tr.yaw, tr.v)],
-                                plot_dir, f'{label}: {Path(inputs[0]).name}')
+            tracks = [Track(label, tr.stamp_ns, tr.x, tr.y, yaw=tr.yaw, v=tr.v, d=tr.d)]
+            if truth is not None:
+                tracks.insert(0, Track('ground truth', truth['t'], truth['x'], truth['y'],
+                                       yaw=truth['yaw'], v=truth['v'], d=truth['d'],
+                                       style='k:'))
+            files = plot_recording(tracks, plot_dir, f'{label}: {Path(inputs[0]).name}')
             say('wrote ' + ', '.join(str(f) for f in files))
     except IoError as err:
         print(f'error: {err}', file=sys.stderr)
         return EXIT_USAGE
     return EXIT_OK
+
+
+def _score(truth: dict[str, np.ndarray], truth_csv: Path, tr: Trajectory) -> list[str]:
+    """Return the track's accuracy as lines; raise InputError when the two do not meet."""
+    from imu_planar_odom.core.scoring import Reference, score_track
+    from imu_planar_odom.io.errors import InputError
+    if truth['t'].shape[0] < 2:
+        raise InputError(truth_csv, f'the truth holds {truth["t"].shape[0]} rows: expected two '
+                         'or more')
+    ref = Reference(truth['t'], truth['x'], truth['y'], truth['yaw'], truth['d'])
+    try:
+        score = score_track(ref, tr.stamp_ns, tr.x, tr.y, tr.yaw, tr.d)
+    except ValueError as err:
+        raise InputError(truth_csv, f'{err} (truth {truth["t"][0] * 1e-9:.3f}..'
+                         f'{truth["t"][-1] * 1e-9:.3f} s, track {tr.stamp_ns[0] * 1e-9:.3f}..'
+                         f'{tr.stamp_ns[-1] * 1e-9:.3f} s)') from err
+    pct = (f'{score.path_length_error_pct:+.1f} % of ' if score.true_path_length_m > 0
+           else 'true ')
+    return [f'against the truth {truth_csv}:',
+            f'  position RMSE       {score.rmse_m:.3f} m (max {score.max_error_m:.3f} m) over '
+            f'{score.poses} poses' + (f" ({score.unscored} outside the truth's time span)"
+                                      if score.unscored else ''),
+            f'  end-point error     {score.end_error_m:.3f} m',
+            f'  path length error   {score.path_length_error_m:+.3f} m ({pct}'
+            f'{score.true_path_length_m:.3f} m)',
+            f'  final heading error {score.heading_error_deg:+.2f} deg']
 
 
 def _param_help(name: str) -> str:
@@ -173,8 +218,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--bag-out', type=Path, metavar='OUT_BAG',
                         help='also write /odom (nav_msgs/Odometry) and /path (nav_msgs/Path) '
                              'into an MCAP bag (opens in Foxglove)')
+    parser.add_argument('--truth', type=Path, metavar='TRUTH_CSV',
+                        help='score the track against a ground truth t,x,y,yaw,v,d (UTC s, m, '
+                             'rad, m/s, m; simulate --truth writes one): position RMSE, '
+                             'end-point, path-length and final heading errors; also drawn by '
+                             '--plot')
     parser.add_argument('--plot', type=Path, metavar='DIR',
-                        help='draw trajectory.png and speed_heading.png into DIR')
+                        help='draw trajectory.png, fig5_speed.png, fig6_heading.png and '
+                             "fig7_path_length.png (the paper's figures 5-7) into DIR")
     parser.add_argument('--force', action='store_true', help='replace existing outputs')
     parser.add_argument('--quiet', action='store_true', help='print only errors')
     return parser
@@ -195,7 +246,8 @@ def main(argv: list[str] | None = None) -> int:
     return command(args.inputs, args.output, cfg, topic=args.topic, fmt=args.format,
                    columns=args.columns, accel_unit=args.accel_unit, gyro_unit=args.gyro_unit,
                    time_unit=args.time_unit, start_time_ns=args.start_time,
-                   bag_out=args.bag_out, plot_dir=args.plot, force=args.force,
+                   bag_out=args.bag_out, plot_dir=args.plot, truth_csv=args.truth,
+                   force=args.force,
                    quiet=args.quiet)
 
 

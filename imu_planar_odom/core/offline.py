@@ -137,11 +137,19 @@ def _track_segment(t: np.ndarray, accel: np.ndarray, gyro: np.ndarray, cfg: Trac
     messages.extend(refusals)
     if bias is None:
         return None
-    t = t[c:]
-    accel, gyro = accel[c + 1:], gyro[c + 1:]
+    rows, gaps = _integrate(t[c:], accel[c:], gyro[c:], cfg, bias)
+    counters.gaps += gaps
+    counters.integrated += rows['stamp_ns'].shape[0] - 1
+    rows['segment'] = np.full(rows['stamp_ns'].shape[0], index, dtype=np.int64)
+    return bias, rows
+
+
+def _integrate(t: np.ndarray, accel: np.ndarray, gyro: np.ndarray, cfg: TrackerConfig,
+               bias: RestBias) -> tuple[dict[str, np.ndarray], int]:
+    """Integrate from the sample at ``t[0]`` on with ``bias``; return the rows and the gaps."""
+    accel, gyro = accel[1:], gyro[1:]
     dt_ns = np.diff(t)
     gap = dt_ns > cfg.max_dt_ns
-    counters.gaps += int(gap.sum())
     dt = np.where(gap, 0.0, dt_ns.astype(np.float64) * 1e-9)
     m = axis_map(cfg.forward_axis)
     a_fwd = m.fx * accel[:, 0] + m.fy * accel[:, 1] - bias.a_fwd
@@ -152,7 +160,6 @@ def _track_segment(t: np.ndarray, accel: np.ndarray, gyro: np.ndarray, cfg: Trac
     model = NoiseModel.from_bias(bias, cfg.algorithm, cfg.min_speed)
     var_xy, var_yaw, var_v = covariance_batch(model, dt, out.v)
     ok = ~gap
-    counters.integrated += int(ok.sum())
     rows = {
         'stamp_ns': np.concatenate([t[:1], t[1:][ok]]),
         'x': out.x, 'y': out.y, 'yaw': out.yaw, 'v': out.v, 'yaw_rate': out.yaw_rate,
@@ -164,5 +171,26 @@ def _track_segment(t: np.ndarray, accel: np.ndarray, gyro: np.ndarray, cfg: Trac
     for k in _COLUMNS[:-1]:
         rows[k] = np.concatenate([[first[k]], rows[k][ok]])
     rows['var_yaw_rate'] = np.full(rows['stamp_ns'].shape[0], yaw_rate_variance(model))
-    rows['segment'] = np.full(rows['stamp_ns'].shape[0], index, dtype=np.int64)
-    return bias, rows
+    return rows, int(gap.sum())
+
+
+def integrate_with_bias(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
+                        cfg: TrackerConfig, bias: RestBias) -> Trajectory:
+    """
+    Integrate a recording with given biases from its first sample on (no calibration).
+
+    This is the integration :func:`track_arrays` runs after its rest window, with the biases
+    chosen by the caller: for example a calibration's own (``stamp_ns`` starting at its
+    ``end_ns``), none, or twice it, as in the paper's fig. 4.
+
+    :param stamp_ns: (N,) int64 strictly increasing stamps, ns; the pose starts at the origin
+        at ``stamp_ns[0]``.
+    :param accel: (N, 3) specific force, m/s², phone frame.
+    :param gyro: (N, 3) angular rate, rad/s, phone frame.
+    :param bias: a_fwd, a_left (m/s², base_link) and w_z (rad/s) to subtract, with the noise
+        that sets the covariance.
+    """
+    rows, _ = _integrate(np.asarray(stamp_ns, dtype=np.int64), np.asarray(accel, np.float64),
+                         np.asarray(gyro, np.float64), cfg, bias)
+    rows['segment'] = np.zeros(rows['stamp_ns'].shape[0], dtype=np.int64)
+    return Trajectory(**rows)

@@ -9,6 +9,7 @@ crash or Ctrl-C never leaves half a file.
 
 from __future__ import annotations
 
+import math
 import os
 from pathlib import Path
 import tempfile
@@ -27,15 +28,30 @@ def write_trajectory_csv(path: Path, traj: Trajectory, force: bool = False) -> N
 
     :raises OutputError: ``path`` exists and not ``force``, or it cannot be written.
     """
+    write_pose_csv(path, traj.stamp_ns, traj.x, traj.y, traj.yaw, traj.v, traj.d, force)
+
+
+def write_pose_csv(path: Path, stamp_ns: np.ndarray, x: np.ndarray, y: np.ndarray,
+                   yaw: np.ndarray, v: np.ndarray, d: np.ndarray, force: bool = False) -> None:
+    """
+    Write poses as ``t,x,y,yaw,v,d`` rows to ``path`` atomically (a track or a ground truth).
+
+    :param stamp_ns: (N,) int64 UTC epoch ns.
+    :param x: (N,) m in odom; ``y`` likewise; ``yaw`` rad, unwrapped; ``v`` m/s along
+        base_link +x; ``d`` path length, m.
+    :raises OutputError: ``path`` exists and not ``force``, or it cannot be written.
+    """
     path = Path(path)
     check_output(path, force)
-    sec, nsec = np.divmod(traj.stamp_ns, 1_000_000_000)
+    sec, nsec = np.divmod(np.asarray(stamp_ns, dtype=np.int64), 1_000_000_000)
     lines = [HEADER]
-    lines.extend(f'{s}.{n:09d},{x:.9f},{y:.9f},{yaw:.9f},{v:.9f},{d:.9f}'
-                 for s, n, x, y, yaw, v, d in zip(sec.tolist(), nsec.tolist(),
-                                                  traj.x.tolist(), traj.y.tolist(),
-                                                  traj.yaw.tolist(), traj.v.tolist(),
-                                                  traj.d.tolist()))
+    lines.extend(f'{s}.{n:09d},{xi:.9f},{yi:.9f},{a:.9f},{vi:.9f},{di:.9f}'
+                 for s, n, xi, yi, a, vi, di in zip(sec.tolist(), nsec.tolist(),
+                                                    np.asarray(x).tolist(),
+                                                    np.asarray(y).tolist(),
+                                                    np.asarray(yaw).tolist(),
+                                                    np.asarray(v).tolist(),
+                                                    np.asarray(d).tolist()))
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.partial', dir=path.parent)
@@ -55,24 +71,59 @@ def write_trajectory_csv(path: Path, traj: Trajectory, force: bool = False) -> N
         raise
 
 
+def _stamp_ns(text: str) -> int:
+    """Return a ``t`` cell (UTC epoch s, e.g. ``1700000000.010000000``) as int ns, exactly."""
+    text = text.strip()
+    whole, dot, frac = text.partition('.')
+    if whole.isdigit() and (not dot or (frac.isdigit() and len(frac) <= 9)):
+        return int(whole) * 1_000_000_000 + int(frac.ljust(9, '0') if frac else 0)
+    value = float(text)  # e.g. 1.7e9: exact only to float precision
+    if not math.isfinite(value) or value < 0:
+        raise ValueError(f'expected a non-negative time in s, got {text!r}')
+    return int(round(value * 1e9))
+
+
 def read_trajectory_csv(path: Path) -> dict[str, np.ndarray]:
     """
-    Read a file written by :func:`write_trajectory_csv`; ``t`` comes back as int64 ns.
+    Read a ``t,x,y,yaw,v,d`` file (``track``'s output, or a ground truth in its columns).
 
-    :raises InputError: wrong header or unparsable rows.
+    :returns: ``t`` as int64 UTC epoch ns, the other columns as float64 arrays.
+    :raises InputError: unreadable file, wrong header, a row that is not six numbers, or
+        times that do not increase (with the file and line).
     """
     path = Path(path)
-    with open(path, encoding='utf-8') as f:
-        header = f.readline().strip()
-        if header != HEADER:
-            raise InputError(path, f'expected the header {HEADER!r}, got {header!r}', line=1)
-        rows = [line.rstrip('\n').split(',') for line in f]
     try:
-        t = np.array([int(r[0].replace('.', '')) for r in rows], dtype=np.int64)
-        vals = np.array([[float(v) for v in r[1:]] for r in rows]).reshape(-1, 5)
-    except (ValueError, IndexError) as err:
-        raise InputError(path, f'unparsable row: {err}') from err
-    out = {'t': t}
+        with open(path, encoding='utf-8-sig') as f:
+            text = f.read()
+    except (OSError, UnicodeDecodeError) as err:
+        raise InputError(path, f'cannot read: {err}') from err
+    lines = text.splitlines()
+    header = lines[0].strip() if lines else ''
+    if header.replace(' ', '') != HEADER:
+        raise InputError(path, f'expected the header {HEADER!r}, got {header!r}', line=1)
+    stamps: list[int] = []
+    rows: list[list[float]] = []
+    for number, line in enumerate(lines[1:], start=2):
+        if not line.strip():
+            continue
+        cells = line.split(',')
+        try:
+            if len(cells) != 6:
+                raise ValueError(f'expected 6 comma-separated values, got {len(cells)}')
+            stamp = _stamp_ns(cells[0])
+            values = [float(c) for c in cells[1:]]
+            if not all(math.isfinite(v) for v in values):
+                raise ValueError('a value is not finite')
+        except ValueError as err:
+            raise InputError(path, f'unparsable row {line[:60]!r}: {err}', line=number) from err
+        if stamps and stamp <= stamps[-1]:
+            raise InputError(path, f't = {cells[0].strip()} s is not after the previous row, at '
+                             f'{stamps[-1] * 1e-9:.9f} s: expected increasing times',
+                             line=number)
+        stamps.append(stamp)
+        rows.append(values)
+    vals = np.asarray(rows, dtype=np.float64).reshape(-1, 5)
+    out = {'t': np.asarray(stamps, dtype=np.int64)}
     for k, name in enumerate(HEADER.split(',')[1:]):
         out[name] = vals[:, k]
     return out

@@ -1,12 +1,17 @@
 """
-Synthetic planar motion and the IMU readings it produces, with ground truth.
+Synthetic planar motion with exact ground truth, and an ideal sampler for tests.
 
-A motion is a body speed v(t) (m/s, along base_link +x) and a yaw rate w(t) (rad/s about +z).
-The phone lies face-up with ``forward_axis`` pointing forward; it reads specific force
-``a_fwd = dv/dt`` forward, ``a_left = v·w`` (centripetal) leftwards, +g on z, and w on z, plus
-constant biases and white noise from a seeded generator. Ground truth is integrated on a grid
-``oversample`` times finer with the trapezoid rule, so it is exact to far below the
-discretisation error of the algorithms.
+A motion is a body speed v(t) (m/s, along base_link +x) and a yaw rate w(t) (rad/s about +z),
+functions of the time since the motion starts. The phone lies face-up with ``forward_axis``
+pointing forward; it reads specific force ``a_fwd = dv/dt`` forward, ``a_left = v·w``
+(centripetal) leftwards, +g on z, and w on z. Speeds are sums of raised-cosine steps
+(:class:`SpeedProfile`), whose distance has a closed form, so a track laid out as straights and
+arcs (:class:`TrackLayout`, curvature over arc length) gives the yaw rate ``w = κ(s(t))·v(t)``
+exactly. Ground truth is integrated on a grid ``oversample`` times finer than the samples with
+the trapezoid rule, exact to far below the discretisation error of the algorithms.
+
+:func:`simulate` is the ideal sampler (one clock, constant biases, Gaussian noise) that unit
+tests use; :mod:`imu_planar_odom.sim.phone` samples the same motions the way a phone does.
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ from imu_planar_odom.core.frames import axis_map
 from imu_planar_odom.io.recording import ImuRecording
 import numpy as np
 
+#: Standard gravity g0, m/s².
 G = 9.80665
 ProfileFn = Callable[[np.ndarray], np.ndarray]
 
@@ -88,6 +94,88 @@ def _ramp_rate(t: np.ndarray, t0: float, t1: float) -> np.ndarray:
     return np.where(inside, 0.5 * np.pi * np.sin(np.pi * u) / (t1 - t0), 0.0)
 
 
+def _ramp_integral(t: np.ndarray, t0: float, t1: float) -> np.ndarray:
+    """Return the integral of :func:`_ramp` from t0 to t, s."""
+    span = t1 - t0
+    u = np.clip(t - t0, 0.0, span)
+    inside = u / 2.0 - span / (2.0 * np.pi) * np.sin(np.pi * u / span)
+    return inside + np.maximum(t - t1, 0.0)
+
+
+@dataclass(frozen=True)
+class SpeedProfile:
+    """
+    A speed v(t) that is a sum of raised-cosine steps, with its rate and distance exact.
+
+    :param steps: ``(t0, t1, dv)`` per step: the speed changes by ``dv`` m/s between ``t0``
+        and ``t1`` s (time since motion start), smoothly (zero acceleration at both ends).
+    """
+
+    steps: tuple[tuple[float, float, float], ...]
+
+    @property
+    def duration(self) -> float:
+        """End of the last step, s."""
+        return max(t1 for _, t1, _ in self.steps)
+
+    def speed(self, t: np.ndarray) -> np.ndarray:
+        """Return v(t), m/s."""
+        return sum((dv * _ramp(t, t0, t1) for t0, t1, dv in self.steps), np.zeros_like(t))
+
+    def accel(self, t: np.ndarray) -> np.ndarray:
+        """Return dv/dt, m/s²."""
+        return sum((dv * _ramp_rate(t, t0, t1) for t0, t1, dv in self.steps),
+                   np.zeros_like(t))
+
+    def distance(self, t: np.ndarray) -> np.ndarray:
+        """Return the distance travelled since t = 0, m (signed with the speed)."""
+        return sum((dv * _ramp_integral(t, t0, t1) for t0, t1, dv in self.steps),
+                   np.zeros_like(t))
+
+
+def run_profile(v_max: float, distance: float, t_up: float, t_down: float) -> SpeedProfile:
+    """
+    Return a start from rest to ``v_max`` (m/s) in ``t_up`` s, a cruise, and a stop in ``t_down``.
+
+    The cruise is as long as needed to cover ``distance`` m in all (each ramp covers
+    ``v_max·t/2``).
+    """
+    cruise = distance / v_max - 0.5 * (t_up + t_down)
+    if cruise < 0.0:
+        raise ValueError(f'{distance:g} m is too short for ramps of {t_up:g} s and {t_down:g} s '
+                         f'at {v_max:g} m/s')
+    return SpeedProfile(((0.0, t_up, v_max),
+                         (t_up + cruise, t_up + cruise + t_down, -v_max)))
+
+
+@dataclass(frozen=True)
+class TrackLayout:
+    """
+    A planar track as straights and arcs: curvature κ over arc length s.
+
+    :param segments: ``(length, curvature)`` per piece, m and 1/m (positive turns left,
+        0 for a straight).
+    """
+
+    segments: tuple[tuple[float, float], ...]
+
+    @property
+    def length(self) -> float:
+        """Total length, m."""
+        return float(sum(length for length, _ in self.segments))
+
+    def curvature(self, s: np.ndarray) -> np.ndarray:
+        """Return κ(s), 1/m, at arc lengths ``s`` (the last piece continues beyond the end)."""
+        ends = np.cumsum([length for length, _ in self.segments])
+        k = np.clip(np.searchsorted(ends, s, side='right'), 0, len(self.segments) - 1)
+        return np.asarray([c for _, c in self.segments])[k]
+
+    def ride(self, name: str, profile: SpeedProfile) -> Motion:
+        """Return the motion of a vehicle on this track with speed ``profile``."""
+        return Motion(name, profile.duration, profile.speed, profile.accel,
+                      lambda t: self.curvature(profile.distance(t)) * profile.speed(t))
+
+
 def trapezoid_speed(v_max: float, t_ramp: float, t_cruise: float) -> tuple[ProfileFn, ProfileFn,
                                                                            float]:
     """
@@ -97,15 +185,8 @@ def trapezoid_speed(v_max: float, t_ramp: float, t_cruise: float) -> tuple[Profi
     :param t_cruise: time at ``v_max``, s.
     """
     t1, t2 = t_ramp, t_ramp + t_cruise
-    t3 = t2 + t_ramp
-
-    def speed(t: np.ndarray) -> np.ndarray:
-        return v_max * (_ramp(t, 0.0, t1) - _ramp(t, t2, t3))
-
-    def accel(t: np.ndarray) -> np.ndarray:
-        return v_max * (_ramp_rate(t, 0.0, t1) - _ramp_rate(t, t2, t3))
-
-    return speed, accel, t3
+    profile = SpeedProfile(((0.0, t1, v_max), (t2, t2 + t_ramp, -v_max)))
+    return profile.speed, profile.accel, profile.duration
 
 
 def straight(v_max: float = 0.5, t_ramp: float = 1.0, t_cruise: float = 3.0) -> Motion:
@@ -117,7 +198,7 @@ def straight(v_max: float = 0.5, t_ramp: float = 1.0, t_cruise: float = 3.0) -> 
 def circle(radius: float = 0.22, v_max: float = 1.0, turns: float = 10.0, t_ramp: float = 1.0,
            left: bool = True) -> Motion:
     """
-    Return a circle of ``radius`` m (the paper's wheel: 0.22 m, ten turns), yaw rate v/R.
+    Return a circle of ``radius`` m at yaw rate v/R: ``turns`` full turns at cruise speed.
 
     :param turns: full turns at cruise speed ``v_max`` (m/s), besides the ramps.
     :param left: counter-clockwise seen from above (w_z > 0) when true.
@@ -126,6 +207,22 @@ def circle(radius: float = 0.22, v_max: float = 1.0, turns: float = 10.0, t_ramp
     speed, accel, dur = trapezoid_speed(v_max, t_ramp, t_cruise)
     sign = 1.0 if left else -1.0
     return Motion('circle', dur, speed, accel, lambda t: sign * speed(t) / radius)
+
+
+def wheel(radius: float = 0.22, v_max: float = 1.0, turns: int = 10) -> Motion:
+    """
+    Return the paper's bicycle wheel: spun up over 90°, ``turns`` free turns, braked over 270°.
+
+    "The wheel was accelerated by hand from resting position for approximately 90 degrees and
+    after ten free-drive rotations smoothly braked and stopped at the starting position angle"
+    (paper, section 3): the phone goes round a circle of ``radius`` m counter-clockwise, at
+    ``v_max`` m/s while free (no friction), ``turns + 1`` turns in all.
+    """
+    quarter = 0.5 * math.pi * radius
+    profile = run_profile(v_max, (turns + 1) * 2.0 * math.pi * radius, 2.0 * quarter / v_max,
+                          2.0 * 3.0 * quarter / v_max)
+    return Motion('wheel', profile.duration, profile.speed, profile.accel,
+                  lambda t: profile.speed(t) / radius)
 
 
 def loop(side: float = 1.0, v_max: float = 0.4, corner_s: float = 1.5) -> Motion:
@@ -153,13 +250,92 @@ def loop(side: float = 1.0, v_max: float = 0.4, corner_s: float = 1.5) -> Motion
     return Motion('loop', dur, speed, accel, yaw_rate)
 
 
+def lego_inner_layout(radius: float = 0.4, waist_deg: float = 22.5) -> TrackLayout:
+    """
+    Return the paper's inner LEGO track (fig. 1, a "babuška"): a closed track with a waist.
+
+    Start in the middle of the bottom straight, heading odom +x. Each side climbs through a
+    left curve of 90° + ``waist_deg``, an inward straight, a right curve of 2·``waist_deg``
+    (the waist), an outward straight and a left curve of 90° + ``waist_deg`` to the top
+    straight; the other side mirrors it. Curves have ``radius`` m (LEGO curves come in
+    22.5° pieces); the top straight is as long as closes the track (about 7.1 m in all).
+    """
+    b = math.radians(waist_deg)
+    bottom, inward, outward = 0.45, 0.55, 0.30
+    top = bottom + (outward - inward) * math.sin(b)  # x closes by the mirror symmetry
+    k = 1.0 / radius
+    side = ((bottom, 0.0), ((0.5 * math.pi + b) * radius, k), (inward, 0.0),
+            (2.0 * b * radius, -k), (outward, 0.0), ((0.5 * math.pi + b) * radius, k),
+            (top, 0.0))
+    return TrackLayout(side + side[::-1])
+
+
+def lego_inner(v_max: float = 0.3) -> Motion:
+    """Return one lap of the inner LEGO track from rest to rest at the start, at ``v_max`` m/s."""
+    layout = lego_inner_layout()
+    return layout.ride('lego-inner', run_profile(v_max, layout.length, 2.0, 2.0))
+
+
+def figure8(radius: float = 0.5, v_max: float = 0.35) -> Motion:
+    """
+    Return one lap of a figure of eight: a left loop and a right loop of ``radius`` m.
+
+    The loops touch at the start, where the heading is odom +x; speed ``v_max`` m/s.
+    """
+    layout = TrackLayout(((2.0 * math.pi * radius, 1.0 / radius),
+                          (2.0 * math.pi * radius, -1.0 / radius)))
+    return layout.ride('figure8', run_profile(v_max, layout.length, 1.5, 1.5))
+
+
+def stop_and_go(pushes: int = 5, push_m: float = 1.0, v_peak: float = 0.5,
+                stop_s: float = 1.5) -> Motion:
+    """
+    Return a straight line in ``pushes`` pushes of ``push_m`` m each, with stops between.
+
+    Each push is a bell of peak ``v_peak`` m/s (a raised-cosine rise and fall, each taking
+    ``push_m / v_peak`` s); the phone rests ``stop_s`` s between pushes.
+    """
+    half = push_m / v_peak
+    steps = []
+    for k in range(pushes):
+        t0 = k * (2.0 * half + stop_s)
+        steps += [(t0, t0 + half, v_peak), (t0 + half, t0 + 2.0 * half, -v_peak)]
+    profile = SpeedProfile(tuple(steps))
+    return Motion('stopgo', profile.duration, profile.speed, profile.accel,
+                  lambda t: np.zeros_like(t))
+
+
+def body_to_phone(a_fwd: np.ndarray, a_left: np.ndarray, forward_axis: str
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Return the phone's (a_x, a_y), m/s², from body (forward, left) components."""
+    m = axis_map(forward_axis)  # orthonormal: its transpose inverts it
+    return m.fx * a_fwd + m.lx * a_left, m.fy * a_fwd + m.ly * a_left
+
+
+def ideal_readings(motion: Motion, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """
+    Return the ideal body readings (a_fwd, a_left in m/s², w_z in rad/s) at ``t``.
+
+    :param t: time since the motion start, s; zero outside the motion (the phone rests).
+    """
+    tm = np.clip(t, 0.0, motion.duration)
+    moving = (t > 0.0) & (t < motion.duration)
+    v = np.where(moving, motion.speed(tm), 0.0)
+    a_fwd = np.where(moving, motion.accel(tm), 0.0)
+    w = np.where(moving, motion.yaw_rate(tm), 0.0)
+    return a_fwd, v * w, w
+
+
 def simulate(motion: Motion, rate_hz: float = 100.0, rest_s: float = 2.0,
              rest_after_s: float = 1.0, errors: SensorErrors | None = None,
              forward_axis: str = '+y', initial_yaw: float = 0.0, seed: int = 0,
              start_ns: int = 1_700_000_000_000_000_000, oversample: int = 50
              ) -> tuple[ImuRecording, Truth]:
     """
-    Return the phone recording of ``motion`` after ``rest_s`` s at rest, and its ground truth.
+    Return an ideal recording of ``motion`` after ``rest_s`` s at rest, and its ground truth.
+
+    One clock for both sensors, constant biases and Gaussian noise only (see
+    :mod:`imu_planar_odom.sim.phone` for a phone's errors).
 
     :param rate_hz: sample rate, Hz (stamps in integer ns).
     :param rest_after_s: rest after the motion, s.
@@ -175,16 +351,8 @@ def simulate(motion: Motion, rate_hz: float = 100.0, rest_s: float = 2.0,
     step_ns = int(round(1e9 / rate_hz))
     stamp_ns = start_ns + np.arange(n, dtype=np.int64) * step_ns
     t = (stamp_ns - start_ns) * 1e-9 - rest_s
-    tm = np.clip(t, 0.0, motion.duration)
-    moving = (t > 0.0) & (t < motion.duration)
-    v = np.where(moving, motion.speed(tm), 0.0)
-    a_fwd = np.where(moving, motion.accel(tm), 0.0)
-    w = np.where(moving, motion.yaw_rate(tm), 0.0)
-    a_left = v * w
-    # Body (fwd, left) to phone (x, y): invert the axis map (its matrix is orthonormal).
-    m = axis_map(forward_axis)
-    ax = m.fx * a_fwd + m.lx * a_left
-    ay = m.fy * a_fwd + m.ly * a_left
+    a_fwd, a_left, w = ideal_readings(motion, t)
+    ax, ay = body_to_phone(a_fwd, a_left, forward_axis)
     rng = np.random.default_rng(seed)
     accel = np.stack([ax, ay, np.full(n, G)], axis=1) + np.asarray(err.accel_bias)
     gyro = np.stack([np.zeros(n), np.zeros(n), w], axis=1) + np.asarray(err.gyro_bias)
@@ -192,13 +360,23 @@ def simulate(motion: Motion, rate_hz: float = 100.0, rest_s: float = 2.0,
     gyro += rng.normal(0.0, err.gyro_noise, (n, 3)) if err.gyro_noise > 0 else 0.0
     rec = ImuRecording(stamp_ns=stamp_ns, accel=accel, gyro=gyro, source_format='simulated',
                        time_base=f'simulated {rate_hz:g} Hz clock', sources=(motion.name,))
-    return rec, _truth(motion, stamp_ns, t, initial_yaw, oversample)
+    return rec, truth_at(motion, stamp_ns, start_ns + int(round(rest_s * 1e9)), initial_yaw,
+                         1.0 / (rate_hz * oversample))
 
 
-def _truth(motion: Motion, stamp_ns: np.ndarray, t: np.ndarray, initial_yaw: float,
-           oversample: int) -> Truth:
-    """Integrate the motion on a fine grid and sample it at the stamps."""
-    dt = (t[1] - t[0]) / oversample if t.shape[0] > 1 else 1e-3
+def truth_at(motion: Motion, stamp_ns: np.ndarray, motion_start_ns: int,
+             initial_yaw: float = 0.0, grid_s: float = 2e-4) -> Truth:
+    """
+    Return the ground truth of ``motion`` at ``stamp_ns`` (any stamps, in any order).
+
+    The motion is integrated with the trapezoid rule on a grid of ``grid_s`` s and
+    interpolated linearly at the stamps.
+
+    :param motion_start_ns: UTC epoch ns at which the motion starts (before: at rest at the
+        origin; after the end: at rest at the end pose).
+    :param initial_yaw: heading at motion start, rad.
+    """
+    dt = min(grid_s, 1e-3)
     fine = np.arange(0.0, motion.duration + dt, dt)
     v = motion.speed(np.clip(fine, 0.0, motion.duration))
     w = motion.yaw_rate(np.clip(fine, 0.0, motion.duration))
@@ -210,7 +388,8 @@ def _truth(motion: Motion, stamp_ns: np.ndarray, t: np.ndarray, initial_yaw: flo
     x = cumtrapz(v * np.cos(yaw))
     y = cumtrapz(v * np.sin(yaw))
     d = cumtrapz(np.abs(v))
+    t = (np.asarray(stamp_ns, dtype=np.int64) - motion_start_ns) * 1e-9
     tc = np.clip(t, 0.0, fine[-1])
-    return Truth(stamp_ns=stamp_ns, x=np.interp(tc, fine, x), y=np.interp(tc, fine, y),
-                 yaw=np.interp(tc, fine, yaw), v=np.interp(tc, fine, v),
-                 d=np.interp(tc, fine, d))
+    return Truth(stamp_ns=np.asarray(stamp_ns, dtype=np.int64), x=np.interp(tc, fine, x),
+                 y=np.interp(tc, fine, y), yaw=np.interp(tc, fine, yaw),
+                 v=np.interp(tc, fine, v), d=np.interp(tc, fine, d))
