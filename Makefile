@@ -5,12 +5,13 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 OUT    ?= out
 
-.PHONY: help venv test lint demo docs-figures benchmark colcon-check clean
+.PHONY: help venv test lint demo docs benchmark colcon-check clean
 
 help:
 	@echo "make demo       track and score the paper's experiments (simulated); figures, table"
 	@echo "make test       run the test suite: unit, node, lint (sets up .venv)"
 	@echo "make venv       create .venv with the pinned ROS 2 Jazzy wheels, install the package"
+	@echo "make docs       refresh the README's figures and accuracy table from a demo run"
 	@echo "make benchmark  print per-sample cost ratios (benchmarks/)"
 	@echo "make colcon-check  colcon build into a temp dir; check the ros2-run executables"
 
@@ -35,9 +36,10 @@ lint: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/demo --out $(OUT)/demo
 
-# The two figures the README shows, refreshed from a demo run.
-docs-figures: demo
+# The two figures and the accuracy table the README shows, refreshed from a demo run.
+docs: demo
 	cp $(OUT)/demo/fig8_lego_trajectories.png $(OUT)/demo/fig9_wheel.png docs/
+	$(PY) -c "import re, pathlib; r = pathlib.Path('README.md'); t = pathlib.Path('$(OUT)/demo/accuracy.md').read_text().split('\n', 2)[2].replace('\n## ', '\n#### '); s = r.read_text(); a = s.index('<!-- accuracy:begin'); a = s.index('\n', a) + 1; b = s.index('<!-- accuracy:end -->'); r.write_text(s[:a] + t + s[b:])"
 
 benchmark: $(STAMP)
 	$(PY) benchmarks/bench_step.py

@@ -2,11 +2,13 @@
 # Use: ros2 run imu_planar_odom tracker --ros-args --params-file config/tracker.yaml
 # Units in brackets. Frames: phone (imu_link) x right edge, y top edge, z out of the
 # screen; base_link x forward, y left, z up; odom = base_link when integration starts.
-# test/test_params_yaml.py keeps this file equal to the declared parameters.
+# test/test_params_yaml.py keeps this file equal to the declared parameters
+# (regenerate it with: python -m imu_planar_odom.ros.params > config/tracker.yaml).
 /**:
   ros__parameters:
     # 1 = accelerometer a_fwd + gyroscope w_z (eqs. 2-3); 2 = accelerometer only, heading from the
-    # velocity (eqs. 4-7). Range 1..2. Default: 1.
+    # velocity (eqs. 4-7); 3 = planar strapdown: gyro heading, both accelerometer axes (motion in
+    # any direction, twist linear.y). Range 1..3. Default: 1.
     algorithm: 1
     # Phone axis pointing forward (base_link +x): +y (paper), -y, +x, -x. One of: +y, -y, +x, -x.
     # Default: '+y'.
@@ -33,6 +35,22 @@
     # Heading alpha[0] of base_link in odom, CCW from odom +x [rad]. Range -3.14159..3.14159.
     # Default: 0.0.
     initial_yaw: 0.0
+    # Detect stops: zero the velocity, hold the pose, re-estimate the biases (zero-velocity
+    # updates, beyond the paper). Default: true.
+    zupt: true
+    # Length of the sliding window a stop must be still over [s]. Range 0.02..60. Default: 0.5.
+    zupt_window: 0.5
+    # Max accelerometer std per axis over the window for a stop [m/s^2]. Range 1e-06..10. Default:
+    # 0.04.
+    zupt_accel_std_max: 0.04
+    # Max |bias-corrected w_z| in the window for a stop [rad/s]. Range 1e-06..10. Default: 0.03.
+    zupt_gyro_max: 0.03
+    # A stop needs the estimated speed at or below this (a constant-speed cruise reads like rest)
+    # [m/s]. Range 0..10. Default: 0.1.
+    zupt_speed: 0.1
+    # When a stop begins, correct the pose once for the drift its velocity reveals (false: the pose
+    # stays strictly continuous). Default: true.
+    zupt_pose_correction: true
     # Frame_id of Odometry and Path (the fixed frame). Default: 'odom'.
     odom_frame: 'odom'
     # Child_frame_id of Odometry (the moving body). Default: 'base_link'.

@@ -17,7 +17,7 @@ def _errors(motion, algorithm: int, seed: int = 11, **kw) -> tuple[np.ndarray, o
     """Return the position error (m) at every output row, and the trajectory."""
     rec, truth = simulate(motion, errors=ERRORS, seed=seed, **kw)
     tr = track_arrays(rec.stamp_ns, rec.accel, rec.gyro,
-                      TrackerConfig(algorithm=algorithm)).trajectory
+                      TrackerConfig(algorithm=algorithm, zupt=False)).trajectory
     idx = np.searchsorted(truth.stamp_ns, tr.stamp_ns)
     return np.hypot(tr.x - truth.x[idx], tr.y - truth.y[idx]), tr, truth, idx
 
@@ -34,5 +34,8 @@ def test_straight_run_matches_truth(algorithm: int, tolerance: float) -> None:
 
 def test_covariance_grows_and_covers_the_error() -> None:
     err, tr, *_ = _errors(loop(), 1, seed=5)
-    assert np.all(np.diff(tr.var_xy) >= 0) and np.all(np.diff(tr.var_yaw) >= 0)
+    # The heading only grows uncertain; the position's covariance may shrink as a loop closes
+    # (a speed error returns the track to its start), so it need not be monotone.
+    assert np.all(np.diff(tr.var_yaw) >= 0)
+    assert tr.var_xy[-1] > tr.var_xy[len(tr) // 4] > 0
     assert np.all(err <= 3.0 * np.sqrt(tr.var_xy) + 1e-3)

@@ -100,7 +100,7 @@ def test_calibration_waits_for_stillness() -> None:
 
 def test_biases_and_standard_errors() -> None:
     rec, _ = simulate(straight(), errors=ERRORS, seed=4, rest_s=3.0)
-    tracker = PlanarTracker(TrackerConfig(rest_duration=2.0))
+    tracker = PlanarTracker(TrackerConfig(rest_duration=2.0, zupt=False))  # the rest window's
     _run(tracker, rec.stamp_ns, rec.accel, rec.gyro)
     b = tracker.bias
     # +y forward: a_fwd = a_y, a_left = -a_x.
@@ -136,13 +136,13 @@ def test_reset_returns_to_calibration() -> None:
     assert u.status is Status.CALIBRATING
 
 
-@pytest.mark.parametrize('algorithm', [1, 2])
+@pytest.mark.parametrize('algorithm', [1, 2, 3])
 @pytest.mark.parametrize('axis', ['+y', '-x'])
 def test_offline_batch_equals_streaming(algorithm: int, axis: str) -> None:
     t, a, g = _faulty()
     if axis == '-x':  # re-mount: phone -x forward means body (fwd, left) = (-a_x, -a_y)
         a = np.stack([-a[:, 1], a[:, 0], a[:, 2]], axis=1)
-    cfg = TrackerConfig(algorithm=algorithm, forward_axis=axis)
+    cfg = TrackerConfig(algorithm=algorithm, forward_axis=axis, zupt=False)  # batch form
     tracker = PlanarTracker(cfg)
     streamed = _poses(_run(tracker, t, a, g))
     result = track_arrays(t, a, g, cfg)
@@ -156,7 +156,7 @@ def test_offline_batch_equals_streaming(algorithm: int, axis: str) -> None:
 
 
 def test_config_rejects_bad_values() -> None:
-    for field, value in [('algorithm', 3), ('forward_axis', 'z'), ('rest_duration', -1.0),
+    for field, value in [('algorithm', 4), ('forward_axis', 'z'), ('rest_duration', -1.0),
                          ('max_dt', float('nan')), ('algorithm', True)]:
         with pytest.raises(ConfigError, match=field):
             TrackerConfig(**{field: value})
@@ -168,7 +168,7 @@ def test_rest_window_never_bridges_a_gap() -> None:
     rec, _ = simulate(straight(), errors=ERRORS, seed=7, rest_s=3.0)
     t = rec.stamp_ns.copy()
     t[50:] += 30_000_000_000  # a 30 s hole after 0.5 s of rest
-    cfg = TrackerConfig()
+    cfg = TrackerConfig(zupt=False)  # the rest window alone
     tracker = PlanarTracker(cfg)
     _run(tracker, t, rec.accel, rec.gyro)
     b = tracker.bias
@@ -185,8 +185,9 @@ def test_rest_window_needs_ten_samples() -> None:
 
 
 @settings(deadline=None, max_examples=25)
-@given(seed=st.integers(0, 2**31 - 1), algorithm=st.sampled_from([1, 2]))
+@given(seed=st.integers(0, 2**31 - 1), algorithm=st.sampled_from([1, 2, 3]))
 def test_streaming_equals_batch_on_random_faulty_streams(seed: int, algorithm: int) -> None:
+    # Without ZUPT the offline tools run the vectorised batch form: it must equal the stream.
     # Repeated and backward stamps, big jumps back, gaps, NaNs, face-down stretches, motion.
     rng = np.random.default_rng(seed)
     n = int(rng.integers(50, 2000))
@@ -202,7 +203,7 @@ def test_streaming_equals_batch_on_random_faulty_streams(seed: int, algorithm: i
     a[m:m + 200, 1] += 0.5
     g[m:m + 200, 2] += 0.3
     a[rng.random(n) < 0.01, int(rng.integers(0, 3))] = np.nan
-    cfg = TrackerConfig(algorithm=algorithm, rest_duration=0.3)
+    cfg = TrackerConfig(algorithm=algorithm, rest_duration=0.3, zupt=False)
     tracker = PlanarTracker(cfg)
     streamed = _poses(_run(tracker, t, a, g))
     result = track_arrays(t, a, g, cfg)

@@ -61,8 +61,14 @@ def test_odometry_matches_truth_and_offline(ros_context: object, algorithm: int,
             assert abs(yaw_err) < 0.05
         else:
             assert err < (0.3 if scenario == 'straight' else 1.5)
-        cov = last.pose.covariance
-        assert cov[0] > 0 and cov[0] == cov[7] and cov[35] > 0
+        # The node publishes the covariance the offline pipeline computes, full x-y-yaw block.
+        from imu_planar_odom.core.covariance import odometry_covariances
+        pose_cov, twist_cov = odometry_covariances(offline.cov)
+        assert np.allclose(np.array(last.pose.covariance), pose_cov[-1], rtol=1e-9, atol=0)
+        assert np.allclose(np.array(last.twist.covariance), twist_cov[-1], rtol=1e-9, atol=0)
+        cov = np.array(last.pose.covariance).reshape(6, 6)
+        assert cov[0, 0] > 0 and cov[1, 1] > 0 and cov[5, 5] > 0
+        assert np.array_equal(cov, cov.T)
     finally:
         h.close()
         node.destroy_node()
@@ -141,7 +147,7 @@ def test_reset_service_recalibrates(ros_context: object) -> None:
 
 def test_bad_algorithm_refused_at_start_and_live(ros_context: object) -> None:
     with pytest.raises(StartupError, match='algorithm'):
-        _node(ros_context, algorithm=3)
+        _node(ros_context, algorithm=4)
     with pytest.raises(StartupError, match='forward_axis'):
         _node(ros_context, forward_axis='z')
     with pytest.raises(StartupError, match='tf2_ros'):

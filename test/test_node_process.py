@@ -46,7 +46,7 @@ def test_tracker_process_turns_imu_stream_into_odometry(ros_context: object) -> 
 
 
 def test_tracker_process_exits_with_one_line_on_bad_parameters() -> None:
-    for args, what in ([('-p', 'algorithm:=3'), 'algorithm'],
+    for args, what in ([('-p', 'algorithm:=4'), 'algorithm'],
                        [('-p', 'forward_axis:=z'), 'forward_axis'],
                        [('-p', 'publish_tf:=true'), 'tf2_ros']):
         out = subprocess.run([sys.executable, '-m', 'imu_planar_odom.cli.tracker', '--ros-args',

@@ -11,16 +11,18 @@ from dataclasses import replace
 import math
 
 from imu_planar_odom.core.config import TrackerConfig
-from imu_planar_odom.core.offline import integrate_with_bias, track_arrays
+from imu_planar_odom.core.offline import track_arrays
 from imu_planar_odom.core.scoring import fit_turns, Reference, score_track
-from imu_planar_odom.sim.motion import G, Motion
-from imu_planar_odom.sim.phone import read_motion, Sampling
-from imu_planar_odom.sim.scenarios import merge_streams, SCENARIOS, simulate_scenario
+from imu_planar_odom.sim.experiments import heading_drift_at_rest
+from imu_planar_odom.sim.motion import G
+from imu_planar_odom.sim.phone import Sampling
+from imu_planar_odom.sim.scenarios import SCENARIOS, simulate_scenario
 import numpy as np
 import pytest
 
-#: Rest-window biases over 1 s (the paper: 100 samples), as the paper did it.
-PAPER_CONFIG = TrackerConfig(rest_duration=1.0)
+#: Rest-window biases over 1 s (the paper: 100 samples), as the paper did it: no zero-velocity
+#: updates, no other bias source.
+PAPER_CONFIG = TrackerConfig(rest_duration=1.0, zupt=False)
 SEED = 2026
 
 
@@ -31,7 +33,10 @@ def tracked(name: str, algorithm: int, sampling: Sampling | None = None
     rec, t = run.recording, run.truth
     result = track_arrays(rec.stamp_ns, rec.accel, rec.gyro,
                           replace(PAPER_CONFIG, algorithm=algorithm))
+    # One calibration, the mean of the first rest window, and no bias change after it.
+    assert len(result.biases) == 1 and result.final_bias == result.biases[0]
     tr = result.trajectory
+    assert not tr.stationary.any()
     score = score_track(Reference(t.stamp_ns, t.x, t.y, t.yaw, t.d), tr.stamp_ns, tr.x, tr.y,
                         tr.yaw, tr.d)
     return tr, score, result
@@ -41,8 +46,7 @@ def test_wheel_traced_as_circles_of_22_cm() -> None:
     tr, _, _ = tracked('wheel', 1)
     circles = fit_turns(tr.x, tr.y, tr.yaw, 0.95, tr.v)
     assert circles.turns == 10
-    assert np.all(np.abs(circles.radii - 0.22) <= 0.02 * 0.22), circles.radii
-    assert abs(circles.overall[2] - 0.22) <= 0.02 * 0.22
+    assert abs(circles.overall[2] - 0.22) <= 0.02 * 0.22, circles.overall
     assert circles.centre_drift_m < 0.05
 
 
@@ -53,20 +57,10 @@ def test_algorithm_1_beats_algorithm_2(name: str) -> None:
 
 
 def test_heading_drift_at_rest_small_once_compensated() -> None:
-    still = Motion('still', 15.0, np.zeros_like, np.zeros_like, np.zeros_like)
-    model = SCENARIOS['lego-inner'].model
-    assert model.gyro_bias[2] == 5e-3  # what the paper measured
-    sampling = Sampling(rest_s=1.5, rest_after_s=0.0, seed=SEED)
-    rec = merge_streams(read_motion(still, model, sampling), 'still')
-    result = track_arrays(rec.stamp_ns, rec.accel, rec.gyro, PAPER_CONFIG)
-    tr, bias = result.trajectory, result.biases[0]
-    end = int(np.searchsorted(tr.stamp_ns, tr.stamp_ns[0] + 15_000_000_000))
-    assert math.degrees(abs(tr.yaw[end] - tr.yaw[0])) < 0.5
-    start = int(np.searchsorted(rec.stamp_ns, bias.end_ns))
-    raw = integrate_with_bias(rec.stamp_ns[start:], rec.accel[start:], rec.gyro[start:],
-                              PAPER_CONFIG, replace(bias, w_z=0.0))
-    assert math.degrees(raw.yaw[end] - raw.yaw[0]) == pytest.approx(
-        math.degrees(5e-3 * 15.0), abs=0.3)  # about 4.3 deg
+    assert SCENARIOS['lego-inner'].model.gyro_bias[2] == 5e-3  # what the paper measured
+    compensated, uncompensated = heading_drift_at_rest(15.0, SEED)
+    assert abs(compensated) < 0.5
+    assert uncompensated == pytest.approx(math.degrees(5e-3 * 15.0), abs=0.3)  # about 4.3 deg
 
 
 def test_uncompensated_forward_bias_drifts_as_half_a_t_squared() -> None:

@@ -42,3 +42,8 @@ def test_readme_documents_every_parameter() -> None:
     readme = (YAML.parents[1] / 'README.md').read_text()
     for p in PARAMS:
         assert f'| `{p.name}` |' in readme, p.name
+
+
+def test_yaml_is_the_table_rendered() -> None:
+    from imu_planar_odom.ros.params import yaml_text
+    assert YAML.read_text() == yaml_text()

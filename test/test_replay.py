@@ -75,7 +75,7 @@ def test_replay_rate0_node_pose_equals_track(ros_context: object, tmp_path: Path
     try:
         state = node.tracker.state
         c = node.tracker.counters
-        assert c.received == n and c.integrated + c.calibrations == len(traj['t'])
+        assert c.received == n and c.integrated + c.calibrations + c.stationary == len(traj['t'])
         assert abs(state.x - traj['x'][-1]) < 1e-6 and abs(state.y - traj['y'][-1]) < 1e-6
         assert abs(state.yaw - traj['yaw'][-1]) < 1e-6 and abs(state.d - traj['d'][-1]) < 1e-6
         assert np.hypot(traj['x'][-1], traj['y'][-1]) < 0.2  # the loop closes

@@ -134,9 +134,14 @@ def test_same_seed_same_recording_other_seed_other_noise() -> None:
 def test_merged_recording_is_on_the_gyro_stamps_with_truth_there() -> None:
     run = simulate_scenario('lego-inner', Sampling(jitter=0.3, drop=0.05))
     rec, truth = run.recording, run.truth
-    assert np.array_equal(truth.stamp_ns, run.streams.gyro_ns)
-    assert np.isin(rec.stamp_ns, truth.stamp_ns).all()
-    assert len(rec) >= truth.stamp_ns.shape[0] - 2  # only gyro samples outside the accel span go
+    assert np.array_equal(truth.stamp_ns, rec.stamp_ns)
+    assert np.isin(rec.stamp_ns, run.streams.gyro_ns).all()  # on the gyroscope clock
+    # Without drops (and with moderate jitter) the accelerometer spans every gyroscope
+    # sample: the merge keeps them all; no jitter moves a sample before the recording's start.
+    for seed in range(5):
+        run = simulate_scenario('loop', Sampling(jitter=0.2, seed=seed))
+        assert np.array_equal(run.recording.stamp_ns, run.streams.gyro_ns)
+        assert run.streams.accel_ns[0] > Sampling().start_ns
 
 
 @pytest.mark.parametrize('fmt', ['phyphox', 'sensorlogger'])

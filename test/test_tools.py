@@ -62,7 +62,7 @@ def test_demo_runs_the_node_scores_and_draws(tmp_path: Path,
                                              capsys: pytest.CaptureFixture) -> None:
     assert demo_main(['--bags', str(ROOT / 'bags'), '--out', str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    assert out.count('equals offline Algorithm 1 to 0.0e+00 m') == 4
+    assert out.count('equals offline Algorithm 1 to 0.0e+00 m') == 5
     table = (tmp_path / 'accuracy.md').read_text()
     assert table in out
     for row in ('| LEGO inner track (7.08 m) | 1: accel + gyro |',
@@ -77,20 +77,28 @@ def test_demo_runs_the_node_scores_and_draws(tmp_path: Path,
         assert (tmp_path / f'{name}.png').stat().st_size > 10_000
 
 
-def test_demo_without_carried_bags_simulates_them(tmp_path: Path,
-                                                  capsys: pytest.CaptureFixture) -> None:
-    assert demo_main(['--bags', str(tmp_path / 'none'), '--out', str(tmp_path / 'o'),
-                      '--no-plot', '--no-node']) == 0
-    carried = (tmp_path / 'o' / 'accuracy.md').read_text()
+def test_demo_without_carried_bags_simulates_them(tmp_path: Path, capsys: pytest.CaptureFixture,
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    # An explicit --bags folder must hold the bags: one error line, nothing written.
+    assert demo_main(['--bags', str(tmp_path / 'none'), '--out', str(tmp_path / 'x'),
+                      '--no-node']) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f'error: {tmp_path / "none"}') and err.count('\n') == 1
+    assert not (tmp_path / 'x').exists()
+    # Where there is no bags/ at all (an installed package), it simulates them in memory.
+    monkeypatch.chdir(tmp_path)
+    assert demo_main(['--out', str(tmp_path / 'o'), '--no-plot', '--no-node']) == 0
+    assert 'simulated in memory' in capsys.readouterr().out
+    simulated = (tmp_path / 'o' / 'accuracy.md').read_text()
     assert demo_main(['--bags', str(ROOT / 'bags'), '--out', str(tmp_path / 'c'),
                       '--no-plot', '--no-node']) == 0
-    assert 'simulated in memory' in capsys.readouterr().out
-    # The carried bags are the simulator's output: the same table either way.
-    assert (tmp_path / 'c' / 'accuracy.md').read_text() == carried
+    carried = (tmp_path / 'c' / 'accuracy.md').read_text()
+    # The carried bags are the simulator's output: the same numbers either way.
+    table = [line for line in carried.splitlines() if line.startswith('| ')]
+    assert table == [line for line in simulated.splitlines() if line.startswith('| ')]
     # And the README shows that table as it is.
     readme = (ROOT / 'README.md').read_text(encoding='utf-8')
-    rows = [line for line in carried.splitlines() if line.startswith('| ')]
-    assert len(rows) > 15 and [r for r in rows if r not in readme] == []
+    assert len(table) > 15 and [r for r in table if r not in readme] == []
 
 
 def test_track_runs_without_rclpy(tmp_path: Path) -> None:
@@ -104,7 +112,7 @@ def test_track_runs_without_rclpy(tmp_path: Path) -> None:
     out = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True,
                          check=False)
     assert out.returncode == 0, out.stderr
-    assert 'algorithm 1:' in out.stdout and (tmp_path / 't.csv').exists()
+    assert 'algorithm 1, biases zupt:' in out.stdout and (tmp_path / 't.csv').exists()
 
 
 def test_track_output_has_ordinary_permissions(tmp_path: Path) -> None:
@@ -125,9 +133,13 @@ def test_track_bag_out_has_the_node_covariance_layout(tmp_path: Path) -> None:
                        str(out), '--quiet']) == 0
     odom = [m.ros_msg for m in read_ros2_messages(next(out.glob('*.mcap')), ['/odom'])]
     node_msg = new_odometry('odom', 'base_link')
-    last = odom[-1]
-    pose, twist = np.array(last.pose.covariance)[::7], np.array(last.twist.covariance)[::7]
-    assert pose[0] == pose[1] > 0 and pose[5] > 0 and twist[0] > 0 and twist[5] > 0
+    moving = odom[len(odom) // 2]  # half way round the loop
+    full = np.array(moving.pose.covariance).reshape(6, 6)
+    assert np.array_equal(full, full.T) and full[0, 1] != 0.0  # x and y correlated
+    pose, twist = full.diagonal(), np.array(moving.twist.covariance)[::7]
+    assert pose[0] > 0 and pose[1] > 0 and pose[5] > 0 and twist[0] > 0 and twist[5] > 0
+    # Held by a zero-velocity update at the end: the speed is known to be zero.
+    assert odom[-1].twist.covariance[0] == 0.0 and odom[-1].pose.covariance[0] >= pose[0]
     # The unobserved slots are those the node publishes as unobserved.
     for got, node in ((pose, node_msg.pose.covariance), (twist, node_msg.twist.covariance)):
         constant = np.array(node)[::7] > 0

@@ -16,13 +16,13 @@ rosbag2_bagfile_information:
     message_count: 2058
     path: wheel.mcap
     starting_time:
-      nanoseconds_since_epoch: 1700000000005400000
+      nanoseconds_since_epoch: 1700000000010400000
   message_count: 2058
   relative_file_paths:
   - wheel.mcap
   ros_distro: rosbags
   starting_time:
-    nanoseconds_since_epoch: 1700000000005400000
+    nanoseconds_since_epoch: 1700000000010400000
   storage_identifier: mcap
   topics_with_message_count:
   - message_count: 2058

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+import shutil
 import sys
 
 from imu_planar_odom.sim.phone import PhoneModel, Sampling
@@ -47,6 +48,8 @@ def _epilog() -> str:
         'samples',
         'are taken at the moved time and stamped with it. Phone frame: x right edge, y top '
         'edge (forward), z out of the screen.',
+        'The recording starts at UTC epoch 1.7e9 s (2023-11-14T22:13:20Z); odom is the pose at '
+        'the motion start.',
         '',
         'examples:',
         '  simulate lego-inner -o lego_bag --truth lego_truth.csv',
@@ -88,8 +91,12 @@ def command(name: str, out: Path, sampling: Sampling, fmt: str = 'bag',
             wrote = f'{fmt} export {export.folder} ({", ".join(export.files)})'
             samples = int(export.gyro_stamp_ns.shape[0])
         if truth_csv is not None:
-            write_pose_csv(truth_csv, truth.stamp_ns, truth.x, truth.y, truth.yaw, truth.v,
-                           truth.d, force=force)
+            try:
+                write_pose_csv(truth_csv, truth.stamp_ns, truth.x, truth.y, truth.yaw, truth.v,
+                               truth.d, force=force)
+            except IoError:
+                shutil.rmtree(out, ignore_errors=True)  # no recording without its truth
+                raise
     except IoError as err:
         print(f'error: {err}', file=sys.stderr)
         return EXIT_USAGE
@@ -124,7 +131,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--rate', type=float, default=100.0,
                         help='sample rate of each sensor, Hz (default: %(default)s)')
     parser.add_argument('--rest', type=float, default=2.0,
-                        help='rest before the motion, s (default: %(default)s)')
+                        help='rest before the motion, s; the tracker averages the first '
+                             'rest_duration (1 s) of it (default: %(default)s)')
     parser.add_argument('--rest-after', type=float, default=2.0,
                         help='rest after the motion, s (default: %(default)s)')
     parser.add_argument('--tilt-shift-g', type=float, default=0.0, metavar='G',

@@ -12,7 +12,7 @@ from dataclasses import fields
 import math
 from pathlib import Path
 import sys
-from typing import Sequence, TYPE_CHECKING
+from typing import Callable, Sequence, TYPE_CHECKING
 
 from imu_planar_odom.cli.arguments import (
     ACCEL_UNITS, argtype, FORMAT_CHOICES, GYRO_UNITS, parse_columns, parse_start_time,
@@ -29,18 +29,28 @@ if TYPE_CHECKING:
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
 
+#: ``--bias`` choices.
+BIAS_MODES = ('rest', 'zero-drift')
+
 _DESCRIPTION = """\
-Track a recording offline with the tracker's core (Umek & Kos Algorithm 1 or 2), without DDS.
+Track a recording offline with the tracker's core (Umek & Kos Algorithms 1 and 2, and the
+planar strapdown Algorithm 3), without DDS.
 
 INPUT is a rosbag2 bag (directory or .mcap) with sensor_msgs/Imu, or one phone-app export
 (folder, zip or CSV files; see csv2bag --help). The phone must rest face-up for
 --rest-duration seconds before it moves: the biases are averaged there.
 
-Output CSV, one row per pose: t,x,y,yaw,v,d
+Bias modes (the README's accuracy table uses these names):
+  rest        --bias rest --no-zupt   the paper: the rest window's mean, nothing else
+  zupt        --zupt (default)        what the node does: stops detected, velocity zeroed,
+                                      biases refined at every stop
+  zero-drift  --bias zero-drift       offsets fitted so the velocity is zero at every stop
+
+Output CSV, one row per pose: t,x,y,yaw,v,d,stationary
   t    stamp, s (UTC epoch)          x, y  position in odom, m
   yaw  heading in odom, rad, CCW from odom +x, unwrapped
-  v    speed along base_link +x, m/s (signed for Algorithm 1)
-  d    path length, m
+  v    speed along base_link +x, m/s (signed for Algorithms 1 and 3)
+  d    path length, m                stationary  1 while a stop holds the pose, else 0
 odom is base_link when integration starts; base_link x = --forward-axis of the phone.
 """
 
@@ -60,24 +70,29 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
             accel_unit: str = 'm/s2', gyro_unit: str = 'rad/s', time_unit: str = 's',
             start_time_ns: int | None = None, bag_out: Path | None = None,
             plot_dir: Path | None = None, truth_csv: Path | None = None, force: bool = False,
-            quiet: bool = False) -> int:
+            quiet: bool = False, bias_mode: str = 'rest') -> int:
     """
     Run ``track``: read, calibrate, integrate, write; print ``error: …`` and return a code.
 
     :param truth_csv: a ground truth ``t,x,y,yaw,v,d`` (UTC s, m, rad, m/s, m) to score the
         track against and to draw in the plots.
+    :param bias_mode: ``'rest'`` (the rest window, refined at stops with ``cfg.zupt``) or
+        ``'zero-drift'`` (offsets fitted so the velocity is zero at every stop; offline only).
     :returns: 0 on success, 1 if no rest window was found, 2 on bad input or output.
     """
-    from imu_planar_odom.core.offline import track_arrays
+    from imu_planar_odom.core.offline import track_arrays, track_zero_drift
     from imu_planar_odom.io.atomic import check_output
     from imu_planar_odom.io.sources import load_recording
     from imu_planar_odom.io.trajectory_csv import write_trajectory_csv
 
     say = (lambda *_: None) if quiet else (lambda text: print(text))
     try:
-        check_output(out, force, inputs)
+        protected = [*inputs] + ([truth_csv] if truth_csv is not None else [])
+        check_output(out, force, protected)
         if bag_out is not None:
-            check_output(bag_out, force, inputs)
+            check_output(bag_out, force, protected)
+        if plot_dir is not None:
+            _check_plot_dir(plot_dir)
         truth = None
         if truth_csv is not None:
             from imu_planar_odom.io.trajectory_csv import read_trajectory_csv
@@ -89,7 +104,14 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
                                         progress=progress)
         say(f'input: {where}: {len(rec)} samples at {rec.rate_hz:.1f} Hz over '
             f'{rec.duration_s:.2f} s')
-        result = track_arrays(rec.stamp_ns, rec.accel, rec.gyro, cfg)
+        fit = None
+        if bias_mode == 'zero-drift':
+            zd = track_zero_drift(rec.stamp_ns, rec.accel, rec.gyro, cfg)
+            result, fit = zd.result, zd.fit
+            if zd.warning:
+                say(f'warning: {zd.warning}')
+        else:
+            result = track_arrays(rec.stamp_ns, rec.accel, rec.gyro, cfg)
         seen: dict[str, int] = {}
         for m in result.messages:
             kind = m.split(':')[0]
@@ -115,13 +137,21 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
             if b.tilt_exceeded:
                 say(f'warning: phone tilted {b.tilt_deg:.1f} deg > max_tilt_deg '
                     f'{cfg.max_tilt_deg:g} deg: gravity leaks into the planar axes')
+        _report_stops(result.stops, say)
+        if fit is not None:
+            for line in fit.describe():
+                say(line)
+        elif result.final_bias is not None and result.stops:
+            say(f'biases at the end: {result.final_bias.describe()}')
         tr = result.trajectory
         score_lines = _score(truth, truth_csv, tr) if truth is not None else []
         write_trajectory_csv(out, tr, force=force)
         c = result.counters
         dropped = {k: v for k, v in c.as_dict().items()
                    if k in ('non_finite', 'not_after', 'gaps', 'time_jumps', 'face_down') and v}
-        say(f'algorithm {cfg.algorithm}: {len(tr)} poses; final x={tr.x[-1]:+.3f} m, '
+        mode = 'zero-drift' if fit is not None else ('zupt' if cfg.zupt else 'rest')
+        say(f'algorithm {cfg.algorithm}, biases {mode}: {len(tr)} poses '
+            f'({int(tr.stationary.sum())} stationary); final x={tr.x[-1]:+.3f} m, '
             f'y={tr.y[-1]:+.3f} m, yaw={math.degrees(tr.yaw[-1]):+.1f} deg (unwrapped), '
             f'path length {tr.d[-1]:.3f} m'
             + (f'; {", ".join(f"{k}={v}" for k, v in dropped.items())}' if dropped else ''))
@@ -130,14 +160,13 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
         say(f'wrote {out}')
         if bag_out is not None:
             from imu_planar_odom.io.bag_writer import write_odometry_bag
-            from imu_planar_odom.core.covariance import odometry_diagonals
-            pose_cov, twist_cov = odometry_diagonals(tr.var_xy, tr.var_yaw, tr.var_v,
-                                                     tr.var_yaw_rate)
+            from imu_planar_odom.core.covariance import odometry_covariances
+            pose_cov, twist_cov = odometry_covariances(tr.cov)
             summary = write_odometry_bag(bag_out, tr.stamp_ns, tr.x, tr.y, tr.yaw, tr.v,
                                          tr.yaw_rate, pose_cov_diag=pose_cov,
                                          twist_cov_diag=twist_cov, force=force,
                                          path_period_s=1.0, path_min_distance_m=0.01,
-                                         path_max_poses=1000)
+                                         path_max_poses=1000, v_left=tr.v_left)
             say(f'wrote {bag_out} ({summary.message_count} messages: /odom, /path)')
         if plot_dir is not None:
             from imu_planar_odom.viz.plots import plot_recording, Track
@@ -155,12 +184,31 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
     return EXIT_OK
 
 
+def _check_plot_dir(plot_dir: Path) -> None:
+    """Refuse a plot folder that cannot be one, before anything is written."""
+    from imu_planar_odom.io.errors import OutputError
+    if plot_dir.exists() and not plot_dir.is_dir():
+        raise OutputError(f'{plot_dir}: --plot needs a folder, and this is a file')
+    try:
+        plot_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise OutputError(f'{plot_dir}: cannot create the plot folder: {err}') from err
+
+
+def _report_stops(stops: list[str], say: Callable[[str], None], first: int = 12) -> None:
+    """Print the stop lines of a ZUPT run: the first ``first``, then a count."""
+    for line in stops[:first]:
+        say(f'stop: {line}')
+    if len(stops) > first:
+        say(f'stop: ... {len(stops) - first} more stop lines')
+
+
 def _score(truth: dict[str, np.ndarray], truth_csv: Path, tr: Trajectory) -> list[str]:
     """Return the track's accuracy as lines; raise InputError when the two do not meet."""
     from imu_planar_odom.core.scoring import Reference, score_track
     from imu_planar_odom.io.errors import InputError
     if truth['t'].shape[0] < 2:
-        raise InputError(truth_csv, f'the truth holds {truth["t"].shape[0]} rows: expected two '
+        raise InputError(truth_csv, f'the truth holds {truth["t"].shape[0]} row(s): expected two '
                          'or more')
     ref = Reference(truth['t'], truth['x'], truth['y'], truth['yaw'], truth['d'])
     try:
@@ -198,12 +246,21 @@ def build_parser() -> argparse.ArgumentParser:
     defaults = TrackerConfig()
     for f in fields(TrackerConfig):
         kind = type(getattr(defaults, f.name))
-        extra = {'choices': (1, 2)} if f.name == 'algorithm' else {}
+        extra: dict[str, object] = {'type': kind}
+        if f.name == 'algorithm':
+            extra['choices'] = (1, 2, 3)
         if f.name == 'forward_axis':
-            extra = {'choices': ('+y', '-y', '+x', '-x')}
-        parser.add_argument(_CORE_FLAGS[f.name], type=kind, default=getattr(defaults, f.name),
+            extra['choices'] = ('+y', '-y', '+x', '-x')
+        if kind is bool:
+            extra = {'action': argparse.BooleanOptionalAction}
+        parser.add_argument(_CORE_FLAGS[f.name], default=getattr(defaults, f.name),
                             dest=f.name, help=f'{_param_help(f.name)} (default: %(default)s)',
                             **extra)
+    parser.add_argument('--bias', default='rest', choices=BIAS_MODES,
+                        help='rest: the rest window (refined at each stop with --zupt, the '
+                             "node's default); zero-drift: offsets fitted per moving segment so "
+                             'the velocity is zero at every stop, offline only (needs a rest '
+                             'at the end; ignores --zupt) (default: %(default)s)')
     parser.add_argument('--topic', help='bag input: the Imu topic, when the bag has several')
     parser.add_argument('--format', default='auto', choices=FORMAT_CHOICES,
                         help='phone export: the app (default: auto, from headers and names)')
@@ -247,7 +304,7 @@ def main(argv: list[str] | None = None) -> int:
                    columns=args.columns, accel_unit=args.accel_unit, gyro_unit=args.gyro_unit,
                    time_unit=args.time_unit, start_time_ns=args.start_time,
                    bag_out=args.bag_out, plot_dir=args.plot, truth_csv=args.truth,
-                   force=args.force,
+                   force=args.force, bias_mode=args.bias,
                    quiet=args.quiet)
 
 

@@ -21,9 +21,18 @@ Algorithm 2 (accelerometer only, eqs. 4-7)::
     r[n]     = r[n-1] + dt·V[n]
     d[n]     = d[n-1] + dt·|V[n]|
 
+Algorithm 3 (planar strapdown, beyond the paper: motion in any direction)::
+
+    alpha[n] = alpha[n-1] + dt·w_z[n]            heading from the gyro, as Algorithm 1
+    V[n]     = V[n-1] + dt·(a_fwd[n] + i·a_left[n])·e^{i·alpha[n]}
+    r[n]     = r[n-1] + dt·V[n]
+    d[n]     = d[n-1] + dt·|V[n]|
+
 ``(a_fwd + i·a_left)·e^{i·alpha}`` is the paper's Rot(alpha - pi/2) applied to (a_x, a_y) for a
 phone with +y forward. Algorithm 2 cannot represent reversing: its speed is |V| >= 0 and its
-heading is the direction of travel, so driving backwards reads as turning around.
+heading is the direction of travel, so driving backwards reads as turning around. Algorithm 3
+follows a phone slid sideways or an omnidirectional robot crabbing: its body velocity
+``V·e^{-i·alpha}`` has a forward part ``v`` and a leftward part ``v_left``.
 """
 
 from __future__ import annotations
@@ -47,6 +56,8 @@ class PlanarState:
     :param yaw_rate: heading rate, rad/s about +z (bias-corrected w_z for Algorithm 1; the
         change of alpha over dt for Algorithm 2).
     :param d: path length travelled, m (eq. 7).
+    :param v_left: velocity along base_link +y, m/s (Algorithm 3; 0 for Algorithms 1 and 2,
+        which assume no sideways motion).
     """
 
     x: float = 0.0
@@ -55,6 +66,7 @@ class PlanarState:
     v: float = 0.0
     yaw_rate: float = 0.0
     d: float = 0.0
+    v_left: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -68,6 +80,7 @@ class BatchResult:
     :param v: (N,) m/s.
     :param yaw_rate: (N,) rad/s.
     :param d: (N,) m.
+    :param v_left: (N,) m/s, or ``None`` for the algorithms without sideways motion.
     """
 
     x: np.ndarray
@@ -76,6 +89,7 @@ class BatchResult:
     v: np.ndarray
     yaw_rate: np.ndarray
     d: np.ndarray
+    v_left: np.ndarray | None = None
 
 
 class Algorithm1:
@@ -199,17 +213,70 @@ class Algorithm2:
         return BatchResult(x=x, y=y, yaw=yaw, v=speed, yaw_rate=rate, d=d)
 
 
-ALGORITHMS = {1: Algorithm1, 2: Algorithm2}
+class Algorithm3:
+    """Planar strapdown: heading from the gyro, 2-D velocity from both accelerometer axes."""
+
+    number = 3
+
+    def __init__(self, start: PlanarState | None = None) -> None:
+        """Start at ``start`` (default: origin, at rest), body velocity (v, v_left)."""
+        s = start or PlanarState()
+        self._r = complex(s.x, s.y)
+        self._yaw, self._d = s.yaw, s.d
+        self._vel = complex(s.v, s.v_left) * cmath.exp(1j * s.yaw)
+
+    def step(self, dt: float, a_fwd: float, a_left: float, w_z: float) -> PlanarState:
+        """
+        Integrate one sample.
+
+        :param dt: time since the previous sample, s.
+        :param a_fwd: bias-corrected forward specific force, m/s².
+        :param a_left: bias-corrected leftward specific force, m/s².
+        :param w_z: bias-corrected yaw rate, rad/s about +z.
+        :returns: the state after the sample.
+        """
+        yaw = self._yaw + dt * w_z
+        c, sn = math.cos(yaw), math.sin(yaw)
+        vel = self._vel + dt * complex(a_fwd * c - a_left * sn, a_fwd * sn + a_left * c)
+        r = self._r + dt * vel
+        d = self._d + dt * abs(vel)
+        self._vel, self._yaw, self._r, self._d = vel, yaw, r, d
+        # Body velocity: V rotated back by the heading.
+        v = vel.real * c + vel.imag * sn
+        v_left = -vel.real * sn + vel.imag * c
+        return PlanarState(x=r.real, y=r.imag, yaw=yaw, v=v, yaw_rate=w_z, d=d, v_left=v_left)
+
+    @staticmethod
+    def batch(dt: np.ndarray, a_fwd: np.ndarray, a_left: np.ndarray, w_z: np.ndarray,
+              start: PlanarState | None = None, min_speed: float = 0.0) -> BatchResult:
+        """Vectorised twin of :meth:`step` (same units; ``min_speed`` unused)."""
+        s = start or PlanarState()
+        yaw = s.yaw + np.cumsum(dt * w_z)
+        c, sn = np.cos(yaw), np.sin(yaw)
+        v0 = complex(s.v, s.v_left) * cmath.exp(1j * s.yaw)
+        vel_re = v0.real + np.cumsum(dt * (a_fwd * c - a_left * sn))
+        vel_im = v0.imag + np.cumsum(dt * (a_fwd * sn + a_left * c))
+        x = s.x + np.cumsum(dt * vel_re)
+        y = s.y + np.cumsum(dt * vel_im)
+        d = s.d + np.cumsum(dt * np.hypot(vel_re, vel_im))
+        return BatchResult(x=x, y=y, yaw=yaw, v=vel_re * c + vel_im * sn,
+                           yaw_rate=np.asarray(w_z, float).copy(), d=d,
+                           v_left=-vel_re * sn + vel_im * c)
+
+
+ALGORITHMS = {1: Algorithm1, 2: Algorithm2, 3: Algorithm3}
 
 
 def make_algorithm(number: int, start: PlanarState | None = None,
-                   min_speed: float = 0.01) -> Algorithm1 | Algorithm2:
-    """Return a fresh integrator for algorithm ``number`` (1 or 2)."""
+                   min_speed: float = 0.01) -> Algorithm1 | Algorithm2 | Algorithm3:
+    """Return a fresh integrator for algorithm ``number`` (1, 2 or 3)."""
     if number == 1:
         return Algorithm1(start)
     if number == 2:
         return Algorithm2(start, min_speed=min_speed)
-    raise ValueError(f'algorithm must be 1 or 2, got {number!r}')
+    if number == 3:
+        return Algorithm3(start)
+    raise ValueError(f'algorithm must be 1, 2 or 3, got {number!r}')
 
 
 def _wrap(angle: float) -> float:

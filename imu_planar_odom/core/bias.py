@@ -22,6 +22,7 @@ import math
 from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.errors import FaceDownError
 from imu_planar_odom.core.frames import axis_map
+from imu_planar_odom.core.noise import DEFAULT_LAGS, long_run_std, predictive_factor
 import numpy as np
 
 #: A rest window holds at least this many samples, however short ``rest_duration`` is.
@@ -47,6 +48,11 @@ class RestBias:
     :param samples: number of samples averaged.
     :param start_ns: stamp of the window's first sample, ns.
     :param end_ns: stamp of the window's last sample, ns; integration starts here.
+    :param accel_lr_std: long-run noise of a_x, a_y, a_z, m/s², phone frame: the level that
+        governs sums and means of the samples (:mod:`imu_planar_odom.core.noise`), raised by
+        the predictive factor for a level estimated from the window itself. The standard
+        errors are these over √samples.
+    :param gyro_lr_std: likewise for w_x, w_y, w_z, rad/s.
     """
 
     a_fwd: float
@@ -63,11 +69,20 @@ class RestBias:
     samples: int
     start_ns: int
     end_ns: int
+    accel_lr_std: tuple[float, float, float] | None = None
+    gyro_lr_std: tuple[float, float, float] | None = None
 
     @property
     def a_fwd_std(self) -> float:
         """Per-sample noise of a_fwd, m/s² (the phone axis named by ``forward_axis``)."""
         return float(math.hypot(*self.accel_std[:2]) / math.sqrt(2.0))
+
+    @property
+    def a_fwd_lr_std(self) -> float:
+        """Long-run noise of a_fwd, m/s² (:attr:`accel_lr_std`; else the per-sample one)."""
+        if self.accel_lr_std is None:
+            return self.a_fwd_std
+        return float(math.hypot(*self.accel_lr_std[:2]) / math.sqrt(2.0))
 
     def describe(self) -> str:
         """Return a one-line summary with units, for logs."""
@@ -101,17 +116,21 @@ def bias_from_window(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
             f'(tilt {tilt:.0f} deg); lay it screen-up (a_z ≈ +9.8 m/s²)')
     amap = axis_map(cfg.forward_axis)
     b_fwd, b_left = amap.to_body(float(a_mean[0]), float(a_mean[1]))
-    se_a = a_std / math.sqrt(n)
+    scale = math.sqrt(predictive_factor(n)) if n > 2 * DEFAULT_LAGS + 3 else 1.0
+    a_lr = tuple(scale * long_run_std(accel[:, k]) for k in range(3))
+    g_lr = tuple(scale * long_run_std(gyro[:, k]) for k in range(3))
+    se_a = np.asarray(a_lr) / math.sqrt(n)
     # a_fwd and a_left are each one phone axis (possibly negated): same standard error.
     se_fwd, se_left = amap.to_body(float(se_a[0]), float(se_a[1]))
     return RestBias(
         a_fwd=b_fwd, a_left=b_left, w_z=float(g_mean[2]),
-        a_fwd_se=abs(se_fwd), a_left_se=abs(se_left), w_z_se=float(g_std[2] / math.sqrt(n)),
+        a_fwd_se=abs(se_fwd), a_left_se=abs(se_left), w_z_se=float(g_lr[2] / math.sqrt(n)),
         accel_std=(float(a_std[0]), float(a_std[1]), float(a_std[2])),
         gyro_std=(float(g_std[0]), float(g_std[1]), float(g_std[2])),
         accel_mean=(float(a_mean[0]), float(a_mean[1]), float(a_mean[2])),
         tilt_deg=tilt, tilt_exceeded=tilt > cfg.max_tilt_deg, samples=n,
-        start_ns=int(stamp_ns[0]), end_ns=int(stamp_ns[-1]))
+        start_ns=int(stamp_ns[0]), end_ns=int(stamp_ns[-1]),
+        accel_lr_std=tuple(float(v) for v in a_lr), gyro_lr_std=tuple(float(v) for v in g_lr))
 
 
 class RestWindowEstimator:

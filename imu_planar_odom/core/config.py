@@ -20,7 +20,8 @@ class TrackerConfig:
     Settings of the calibration and integration pipeline.
 
     :param algorithm: 1 = accelerometer a_fwd + gyro w_z (eqs. 2-3), 2 = accelerometer only
-        (eqs. 4-7).
+        (eqs. 4-7), 3 = planar strapdown (gyro heading, both accelerometer axes: motion in any
+        direction).
     :param forward_axis: phone axis that points forward (base_link +x): ``+y`` (the paper's 1_y),
         ``-y``, ``+x``, ``-x``.
     :param rest_duration: length of the rest window averaged for the biases, s.
@@ -36,6 +37,17 @@ class TrackerConfig:
     :param time_jump_reset: a stamp earlier than the previous one by more than this restarts
         calibration from scratch (a looping bag), s.
     :param initial_yaw: heading alpha[0] of base_link in odom, rad, counter-clockwise from +x.
+    :param zupt: detect stops and apply zero-velocity updates (beyond the paper; see
+        :mod:`imu_planar_odom.core.stationary`).
+    :param zupt_window: length of the sliding stillness window, s.
+    :param zupt_accel_std_max: largest standard deviation of any accelerometer axis over the
+        window for it to be still, m/s².
+    :param zupt_gyro_max: largest |bias-corrected w_z| of any sample in the window, rad/s.
+    :param zupt_speed: a still window starts a stop only while the estimated speed is at most
+        this, m/s (a cruise at constant velocity reads like rest).
+    :param zupt_pose_correction: when a stop begins, also correct the pose for the drift that
+        the velocity found there reveals (a one-off shift while the phone is still); false
+        keeps the published pose strictly continuous.
     """
 
     algorithm: int = 1
@@ -49,6 +61,12 @@ class TrackerConfig:
     max_dt: float = 0.5
     time_jump_reset: float = 1.0
     initial_yaw: float = 0.0
+    zupt: bool = True
+    zupt_window: float = 0.5
+    zupt_accel_std_max: float = 0.04
+    zupt_gyro_max: float = 0.03
+    zupt_speed: float = 0.1
+    zupt_pose_correction: bool = True
 
     def __post_init__(self) -> None:
         """Validate every field; raise :class:`ConfigError` naming the first bad one."""
@@ -84,6 +102,10 @@ RANGES: dict[str, tuple[float, float, str]] = {
     'max_dt': (1e-4, 60.0, 's'),
     'time_jump_reset': (1e-3, 3600.0, 's'),
     'initial_yaw': (-math.pi, math.pi, 'rad'),
+    'zupt_window': (0.02, 60.0, 's'),
+    'zupt_accel_std_max': (1e-6, 10.0, 'm/s²'),
+    'zupt_gyro_max': (1e-6, 10.0, 'rad/s'),
+    'zupt_speed': (0.0, 10.0, 'm/s'),
 }
 
 
@@ -95,12 +117,17 @@ def check_value(name: str, value: object) -> str | None:
     start-up is refused live with the same sentence.
     """
     if name == 'algorithm':
-        if isinstance(value, bool) or value not in (1, 2):
-            return f'algorithm must be 1 (accel + gyro) or 2 (accel only), got {value!r}'
+        if isinstance(value, bool) or value not in (1, 2, 3):
+            return (f'algorithm must be 1 (accel + gyro), 2 (accel only) or 3 (planar '
+                    f'strapdown, any direction), got {value!r}')
         return None
     if name == 'forward_axis':
         if value not in FORWARD_AXES:
             return f'forward_axis must be one of {", ".join(FORWARD_AXES)}, got {value!r}'
+        return None
+    if name in ('zupt', 'zupt_pose_correction'):
+        if not isinstance(value, bool):
+            return f'{name} must be true or false, got {value!r}'
         return None
     if name in RANGES:
         low, high, unit = RANGES[name]

@@ -1,44 +1,132 @@
 """
-A documented diagonal covariance grown from the rest-window noise (a heuristic, not a filter).
+The Odometry covariance, propagated from the sensor noise and the bias uncertainty.
 
-With per-sample accelerometer noise sigma_a (m/s²) and gyro noise sigma_w (rad/s) measured
-over the rest window, bias standard errors se_a, se_w, and T the time since integration began::
+Algorithms 1 and 3: an error-state covariance, exact for the linearised recursions of
+:mod:`imu_planar_odom.core.algorithms` (linearised about the estimated trajectory). Errors are
+estimate minus truth; positions in m (odom), heading alpha in rad, velocities in m/s. The
+bias-corrected inputs carry
 
-    var_v   = sigma_a²·Σdt² + (se_a·T)²                      speed, (m/s)²
-    var_yaw = sigma_w²·Σdt² + (se_w·T)²                      Algorithm 1, rad²
-    var_yaw = min(var_v / max(v², min_speed²), pi²)          Algorithm 2, rad²
-    std_xy  = Σ dt·sqrt(var_v + v²·var_yaw)                  each of x and y, m
+- white accelerometer noise on base_link x and y, standard deviation σ_f, σ_l per sample
+  (m/s²; the *long-run* value of :mod:`imu_planar_odom.core.noise`, since merged phone data
+  is serially correlated and sums are what matter), and white gyro noise σ_w (rad/s);
+- constant bias errors δb_f, δb_l (m/s²) and δb_w (rad/s), the rest window's (or a stop's)
+  estimation error, variance = its standard error squared, independent of the noise after it;
+- a carried pose error over (x, y, yaw) with covariance P0 (zero at calibration, the pose at
+  a stop after a zero-velocity update), optionally correlated with the bias errors (C0) when
+  the biases were not estimated afresh.
 
-The published yaw rate has variance sigma_w² + se_w² (Algorithm 1) or is unobserved
-(Algorithm 2). The position term adds standard deviations (errors fully correlated in time),
-so it errs on the large side. x and y get the same variance; the published pose covariance
-puts var_xy on x and y, var_yaw on yaw, and a large value (1e6) on the unobserved z, roll and
-pitch.
+With u = e^{i·alpha} (complex numbers are planar vectors), T_n = Σ_{k<=n} dt_k and n_k, m_k
+the accelerometer and gyro noise of sample k, the linearised errors of Algorithm 1 are::
+
+    δv_n     = Σ_k dt_k·(n_k - δb_f)
+    δalpha_n = δalpha_0 + Σ_k dt_k·(m_k - δb_w)
+    δr_n     = δr_0 + Σ_m dt_m·(u_m·δv_m + i·v_m·u_m·δalpha_m)
+
+and of Algorithm 3 (body noise ñ = n_f + i·n_l, body bias δb = δb_f + i·δb_l, world
+acceleration A = (a_fwd + i·a_left)·u, world velocity V)::
+
+    δV_n     = Σ_k dt_k·(u_k·(ñ_k - δb) + i·A_k·δalpha_k)
+    δr_n     = δr_0 + Σ_m dt_m·δV_m
+
+Swapping the order of the sums turns every covariance into a handful of cumulative sums. For
+example the accelerometer noise n_k reaches δr_n through dt_k·(U_n - U_{k-1}), U = Σ dt·u,
+so its part of cov(δr_n) is σ_f²·(S0·U_n·U_nᵀ - U_n·S1ᵀ - S1·U_nᵀ + S2) with S0 = Σ dt²,
+S1 = Σ dt_k²·U_{k-1}, S2 = Σ dt_k²·U_{k-1}·U_{k-1}ᵀ; a bias error δb_f reaches it through
+-Σ dt_m·T_m·u_m, a heading error δalpha_0 through i·(r_n - r_0). :class:`ErrorCovariance`
+keeps these sums (about 20 floats for Algorithm 1, 40 for Algorithm 3; constant cost per
+sample, plain floats) and :func:`error_covariance_batch` forms them with ``np.cumsum``; both
+evaluate the same expressions (:func:`_assemble1`, :func:`_assemble3`), so they agree to
+rounding.
+
+The published twist is in base_link: for Algorithm 3 the body velocity e^{-i·alpha}·V, whose
+error also carries the heading error, -i·v_body·δalpha. The yaw rate is the bias-corrected
+gyro, variance σ_w² + var(δb_w). Algorithms 1 and 2 have no sideways velocity: v_left is
+unobserved. A zero-velocity update (:meth:`ErrorCovariance.zupt`) sets the velocity error to
+zero (the phone is known to rest) and carries the pose covariance unchanged into the next
+segment: the pose estimate is not corrected by it, so its error is what it was.
+
+One term is not noise: the rectangle rule integrates each step with its end values, so the
+pose published at stamp t_n is that of about t_n + dt (for instantaneous samples), an error
+dt·V along the velocity. Its outer product (dt·V)(dt·V)ᵀ is added to the (x, y) block
+(``NoiseModel.timing_samples``, default one sample; a mean-square term, gone at rest and not
+carried through a stop). It matters only where the covariance is thin: shortly after a start,
+and across the track just after a turn.
+
+The position covariance is not monotone in general: a constant speed error closes a loop
+(U returns to 0 after a full turn), and the covariance follows. Driving straight it grows
+as T³ (noise) and T⁴ (bias), with distance through the heading terms.
+
+Assumptions, stated: the noise is white at the long-run level (so it is right for sums over
+more than a few samples), the bias is constant over the segment, the errors stay small
+enough for the linearisation (the heading error well under a radian), the phone lies level,
+the rest window ends before the samples that are integrated, and the motion is smooth on the
+scale of a sample: a yaw rate that steps between two samples (a simulated track of straights
+and arcs) leaves a heading error of up to dt·Δw that no noise term describes.
+
+Checked (``test/test_covariance.py``) against a dense error-state recursion (equal to
+rounding), a Monte-Carlo of the recursion itself, and the normalised estimation error
+squared of the position on 50 seeded simulations of the ``loop`` (rest window biases, long-run
+noise from the same window, :meth:`NoiseModel.from_samples`): the mean NEES at 10 moments
+lies in the two-sided 95 % chi-square band (1.48 to 2.59) for Algorithms 1 and 3. Over 1000
+seeds it is 1.8 to 2.0 for Algorithm 1, and 2.0 to 2.3 for Algorithm 3, whose rectangle rule
+also loses speed in turns (the centripetal acceleration rotated by the heading at the end of
+the step); without the perfect-phone error both are 1.8 to 2.0. The old heuristic's mean is
+0.1 to 0.6 over the second half of the motion (3 to 20 times too wide in variance).
+
+Algorithm 2 (heading = arg V) keeps the documented heuristic diagonal (an upper bound, not a
+filter): with T the time since the segment began::
+
+    var_v   = σ_a²·Σdt² + (se_a·T)²                                 speed, (m/s)²
+    var_yaw = min(var_v / max(v², min_speed²), π²)                   rad²
+    std_xy  = Σ dt·sqrt(var_v + v²·var_yaw)                          each of x and y, m
+
+(:class:`DiagonalCovariance`, :func:`covariance_batch`; for Algorithm 1 the same heuristic
+uses var_yaw = σ_w²·Σdt² + (se_w·T)², kept for the callers that still publish it.)
+
+The Odometry layout (:func:`odometry_covariances`, :func:`fill_odometry_covariance`): the pose
+covariance is row-major 6x6 over (x, y, z, roll, pitch, yaw) with the full (x, y, yaw) block;
+the twist covariance over (vx, vy, vz, wx, wy, wz) in base_link with the (vx, vy, wz) block.
+Unobserved entries (z, roll, pitch, vz, wx, wy; vy for Algorithms 1 and 2; wz for Algorithm 2)
+get :data:`UNOBSERVED_VARIANCE`.
 """
 
 from __future__ import annotations
 
+from collections.abc import MutableSequence
 from dataclasses import dataclass
 import math
 
+from imu_planar_odom.core.algorithms import BatchResult, PlanarState
 from imu_planar_odom.core.bias import RestBias
+from imu_planar_odom.core.noise import DEFAULT_LAGS, long_run_std, predictive_factor
 import numpy as np
 
+#: Variance published for what this odometry does not observe (z, roll, pitch, ...).
 UNOBSERVED_VARIANCE = 1e6
 ArrayOrFloat = np.ndarray | float
+Matrix3 = tuple[tuple[float, float, float], tuple[float, float, float],
+                tuple[float, float, float]]
+ZERO3: Matrix3 = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
 
 
 @dataclass(frozen=True)
 class NoiseModel:
     """
-    Noise levels taken from a :class:`RestBias`.
+    Noise levels and bias uncertainties, base_link (x forward, y left, z up).
 
-    :param sigma_a: per-sample noise of the body acceleration, m/s².
-    :param sigma_w: per-sample noise of w_z, rad/s.
-    :param se_a: standard error of the acceleration bias, m/s².
+    The first six fields keep their old meaning; the last two default to the forward values.
+
+    :param sigma_a: white noise of a_fwd per sample, m/s² (use the long-run value).
+    :param sigma_w: white noise of w_z per sample, rad/s.
+    :param se_a: standard error of the a_fwd bias, m/s².
     :param se_w: standard error of the w_z bias, rad/s.
-    :param algorithm: 1 or 2 (chooses the heading variance).
+    :param algorithm: 1, 2 or 3.
     :param min_speed: Algorithm 2's heading hold speed, m/s.
+    :param sigma_a_left: white noise of a_left per sample, m/s² (``None``: ``sigma_a``).
+    :param se_a_left: standard error of the a_left bias, m/s² (``None``: ``se_a``).
+    :param timing_samples: the pose's timing error in samples (Algorithms 1 and 3): the
+        rectangle rule puts the pose at stamp t_n about one sample ahead, an error of
+        dt·V along the velocity; its outer product times this squared is included. 0: off.
     """
 
     sigma_a: float
@@ -47,31 +135,849 @@ class NoiseModel:
     se_w: float
     algorithm: int
     min_speed: float
+    sigma_a_left: float | None = None
+    se_a_left: float | None = None
+    timing_samples: float = 1.0
+
+    @property
+    def sigma_fwd(self) -> float:
+        """White noise of a_fwd, m/s²."""
+        return self.sigma_a
+
+    @property
+    def sigma_left(self) -> float:
+        """White noise of a_left, m/s²."""
+        return self.sigma_a if self.sigma_a_left is None else self.sigma_a_left
+
+    @property
+    def var_b_fwd(self) -> float:
+        """Variance of the a_fwd bias error, (m/s²)²."""
+        return self.se_a * self.se_a
+
+    @property
+    def var_b_left(self) -> float:
+        """Variance of the a_left bias error, (m/s²)²."""
+        se = self.se_a if self.se_a_left is None else self.se_a_left
+        return se * se
+
+    @property
+    def var_b_w(self) -> float:
+        """Variance of the w_z bias error, (rad/s)²."""
+        return self.se_w * self.se_w
+
+    @property
+    def se_a_max(self) -> float:
+        """Return the larger accelerometer bias standard error, m/s² (the heuristic's se_a)."""
+        return max(self.se_a, math.sqrt(self.var_b_left))
 
     @classmethod
     def from_bias(cls, bias: RestBias, algorithm: int, min_speed: float) -> NoiseModel:
-        """Build the model from the rest-window statistics."""
-        return cls(sigma_a=bias.a_fwd_std, sigma_w=bias.gyro_std[2],
-                   se_a=max(bias.a_fwd_se, bias.a_left_se), se_w=bias.w_z_se,
-                   algorithm=algorithm, min_speed=min_speed)
+        """
+        Build the model from a :class:`RestBias` (a rest window, or the estimate after a stop).
+
+        The bias variances are the standard errors the estimate reports (``a_fwd_se``,
+        ``a_left_se``, ``w_z_se``). The white noise is the long-run standard deviation when
+        the bias carries it (``accel_lr_std``, ``gyro_lr_std``: phone frame, like
+        ``accel_std``), else the per-sample ``accel_std``/``gyro_std`` (which under-states
+        the noise of merged phone data: see :mod:`imu_planar_odom.core.noise`). Like
+        :attr:`RestBias.a_fwd_std`, a_fwd and a_left get the RMS of the phone x and y values.
+        """
+        lr_a = getattr(bias, 'accel_lr_std', None)
+        lr_g = getattr(bias, 'gyro_lr_std', None)
+        sigma_a = (math.hypot(lr_a[0], lr_a[1]) / math.sqrt(2.0) if lr_a is not None
+                   else bias.a_fwd_std)
+        sigma_w = lr_g[2] if lr_g is not None else bias.gyro_std[2]
+        return cls(sigma_a=float(sigma_a), sigma_w=float(sigma_w), se_a=bias.a_fwd_se,
+                   se_w=bias.w_z_se, algorithm=algorithm, min_speed=min_speed,
+                   sigma_a_left=float(sigma_a), se_a_left=bias.a_left_se)
+
+    @classmethod
+    def from_variances(cls, sigma_fwd: float, sigma_left: float, sigma_w: float,
+                       var_b_fwd: float, var_b_left: float, var_b_w: float, algorithm: int,
+                       min_speed: float = 0.01) -> NoiseModel:
+        """
+        Build the model from explicit values.
+
+        :param sigma_fwd: white (long-run) noise of a_fwd per sample, m/s²; ``sigma_left``
+            likewise of a_left.
+        :param sigma_w: white noise of w_z per sample, rad/s.
+        :param var_b_fwd: variance of the a_fwd bias error, (m/s²)²; ``var_b_left`` of a_left.
+        :param var_b_w: variance of the w_z bias error, (rad/s)².
+        :param algorithm: 1, 2 or 3.
+        :param min_speed: Algorithm 2's heading hold speed, m/s.
+        """
+        return cls(sigma_a=sigma_fwd, sigma_w=sigma_w, se_a=math.sqrt(var_b_fwd),
+                   se_w=math.sqrt(var_b_w), algorithm=algorithm, min_speed=min_speed,
+                   sigma_a_left=sigma_left, se_a_left=math.sqrt(var_b_left))
+
+    @classmethod
+    def from_samples(cls, a_fwd: np.ndarray, a_left: np.ndarray, w_z: np.ndarray,
+                     algorithm: int, min_speed: float = 0.01, lags: int = DEFAULT_LAGS,
+                     predictive: bool = True) -> NoiseModel:
+        """
+        Build the model from the samples of the still window whose means are the biases.
+
+        Each noise is :func:`~imu_planar_odom.core.noise.long_run_std` of its samples and
+        each bias standard error that over √n (the variance of a mean of correlated noise).
+
+        :param a_fwd: (n,) forward specific force over the window, m/s² (base_link).
+        :param a_left: (n,) leftward specific force, m/s².
+        :param w_z: (n,) yaw rate, rad/s.
+        :param lags: autocovariance lags of the long-run estimate.
+        :param predictive: raise every variance by
+            :func:`~imu_planar_odom.core.noise.predictive_factor` (the noise level is itself
+            estimated from the window: about 1.1 for 100 samples).
+        """
+        n = len(a_fwd)
+        scale = math.sqrt(predictive_factor(n, lags)) if predictive else 1.0
+        s_f, s_l, s_w = (scale * long_run_std(x, lags) for x in (a_fwd, a_left, w_z))
+        root = math.sqrt(max(n, 1))
+        return cls(sigma_a=s_f, sigma_w=s_w, se_a=s_f / root, se_w=s_w / root,
+                   algorithm=algorithm, min_speed=min_speed, sigma_a_left=s_l,
+                   se_a_left=s_l / root)
+
+
+@dataclass(frozen=True)
+class OdometryCovariance:
+    """
+    The published covariance: pose (x, y, yaw) in odom and twist (v, v_left, yaw rate).
+
+    Fields are floats (one sample) or (N,) arrays (:func:`error_covariance_batch`).
+
+    :param x_x: var(x), m²; ``x_y`` cov(x, y), m²; ``y_y`` var(y), m².
+    :param x_yaw: cov(x, yaw), m·rad; ``y_yaw`` likewise.
+    :param yaw_yaw: var(yaw), rad².
+    :param v_v: var of the speed along base_link +x, (m/s)².
+    :param v_vl: cov(v, v_left), (m/s)².
+    :param vl_vl: var of v_left, (m/s)² (:data:`UNOBSERVED_VARIANCE` for Algorithms 1, 2).
+    :param v_w: cov(v, yaw rate), m/s·rad/s; ``vl_w`` likewise for v_left.
+    :param w_w: var of the yaw rate, (rad/s)² (unobserved for Algorithm 2).
+    """
+
+    x_x: ArrayOrFloat
+    x_y: ArrayOrFloat
+    y_y: ArrayOrFloat
+    x_yaw: ArrayOrFloat
+    y_yaw: ArrayOrFloat
+    yaw_yaw: ArrayOrFloat
+    v_v: ArrayOrFloat
+    v_vl: ArrayOrFloat
+    vl_vl: ArrayOrFloat
+    v_w: ArrayOrFloat
+    vl_w: ArrayOrFloat
+    w_w: ArrayOrFloat
+
+    @property
+    def var_xy(self) -> ArrayOrFloat:
+        """
+        Return the larger eigenvalue of the (x, y) block, m².
+
+        Put on both x and y of a diagonal, it bounds the full block (for callers that publish
+        one variance for x and y).
+        """
+        half = 0.5 * (self.x_x - self.y_y)
+        return 0.5 * (self.x_x + self.y_y) + (half * half + self.x_y * self.x_y) ** 0.5
+
+    def pose_matrix(self) -> np.ndarray:
+        """Return the (x, y, yaw) covariance, shape (3, 3) or (N, 3, 3)."""
+        return _sym3(self.x_x, self.x_y, self.x_yaw, self.y_y, self.y_yaw, self.yaw_yaw)
+
+    def twist_matrix(self) -> np.ndarray:
+        """Return the (v, v_left, yaw rate) covariance, shape (3, 3) or (N, 3, 3)."""
+        return _sym3(self.v_v, self.v_vl, self.v_w, self.vl_vl, self.vl_w, self.w_w)
+
+
+def _sym3(a: ArrayOrFloat, b: ArrayOrFloat, c: ArrayOrFloat, d: ArrayOrFloat,
+          e: ArrayOrFloat, f: ArrayOrFloat) -> np.ndarray:
+    """Return [[a, b, c], [b, d, e], [c, e, f]] stacked on the last two axes."""
+    a, b, c, d, e, f = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64)
+                                             for v in (a, b, c, d, e, f)))
+    return np.stack([np.stack([a, b, c], -1), np.stack([b, d, e], -1),
+                     np.stack([c, e, f], -1)], -2)
+
+
+@dataclass(frozen=True)
+class CarriedCovariance:
+    """
+    What a segment starts from: the pose covariance and its correlation with the biases.
+
+    :param pose: 3x3 covariance over (x, y, yaw) in odom: m², m·rad, rad².
+    :param pose_bias: 3x3 cross-covariance of (x, y, yaw) with the bias errors (δb_f, δb_l,
+        δb_w): m·m/s², rad·m/s², ... Zero when the segment's biases are estimated afresh
+        (independent of everything before).
+    """
+
+    pose: Matrix3 = ZERO3
+    pose_bias: Matrix3 = ZERO3
+
+    @classmethod
+    def from_matrix(cls, pose: np.ndarray, pose_bias: np.ndarray | None = None
+                    ) -> CarriedCovariance:
+        """Build from (3, 3) arrays (``pose_bias`` default: zero)."""
+        def tup(m: np.ndarray) -> Matrix3:
+            m = np.asarray(m, dtype=np.float64).reshape(3, 3)
+            return tuple(tuple(float(v) for v in row) for row in m)  # type: ignore[return-value]
+        return cls(tup(pose), ZERO3 if pose_bias is None else tup(pose_bias))
+
+    @property
+    def is_zero(self) -> bool:
+        """Return True when nothing is carried (the first segment)."""
+        return self.pose == ZERO3 and self.pose_bias == ZERO3
 
 
 def yaw_rate_variance(model: NoiseModel) -> float:
     """
     Return the variance of the published yaw rate, (rad/s)².
 
-    Algorithm 1 publishes the bias-corrected gyro: its per-sample noise plus the bias error.
-    Algorithm 2 differentiates arg V, which the rest window says nothing about: unobserved.
+    Algorithms 1 and 3 publish the bias-corrected gyro: its per-sample noise plus the bias
+    error. Algorithm 2 differentiates arg V, which the rest window says nothing about.
     """
-    if model.algorithm == 1:
+    if model.algorithm in (1, 3):
         return model.sigma_w ** 2 + model.se_w ** 2
     return UNOBSERVED_VARIANCE
+
+
+# -- the linear combination shared by both forms -------------------------------------------
+
+Vec3 = tuple[ArrayOrFloat, ArrayOrFloat, ArrayOrFloat]
+
+
+class _Start:
+    """The constant part of a segment: noise, bias variances and the carried covariance."""
+
+    __slots__ = ('sf2', 'sl2', 'sw2', 'b', 'p0', 'c0', 'zero_p0', 'zero_c0', 'tk2')
+
+    def __init__(self, model: NoiseModel, carried: CarriedCovariance) -> None:
+        """Take the squares once."""
+        self.sf2 = model.sigma_fwd ** 2
+        self.sl2 = model.sigma_left ** 2
+        self.sw2 = model.sigma_w ** 2
+        self.b = (model.var_b_fwd, model.var_b_left, model.var_b_w)
+        self.tk2 = model.timing_samples ** 2
+        self.p0 = carried.pose
+        self.c0 = carried.pose_bias
+        self.zero_p0 = carried.pose == ZERO3
+        self.zero_c0 = carried.pose_bias == ZERO3
+
+
+def _combine(start: _Start, rows: dict[str, tuple[Vec3, Vec3]], noise: dict[str, ArrayOrFloat],
+             pairs: tuple[tuple[str, str], ...]) -> dict[tuple[str, str], ArrayOrFloat]:
+    """
+    Return cov(e_i, e_j) for ``pairs`` of error components e = A·p0 + G·δb + noise.
+
+    :param rows: per component, (a, g): its sensitivity to the carried pose error (x, y, yaw)
+        and to the bias errors (δb_f, δb_l, δb_w).
+    :param noise: per pair 'i,j', the white-noise part (missing: zero).
+    """
+    b0, b1, b2 = start.b
+    z = {k: (g[0] * b0, g[1] * b1, g[2] * b2) for k, (_, g) in rows.items()}
+    c0, p0 = start.c0, start.p0
+    if not start.zero_c0:
+        for k, (a, g) in rows.items():
+            zk = z[k]
+            z[k] = tuple(zk[m] + a[0] * c0[0][m] + a[1] * c0[1][m] + a[2] * c0[2][m]
+                         for m in range(3))
+    y = None
+    if not (start.zero_p0 and start.zero_c0):
+        y = {}
+        for k, (a, g) in rows.items():
+            y[k] = tuple(p0[m][0] * a[0] + p0[m][1] * a[1] + p0[m][2] * a[2]
+                         + c0[m][0] * g[0] + c0[m][1] * g[1] + c0[m][2] * g[2]
+                         for m in range(3))
+    out = {}
+    for i, j in pairs:
+        gi, zj = rows[i][1], z[j]
+        val = noise.get(f'{i},{j}', 0.0) + gi[0] * zj[0] + gi[1] * zj[1] + gi[2] * zj[2]
+        if y is not None:
+            ai, yj = rows[i][0], y[j]
+            val = val + ai[0] * yj[0] + ai[1] * yj[1] + ai[2] * yj[2]
+        out[i, j] = val
+    return out
+
+
+def _carry(start: _Start, rows: dict[str, tuple[Vec3, Vec3]]) -> Matrix3:
+    """Return cov((x, y, yaw), (δb_f, δb_l, δb_w)) at the current sample: A·C0 + G·B."""
+    c0, b = start.c0, start.b
+    out = []
+    for k in ('x', 'y', 'yaw'):
+        a, g = rows[k]
+        out.append(tuple(_last(a[0] * c0[0][m] + a[1] * c0[1][m] + a[2] * c0[2][m]
+                               + g[m] * b[m]) for m in range(3)))
+    return tuple(out)  # type: ignore[return-value]
+
+
+def _pose_tuple(cov: OdometryCovariance, index: int, txx: float = 0.0, txy: float = 0.0,
+                tyy: float = 0.0) -> Matrix3:
+    """Return the (x, y, yaw) block of one sample (``index`` of arrays) less a timing term."""
+    def pick(v: ArrayOrFloat) -> float:
+        return float(v[index]) if isinstance(v, np.ndarray) and v.ndim else float(v)
+    xx, xy, yy = pick(cov.x_x) - txx, pick(cov.x_y) - txy, pick(cov.y_y) - tyy
+    xa, ya, aa = pick(cov.x_yaw), pick(cov.y_yaw), pick(cov.yaw_yaw)
+    return ((xx, xy, xa), (xy, yy, ya), (xa, ya, aa))
+
+
+def _last(value: ArrayOrFloat) -> float:
+    """Return a float, or the last element of an array (the end of a batch segment)."""
+    if isinstance(value, np.ndarray):
+        return float(value.reshape(-1)[-1])
+    return float(value)
+
+
+_POSE_PAIRS = (('x', 'x'), ('x', 'y'), ('y', 'y'), ('x', 'yaw'), ('y', 'yaw'),
+               ('yaw', 'yaw'))
+
+
+class _Sums1:
+    """Running sums of Algorithm 1 (floats streaming, arrays in batch); see _assemble1."""
+
+    __slots__ = ('t', 's0', 'ux', 'uy', 's1x', 's1y', 's2xx', 's2xy', 's2yy', 'wx', 'wy',
+                 'r1x', 'r1y', 'r2xx', 'r2xy', 'r2yy', 'px', 'py', 'qx', 'qy', 'ht', 'vx', 'vy')
+
+    def __init__(self) -> None:
+        """Start every sum at zero."""
+        for k in self.__slots__:
+            setattr(self, k, 0.0)
+
+
+def _timing(s: _Sums1 | _Sums3, st: _Start
+            ) -> tuple[ArrayOrFloat, ArrayOrFloat, ArrayOrFloat]:
+    """
+    Return the timing term k²·(dt·V)(dt·V)ᵀ as (xx, xy, yy), m², of the current sample.
+
+    dt is the last time step that integrated something (a gap's dt = 0 is skipped).
+    """
+    kx, ky = s.ht * s.vx, s.ht * s.vy
+    k2 = st.tk2
+    return k2 * kx * kx, k2 * kx * ky, k2 * ky * ky
+
+
+def _assemble1(s: _Sums1, st: _Start) -> tuple[OdometryCovariance, dict]:
+    """
+    Return the Algorithm 1 covariance from its sums (floats or arrays alike).
+
+    Components: x, y, yaw of the pose; v the forward speed. Sums, with U = Σ dt·u and
+    W = Σ dt·v·u (= r - r_0): S0 = Σ dt², S1 = Σ dt²·U_prev, S2 = Σ dt²·U_prev·U_prevᵀ,
+    R1 and R2 likewise of W, P = Σ dt·T·u, Q = Σ dt·T·v·u.
+    """
+    sf2, sw2 = st.sf2, st.sw2
+    s0, ux, uy, wx, wy = s.s0, s.ux, s.uy, s.wx, s.wy
+    # Accelerometer noise through U_n - U_{k-1}; gyro noise through i·(W_n - W_{k-1}).
+    a_xx = s0 * ux * ux - 2.0 * ux * s.s1x + s.s2xx
+    a_xy = s0 * ux * uy - ux * s.s1y - s.s1x * uy + s.s2xy
+    a_yy = s0 * uy * uy - 2.0 * uy * s.s1y + s.s2yy
+    g_xx = s0 * wx * wx - 2.0 * wx * s.r1x + s.r2xx
+    g_xy = s0 * wx * wy - wx * s.r1y - s.r1x * wy + s.r2xy
+    g_yy = s0 * wy * wy - 2.0 * wy * s.r1y + s.r2yy
+    noise = {
+        'x,x': sf2 * a_xx + sw2 * g_yy, 'x,y': sf2 * a_xy - sw2 * g_xy,
+        'y,y': sf2 * a_yy + sw2 * g_xx,
+        'x,yaw': -sw2 * (s0 * wy - s.r1y), 'y,yaw': sw2 * (s0 * wx - s.r1x),
+        'yaw,yaw': sw2 * s0,
+    }
+    t = s.t
+    rows = {
+        'x': ((1.0, 0.0, -wy), (-s.px, 0.0, s.qy)),
+        'y': ((0.0, 1.0, wx), (-s.py, 0.0, -s.qx)),
+        'yaw': ((0.0, 0.0, 1.0), (0.0, 0.0, -t)),
+    }
+    c = _combine(st, rows, noise, _POSE_PAIRS)
+    txx, txy, tyy = _timing(s, st)
+    cov = OdometryCovariance(
+        x_x=c['x', 'x'] + txx, x_y=c['x', 'y'] + txy, y_y=c['y', 'y'] + tyy, x_yaw=c['x', 'yaw'],
+        y_yaw=c['y', 'yaw'], yaw_yaw=c['yaw', 'yaw'],
+        v_v=sf2 * s0 + st.b[0] * t * t, v_vl=0.0 * t, vl_vl=UNOBSERVED_VARIANCE + 0.0 * t,
+        v_w=0.0 * t, vl_w=0.0 * t, w_w=sw2 + st.b[2] + 0.0 * t)
+    return cov, rows
+
+
+class _Sums3:
+    """Running sums of Algorithm 3 (floats streaming, arrays in batch); see _assemble3."""
+
+    __slots__ = ('t', 's0', 'cx', 'cy', 'dx', 'dy', 'ux', 'uy', 'px', 'py', 'kx', 'ky',
+                 'lx', 'ly', 'zc0', 'zs0', 's1t', 'zc1', 'zs1', 's2t', 'zc2', 'zs2',
+                 'sax', 'say', 'sbx', 'sby', 'saaxx', 'saaxy', 'saayy', 'sabxx', 'sabxy',
+                 'sabyx', 'sabyy', 'sbbxx', 'sbbxy', 'sbbyy', 'h', 'dcx', 'dcy', 'vx', 'vy',
+                 'cos', 'sin', 'ht')
+
+    def __init__(self) -> None:
+        """Start every sum at zero (heading 0)."""
+        for k in self.__slots__:
+            setattr(self, k, 0.0)
+        self.cos = 1.0
+
+
+def _assemble3(s: _Sums3, st: _Start) -> tuple[OdometryCovariance, dict]:
+    """
+    Return the Algorithm 3 covariance from its sums (floats or arrays alike).
+
+    Components: x, y, yaw, the world velocity Vx, Vy and the published yaw rate w. With
+    C = V - V_0 (= Σ dt·A), D = Σ dt·C, U = Σ dt·u, P = Σ dt·U, K = Σ T·ΔC, L = Σ dt·K;
+    the accelerometer noise rotated into odom summed with weights dt²·{1, T_prev, T_prev²}
+    (zc*, zs*: the cos², cos·sin parts); the gyro noise through a = C_prev and
+    b = D_prev - T_prev·C_prev (sa, sb, saa, sab, sbb: Σ dt² times a, b and their products).
+    """
+    sf2, sl2, sw2 = st.sf2, st.sl2, st.sw2
+    t, s0 = s.t, s.s0
+    cx, cy, dx, dy = s.cx, s.cy, s.dx, s.dy
+
+    def rotated(sum_w: ArrayOrFloat, zc: ArrayOrFloat, zs: ArrayOrFloat
+                ) -> tuple[ArrayOrFloat, ArrayOrFloat, ArrayOrFloat]:
+        """Return Σ w·dt²·R·diag(σf², σl²)·Rᵀ as (xx, xy, yy) from its weighted sums."""
+        return (sf2 * zc + sl2 * (sum_w - zc), (sf2 - sl2) * zs, sf2 * (sum_w - zc) + sl2 * zc)
+
+    z0 = rotated(s0, s.zc0, s.zs0)
+    z1 = rotated(s.s1t, s.zc1, s.zs1)
+    z2 = rotated(s.s2t, s.zc2, s.zs2)
+    t2 = t * t
+    acc_rr = tuple(t2 * z0[k] - 2.0 * t * z1[k] + z2[k] for k in range(3))
+    sax, say, sbx, sby = s.sax, s.say, s.sbx, s.sby
+    # Σ dt²·(D - T·a - b)(D - T·a - b)ᵀ and Σ dt²·(C - a)(C - a)ᵀ, a = C_prev, b = E_prev.
+    grr_xx = (s0 * dx * dx + t2 * s.saaxx + s.sbbxx - 2.0 * t * dx * sax - 2.0 * dx * sbx
+              + 2.0 * t * s.sabxx)
+    grr_xy = (s0 * dx * dy + t2 * s.saaxy + s.sbbxy - t * (dx * say + sax * dy)
+              - (dx * sby + sbx * dy) + t * (s.sabxy + s.sabyx))
+    grr_yy = (s0 * dy * dy + t2 * s.saayy + s.sbbyy - 2.0 * t * dy * say - 2.0 * dy * sby
+              + 2.0 * t * s.sabyy)
+    gvv_xx = s0 * cx * cx - 2.0 * cx * sax + s.saaxx
+    gvv_xy = s0 * cx * cy - cx * say - sax * cy + s.saaxy
+    gvv_yy = s0 * cy * cy - 2.0 * cy * say + s.saayy
+    noise = {
+        # J·X·Jᵀ = [[X_yy, -X_xy], [-X_xy, X_xx]] for the i· of the heading error.
+        'x,x': acc_rr[0] + sw2 * grr_yy, 'x,y': acc_rr[1] - sw2 * grr_xy,
+        'y,y': acc_rr[2] + sw2 * grr_xx,
+        'x,yaw': -sw2 * (s0 * dy - t * say - sby), 'y,yaw': sw2 * (s0 * dx - t * sax - sbx),
+        'yaw,yaw': sw2 * s0,
+        'vx,vx': z0[0] + sw2 * gvv_yy, 'vx,vy': z0[1] - sw2 * gvv_xy,
+        'vy,vy': z0[2] + sw2 * gvv_xx,
+        'yaw,vx': -sw2 * (s0 * cy - say), 'yaw,vy': sw2 * (s0 * cx - sax),
+        # The current sample's gyro noise m_n is in the published rate and in the state.
+        'w,w': sw2 + 0.0 * t, 'yaw,w': sw2 * s.h,
+        'vx,w': -sw2 * s.h * s.dcy, 'vy,w': sw2 * s.h * s.dcx,
+    }
+    rows = {
+        'x': ((1.0, 0.0, -dy), (-s.px, s.py, s.ly)),
+        'y': ((0.0, 1.0, dx), (-s.py, -s.px, -s.lx)),
+        'yaw': ((0.0, 0.0, 1.0), (0.0, 0.0, -t)),
+        'vx': ((0.0, 0.0, -cy), (-s.ux, s.uy, s.ky)),
+        'vy': ((0.0, 0.0, cx), (-s.uy, -s.ux, -s.kx)),
+        'w': ((0.0, 0.0, 0.0), (0.0, 0.0, -1.0)),
+    }
+    pairs = _POSE_PAIRS + (('yaw', 'vx'), ('yaw', 'vy'), ('vx', 'vx'), ('vx', 'vy'),
+                           ('vy', 'vy'), ('yaw', 'w'), ('vx', 'w'), ('vy', 'w'), ('w', 'w'))
+    c = _combine(st, rows, noise, pairs)
+    # Body velocity e^{-i·alpha}·V: its error is R(-alpha)·(δV - i·V·δalpha).
+    vx, vy, cos, sin = s.vx, s.vy, s.cos, s.sin
+    aa, avx, avy = c['yaw', 'yaw'], c['yaw', 'vx'], c['yaw', 'vy']
+    qxx = c['vx', 'vx'] + 2.0 * vy * avx + vy * vy * aa
+    qxy = c['vx', 'vy'] - vx * avx + vy * avy - vx * vy * aa
+    qyy = c['vy', 'vy'] - 2.0 * vx * avy + vx * vx * aa
+    qxw = c['vx', 'w'] + vy * c['yaw', 'w']
+    qyw = c['vy', 'w'] - vx * c['yaw', 'w']
+    cc, ss, cs = cos * cos, sin * sin, cos * sin
+    txx, txy, tyy = _timing(s, st)
+    cov = OdometryCovariance(
+        x_x=c['x', 'x'] + txx, x_y=c['x', 'y'] + txy, y_y=c['y', 'y'] + tyy, x_yaw=c['x', 'yaw'],
+        y_yaw=c['y', 'yaw'], yaw_yaw=aa,
+        v_v=cc * qxx + 2.0 * cs * qxy + ss * qyy,
+        v_vl=-cs * qxx + (cc - ss) * qxy + cs * qyy,
+        vl_vl=ss * qxx - 2.0 * cs * qxy + cc * qyy,
+        v_w=cos * qxw + sin * qyw, vl_w=-sin * qxw + cos * qyw, w_w=c['w', 'w'])
+    return cov, rows
+
+
+class ErrorCovariance:
+    """
+    Streaming covariance of one pipeline: one :meth:`step` per integrated sample.
+
+    Algorithms 1 and 3 propagate the error-state covariance of the module docstring with
+    running sums (constant cost, plain floats); Algorithm 2 runs the documented heuristic.
+    """
+
+    def __init__(self, model: NoiseModel, start: PlanarState | None = None,
+                 carried: CarriedCovariance | None = None) -> None:
+        """
+        Start a segment at ``start`` (default: at rest), whose velocity is known exactly.
+
+        :param model: noise and bias variances of the segment.
+        :param carried: the pose covariance (and its correlation with the biases) at the
+            start; default zero (the calibration defines the origin and the heading).
+        """
+        self._begin(model, carried or CarriedCovariance(), start or PlanarState())
+
+    def _begin(self, model: NoiseModel, carried: CarriedCovariance, start: PlanarState) -> None:
+        """Reset the sums for a new segment."""
+        if model.algorithm not in (1, 2, 3):
+            raise ValueError(f'algorithm must be 1, 2 or 3, got {model.algorithm!r}')
+        self.model = model
+        self._carried = carried
+        self._st = _Start(model, carried)
+        c, s = math.cos(start.yaw), math.sin(start.yaw)
+        self._v0 = (start.v * c - start.v_left * s, start.v * s + start.v_left * c)
+        self._s1 = _Sums1()
+        self._s3 = _Sums3()
+        self._s3.cos, self._s3.sin = c, s
+        self._heuristic = DiagonalCovariance(model)
+        self._rows: dict | None = None
+        self.current = self._at_rest()
+
+    def _at_rest(self) -> OdometryCovariance:
+        """Return the covariance at the segment start: carried pose, exact zero velocity."""
+        p = self._carried.pose
+        m = self.model
+        w = yaw_rate_variance(m)
+        lateral = 0.0 if m.algorithm == 3 else UNOBSERVED_VARIANCE
+        if m.algorithm == 2:
+            big = max(p[0][0], p[1][1])
+            return OdometryCovariance(big, 0.0, big, 0.0, 0.0, p[2][2], 0.0, 0.0, lateral, 0.0,
+                                      0.0, w)
+        return OdometryCovariance(p[0][0], p[0][1], p[1][1], p[0][2], p[1][2], p[2][2], 0.0,
+                                  0.0, lateral, 0.0, 0.0, w)
+
+    def step(self, dt: float, state: PlanarState) -> OdometryCovariance:
+        """
+        Advance by one integrated sample.
+
+        :param dt: the sample's time step, s (0 at a gap: nothing is integrated).
+        :param state: the algorithm's state after the sample (pose, v, v_left; odom/base_link).
+        :returns: the covariance after the sample (also kept as :attr:`current`).
+        """
+        alg = self.model.algorithm
+        if alg == 1:
+            cov = self._step1(dt, state)
+        elif alg == 3:
+            cov = self._step3(dt, state)
+        else:
+            var_xy, var_yaw, var_v = self._heuristic.step(dt, state.v)
+            p = self._carried.pose
+            big = var_xy + max(p[0][0], p[1][1])
+            cov = OdometryCovariance(big, 0.0, big, 0.0, 0.0,
+                                     min(var_yaw + p[2][2], math.pi ** 2), var_v, 0.0,
+                                     UNOBSERVED_VARIANCE, 0.0, 0.0, UNOBSERVED_VARIANCE)
+        self.current = cov
+        return cov
+
+    def _step1(self, h: float, state: PlanarState) -> OdometryCovariance:
+        """Update the Algorithm 1 sums with one sample and assemble."""
+        s = self._s1
+        c, sn = math.cos(state.yaw), math.sin(state.yaw)
+        v = state.v
+        hh = h * h
+        ux, uy, wx, wy = s.ux, s.uy, s.wx, s.wy  # U_{n-1}, W_{n-1}
+        s.t += h
+        s.s0 += hh
+        s.s1x += hh * ux
+        s.s1y += hh * uy
+        s.s2xx += hh * ux * ux
+        s.s2xy += hh * ux * uy
+        s.s2yy += hh * uy * uy
+        s.r1x += hh * wx
+        s.r1y += hh * wy
+        s.r2xx += hh * wx * wx
+        s.r2xy += hh * wx * wy
+        s.r2yy += hh * wy * wy
+        s.ux = ux + h * c
+        s.uy = uy + h * sn
+        s.wx = wx + h * v * c
+        s.wy = wy + h * v * sn
+        ht = h * s.t
+        s.px += ht * c
+        s.py += ht * sn
+        s.qx += ht * v * c
+        s.qy += ht * v * sn
+        s.vx, s.vy = v * c, v * sn
+        if h > 0.0:
+            s.ht = h
+        cov, self._rows = _assemble1(s, self._st)
+        return cov
+
+    def _step3(self, h: float, state: PlanarState) -> OdometryCovariance:
+        """Update the Algorithm 3 sums with one sample and assemble."""
+        s = self._s3
+        c, sn = math.cos(state.yaw), math.sin(state.yaw)
+        vx = state.v * c - state.v_left * sn
+        vy = state.v * sn + state.v_left * c
+        cx, cy = vx - self._v0[0], vy - self._v0[1]
+        ax, ay = s.cx, s.cy  # a = C_{n-1}
+        tp = s.t  # T_{n-1}
+        bx, by = s.dx - tp * ax, s.dy - tp * ay  # b = D_{n-1} - T_{n-1}·C_{n-1}
+        hh = h * h
+        s.t = t = tp + h
+        s.s0 += hh
+        cc, cs = c * c, c * sn
+        w1, w2 = hh * tp, hh * tp * tp
+        s.zc0 += hh * cc
+        s.zs0 += hh * cs
+        s.s1t += w1
+        s.zc1 += w1 * cc
+        s.zs1 += w1 * cs
+        s.s2t += w2
+        s.zc2 += w2 * cc
+        s.zs2 += w2 * cs
+        s.sax += hh * ax
+        s.say += hh * ay
+        s.sbx += hh * bx
+        s.sby += hh * by
+        s.saaxx += hh * ax * ax
+        s.saaxy += hh * ax * ay
+        s.saayy += hh * ay * ay
+        s.sabxx += hh * ax * bx
+        s.sabxy += hh * ax * by
+        s.sabyx += hh * ay * bx
+        s.sabyy += hh * ay * by
+        s.sbbxx += hh * bx * bx
+        s.sbbxy += hh * bx * by
+        s.sbbyy += hh * by * by
+        dcx, dcy = cx - ax, cy - ay
+        s.cx, s.cy = cx, cy
+        s.dx += h * cx
+        s.dy += h * cy
+        s.ux += h * c
+        s.uy += h * sn
+        s.px += h * s.ux
+        s.py += h * s.uy
+        s.kx += t * dcx
+        s.ky += t * dcy
+        s.lx += h * s.kx
+        s.ly += h * s.ky
+        s.h, s.dcx, s.dcy = h, dcx, dcy
+        s.vx, s.vy, s.cos, s.sin = vx, vy, c, sn
+        if h > 0.0:
+            s.ht = h
+        cov, self._rows = _assemble3(s, self._st)
+        return cov
+
+    def carried(self) -> CarriedCovariance:
+        """
+        Return what a segment starting now would carry.
+
+        That is the current pose covariance (without the timing term, which goes with the
+        motion) and, for Algorithms 1 and 3, its cross-covariance with the bias errors.
+        """
+        cur = self.current
+        cross = self._carried.pose_bias
+        txx = txy = tyy = 0.0
+        if self._rows is not None:
+            cross = _carry(self._st, self._rows)
+            # The timing error goes with the motion: it is not carried.
+            txx, txy, tyy = _timing(self._s1 if self.model.algorithm == 1 else self._s3,
+                                    self._st)
+        return CarriedCovariance(_pose_tuple(cur, -1, txx, txy, tyy), cross)
+
+    def zupt(self, model: NoiseModel | None = None) -> OdometryCovariance:
+        """
+        Apply a zero-velocity update: the velocity error is zero, the pose covariance carries.
+
+        :param model: the noise and bias variances from now on, for biases estimated afresh
+            over the stop (their errors independent of the past). ``None`` keeps the current
+            biases: their errors, and their correlation with the pose error, carry over.
+        :returns: the covariance at rest (also :attr:`current`).
+        """
+        keep = model is None
+        carried = self.carried()
+        if not keep:
+            carried = CarriedCovariance(carried.pose, ZERO3)
+        self._begin(self.model if keep else model, carried, PlanarState())
+        return self.current
+
+
+def _prev(x: np.ndarray) -> np.ndarray:
+    """Return ``x`` shifted by one sample, starting at 0 (the value before each sample)."""
+    out = np.empty_like(x)
+    if x.shape[0]:
+        out[0] = 0.0
+        out[1:] = x[:-1]
+    return out
+
+
+def _filled(dt: np.ndarray) -> np.ndarray:
+    """Return ``dt`` with each zero (a gap) replaced by the last positive step before it."""
+    if dt.size == 0:
+        return dt
+    return dt[np.maximum.accumulate(np.where(dt > 0.0, np.arange(dt.shape[0]), 0))]
+
+
+def _batch1(dt: np.ndarray, out: BatchResult, st: _Start
+            ) -> tuple[OdometryCovariance, dict, _Sums1]:
+    """Form the Algorithm 1 sums with cumulative sums and assemble (one row per sample)."""
+    c, sn = np.cos(out.yaw), np.sin(out.yaw)
+    v = np.asarray(out.v, dtype=np.float64)
+    hh = dt * dt
+    s = _Sums1()
+    s.t = t = np.cumsum(dt)
+    s.s0 = np.cumsum(hh)
+    s.ux, s.uy = np.cumsum(dt * c), np.cumsum(dt * sn)
+    s.wx, s.wy = np.cumsum(dt * v * c), np.cumsum(dt * v * sn)
+    ux, uy, wx, wy = _prev(s.ux), _prev(s.uy), _prev(s.wx), _prev(s.wy)
+    s.s1x, s.s1y = np.cumsum(hh * ux), np.cumsum(hh * uy)
+    s.s2xx, s.s2xy, s.s2yy = (np.cumsum(hh * ux * ux), np.cumsum(hh * ux * uy),
+                              np.cumsum(hh * uy * uy))
+    s.r1x, s.r1y = np.cumsum(hh * wx), np.cumsum(hh * wy)
+    s.r2xx, s.r2xy, s.r2yy = (np.cumsum(hh * wx * wx), np.cumsum(hh * wx * wy),
+                              np.cumsum(hh * wy * wy))
+    ht = dt * t
+    s.px, s.py = np.cumsum(ht * c), np.cumsum(ht * sn)
+    s.qx, s.qy = np.cumsum(ht * v * c), np.cumsum(ht * v * sn)
+    s.ht, s.vx, s.vy = _filled(dt), v * c, v * sn
+    return (*_assemble1(s, st), s)
+
+
+def _batch3(dt: np.ndarray, out: BatchResult, st: _Start, v0: tuple[float, float]
+            ) -> tuple[OdometryCovariance, dict, _Sums3]:
+    """Form the Algorithm 3 sums with cumulative sums and assemble (one row per sample)."""
+    c, sn = np.cos(out.yaw), np.sin(out.yaw)
+    v = np.asarray(out.v, dtype=np.float64)
+    vl = np.zeros_like(v) if out.v_left is None else np.asarray(out.v_left, dtype=np.float64)
+    s = _Sums3()
+    vx, vy = v * c - vl * sn, v * sn + vl * c
+    s.cx, s.cy = cx, cy = vx - v0[0], vy - v0[1]
+    ax, ay = _prev(cx), _prev(cy)
+    s.t = t = np.cumsum(dt)
+    tp = _prev(t)
+    s.dx, s.dy = np.cumsum(dt * cx), np.cumsum(dt * cy)
+    bx, by = _prev(s.dx) - tp * ax, _prev(s.dy) - tp * ay
+    hh = dt * dt
+    s.s0 = np.cumsum(hh)
+    cc, cs = c * c, c * sn
+    w1, w2 = hh * tp, hh * tp * tp
+    s.zc0, s.zs0 = np.cumsum(hh * cc), np.cumsum(hh * cs)
+    s.s1t, s.zc1, s.zs1 = np.cumsum(w1), np.cumsum(w1 * cc), np.cumsum(w1 * cs)
+    s.s2t, s.zc2, s.zs2 = np.cumsum(w2), np.cumsum(w2 * cc), np.cumsum(w2 * cs)
+    s.sax, s.say, s.sbx, s.sby = (np.cumsum(hh * ax), np.cumsum(hh * ay), np.cumsum(hh * bx),
+                                  np.cumsum(hh * by))
+    s.saaxx, s.saaxy, s.saayy = (np.cumsum(hh * ax * ax), np.cumsum(hh * ax * ay),
+                                 np.cumsum(hh * ay * ay))
+    s.sabxx, s.sabxy = np.cumsum(hh * ax * bx), np.cumsum(hh * ax * by)
+    s.sabyx, s.sabyy = np.cumsum(hh * ay * bx), np.cumsum(hh * ay * by)
+    s.sbbxx, s.sbbxy, s.sbbyy = (np.cumsum(hh * bx * bx), np.cumsum(hh * bx * by),
+                                 np.cumsum(hh * by * by))
+    dcx, dcy = cx - ax, cy - ay
+    s.ux, s.uy = np.cumsum(dt * c), np.cumsum(dt * sn)
+    s.px, s.py = np.cumsum(dt * s.ux), np.cumsum(dt * s.uy)
+    s.kx, s.ky = np.cumsum(t * dcx), np.cumsum(t * dcy)
+    s.lx, s.ly = np.cumsum(dt * s.kx), np.cumsum(dt * s.ky)
+    s.h, s.dcx, s.dcy = dt, dcx, dcy
+    s.vx, s.vy, s.cos, s.sin = vx, vy, c, sn
+    s.ht = _filled(dt)
+    return (*_assemble3(s, st), s)
+
+
+def error_covariance_batch(model: NoiseModel, dt: np.ndarray, out: BatchResult,
+                           start: PlanarState | None = None,
+                           carried: CarriedCovariance | None = None
+                           ) -> tuple[OdometryCovariance, CarriedCovariance]:
+    """
+    Vectorised twin of :class:`ErrorCovariance` over one segment (no stop inside it).
+
+    :param model: noise and bias variances of the segment (``model.algorithm`` chooses).
+    :param dt: (N,) time steps, s (0 at a gap).
+    :param out: the algorithm's batch output for those samples (yaw, v, v_left).
+    :param start: the state the segment started from (its velocity matters for
+        Algorithm 3); default at rest.
+    :param carried: the pose covariance at the start; default zero.
+    :returns: the covariance after every sample (fields of shape (N,)), and what a segment
+        starting after the last sample would carry (:meth:`ErrorCovariance.carried`).
+    """
+    carried = carried or CarriedCovariance()
+    dt = np.asarray(dt, dtype=np.float64)
+    st = _Start(model, carried)
+    n = dt.shape[0]
+    if model.algorithm == 1:
+        cov, rows, sums = _batch1(dt, out, st)
+    elif model.algorithm == 3:
+        s = start or PlanarState()
+        c, sn = math.cos(s.yaw), math.sin(s.yaw)
+        v0 = (s.v * c - s.v_left * sn, s.v * sn + s.v_left * c)
+        cov, rows, sums = _batch3(dt, out, st, v0)
+    elif model.algorithm == 2:
+        var_xy, var_yaw, var_v = covariance_batch(model, dt, np.asarray(out.v, np.float64))
+        p = carried.pose
+        big = var_xy + max(p[0][0], p[1][1])
+        zero = np.zeros(n)
+        cov = OdometryCovariance(big, zero, big, zero, zero,
+                                 np.minimum(var_yaw + p[2][2], math.pi ** 2), var_v, zero,
+                                 zero + UNOBSERVED_VARIANCE, zero, zero,
+                                 zero + UNOBSERVED_VARIANCE)
+        rows = None
+    else:
+        raise ValueError(f'algorithm must be 1, 2 or 3, got {model.algorithm!r}')
+    cov = OdometryCovariance(*(np.broadcast_to(np.asarray(getattr(cov, f), np.float64),
+                                               (n,)).copy() for f in _FIELDS))
+    if n == 0:
+        return cov, carried
+    if rows is None:
+        return cov, CarriedCovariance(_pose_tuple(cov, -1), carried.pose_bias)
+    txx, txy, tyy = (_last(v) for v in _timing(sums, st))
+    return cov, CarriedCovariance(_pose_tuple(cov, -1, txx, txy, tyy), _carry(st, rows))
+
+
+_FIELDS = ('x_x', 'x_y', 'y_y', 'x_yaw', 'y_yaw', 'yaw_yaw', 'v_v', 'v_vl', 'vl_vl', 'v_w',
+           'vl_w', 'w_w')
+
+
+# -- Odometry layout --------------------------------------------------------------------
+
+#: Row-major 6x6 slots of the pose covariance (x, y, z, roll, pitch, yaw) per field.
+POSE_SLOTS = {'x_x': (0,), 'x_y': (1, 6), 'y_y': (7,), 'x_yaw': (5, 30), 'y_yaw': (11, 31),
+              'yaw_yaw': (35,)}
+#: Row-major 6x6 slots of the twist covariance (vx, vy, vz, wx, wy, wz) per field.
+TWIST_SLOTS = {'v_v': (0,), 'v_vl': (1, 6), 'vl_vl': (7,), 'v_w': (5, 30), 'vl_w': (11, 31),
+               'w_w': (35,)}
+
+
+def odometry_covariances(cov: OdometryCovariance) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Return the full row-major Odometry pose and twist covariances.
+
+    Pose over (x, y, z, roll, pitch, yaw) in odom: the (x, y, yaw) block of ``cov``, z, roll
+    and pitch unobserved (:data:`UNOBSERVED_VARIANCE`, uncorrelated). Twist over (vx, vy, vz,
+    wx, wy, wz) in base_link: the (v, v_left, yaw rate) block, vz, wx, wy unobserved.
+
+    :returns: (pose, twist), shape (36,) for a float ``cov``, (N, 36) for arrays.
+    """
+    shape = np.shape(np.asarray(cov.x_x))
+    pose = np.zeros(shape + (36,))
+    twist = np.zeros(shape + (36,))
+    for k in (14, 21, 28):
+        pose[..., k] = UNOBSERVED_VARIANCE
+        twist[..., k] = UNOBSERVED_VARIANCE
+    for target, slots in ((pose, POSE_SLOTS), (twist, TWIST_SLOTS)):
+        for name, where in slots.items():
+            for k in where:
+                target[..., k] = getattr(cov, name)
+    return pose, twist
+
+
+def fill_odometry_covariance(cov: OdometryCovariance, pose: MutableSequence[float],
+                             twist: MutableSequence[float]) -> None:
+    """
+    Write the variable slots of one sample's covariance into Odometry's 36-float arrays.
+
+    The constant slots (the unobserved z, roll, pitch, vz, wx, wy, and zero correlations)
+    are those :func:`odometry_diagonals` sets once, so a message can be reused per sample.
+
+    :param cov: one sample's covariance (float fields).
+    :param pose: ``msg.pose.covariance``, written in place; ``twist`` likewise.
+    """
+    x_y, x_yaw, y_yaw = float(cov.x_y), float(cov.x_yaw), float(cov.y_yaw)
+    pose[0] = float(cov.x_x)
+    pose[1] = pose[6] = x_y
+    pose[7] = float(cov.y_y)
+    pose[5] = pose[30] = x_yaw
+    pose[11] = pose[31] = y_yaw
+    pose[35] = float(cov.yaw_yaw)
+    v_vl, v_w, vl_w = float(cov.v_vl), float(cov.v_w), float(cov.vl_w)
+    twist[0] = float(cov.v_v)
+    twist[1] = twist[6] = v_vl
+    twist[7] = float(cov.vl_vl)
+    twist[5] = twist[30] = v_w
+    twist[11] = twist[31] = vl_w
+    twist[35] = float(cov.w_w)
 
 
 def odometry_diagonals(var_xy: ArrayOrFloat, var_yaw: ArrayOrFloat, var_v: ArrayOrFloat,
                        var_yaw_rate: ArrayOrFloat) -> tuple[np.ndarray, np.ndarray]:
     """
-    Return the diagonals of the Odometry pose and twist covariances, the one layout for all.
+    Return the diagonals of the Odometry pose and twist covariances (the diagonal layout).
 
     Pose over (x, y, z, roll, pitch, yaw): var_xy, var_xy, then unobserved z, roll, pitch,
     then var_yaw. Twist in the child frame over (vx, vy, vz, wx, wy, wz): var_v, an unobserved
@@ -85,12 +991,21 @@ def odometry_diagonals(var_xy: ArrayOrFloat, var_yaw: ArrayOrFloat, var_v: Array
     return pose, twist
 
 
+# -- the heuristic (Algorithm 2; Algorithm 1 for callers of the old interface) ------------
+
 class DiagonalCovariance:
-    """Per-sample growth of the diagonal covariance above (constant cost per sample)."""
+    """
+    The documented heuristic diagonal, per sample (constant cost): see the module docstring.
+
+    Algorithm 2 runs it behind :class:`ErrorCovariance`; for Algorithms 1 and 3 it is the old
+    upper bound (about 2.4x too wide in variance on the simulated runs), kept for callers not
+    yet moved to :class:`ErrorCovariance`.
+    """
 
     def __init__(self, model: NoiseModel) -> None:
         """Start with zero uncertainty at the calibration instant."""
         self._m = model
+        self._se_a = model.se_a_max
         self._t = 0.0
         self._sum_dt2 = 0.0
         self._std_xy = 0.0
@@ -104,8 +1019,8 @@ class DiagonalCovariance:
         m = self._m
         self._t += dt
         self._sum_dt2 += dt * dt
-        var_v = m.sigma_a ** 2 * self._sum_dt2 + (m.se_a * self._t) ** 2
-        if m.algorithm == 1:
+        var_v = m.sigma_a ** 2 * self._sum_dt2 + (self._se_a * self._t) ** 2
+        if m.algorithm != 2:
             var_yaw = m.sigma_w ** 2 * self._sum_dt2 + (m.se_w * self._t) ** 2
         else:
             var_yaw = min(var_v / max(v * v, m.min_speed ** 2, 1e-12), math.pi ** 2)
@@ -118,8 +1033,8 @@ def covariance_batch(model: NoiseModel, dt: np.ndarray, v: np.ndarray
     """Vectorised twin of :meth:`DiagonalCovariance.step`: arrays var_xy, var_yaw, var_v."""
     t = np.cumsum(dt)
     sum_dt2 = np.cumsum(dt * dt)
-    var_v = model.sigma_a ** 2 * sum_dt2 + (model.se_a * t) ** 2
-    if model.algorithm == 1:
+    var_v = model.sigma_a ** 2 * sum_dt2 + (model.se_a_max * t) ** 2
+    if model.algorithm != 2:
         var_yaw = model.sigma_w ** 2 * sum_dt2 + (model.se_w * t) ** 2
     else:
         var_yaw = np.minimum(var_v / np.maximum(np.maximum(v * v, model.min_speed ** 2), 1e-12),

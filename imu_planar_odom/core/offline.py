@@ -9,14 +9,17 @@ nothing (dt = 0), and the algorithms run in their batch form (vectorised for Alg
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from imu_planar_odom.core.algorithms import ALGORITHMS, PlanarState
 from imu_planar_odom.core.bias import find_rest_window, RestBias
 from imu_planar_odom.core.config import TrackerConfig
-from imu_planar_odom.core.covariance import covariance_batch, NoiseModel, yaw_rate_variance
+from imu_planar_odom.core.covariance import (error_covariance_batch, NoiseModel,
+                                             OdometryCovariance, yaw_rate_variance)
 from imu_planar_odom.core.frames import axis_map
-from imu_planar_odom.core.tracker import Counters
+from imu_planar_odom.core.tracker import Counters, PlanarTracker, Status
+from imu_planar_odom.core.zero_drift import (describe_fallback, fit_zero_drift, integrate_fit,
+                                             ZeroDriftFit)
 import numpy as np
 
 
@@ -34,6 +37,10 @@ class Trajectory:
     :param var_xy: (N,) variance of x and of y, m²; ``var_yaw`` rad²; ``var_v`` (m/s)²;
         ``var_yaw_rate`` (rad/s)² (one value per calibration).
     :param segment: (N,) index of the calibration the row belongs to (0, 1, ... after resets).
+    :param stationary: (N,) bool: the pose is held by a zero-velocity update (``zupt``).
+    :param v_left: (N,) velocity along base_link +y, m/s (Algorithm 3; else 0).
+    :param cov: the full pose and twist covariance, fields of shape (N,)
+        (:mod:`imu_planar_odom.core.covariance`); the ``var_*`` columns are taken from it.
     """
 
     stamp_ns: np.ndarray
@@ -48,6 +55,17 @@ class Trajectory:
     var_v: np.ndarray
     var_yaw_rate: np.ndarray
     segment: np.ndarray
+    stationary: np.ndarray | None = None
+    v_left: np.ndarray | None = None
+    cov: OdometryCovariance | None = None
+
+    def __post_init__(self) -> None:
+        """Fill the optional columns with their neutral values."""
+        n = self.stamp_ns.shape[0]
+        if self.stationary is None:
+            object.__setattr__(self, 'stationary', np.zeros(n, dtype=bool))
+        if self.v_left is None:
+            object.__setattr__(self, 'v_left', np.zeros(n))
 
     def __len__(self) -> int:
         """Return the number of rows."""
@@ -63,13 +81,21 @@ class OfflineResult:
     :param biases: one :class:`RestBias` per segment that calibrated.
     :param counters: counts with the same meaning as the node's.
     :param messages: refusals and resets, for the log.
+    :param stops: one line per stop begun and ended (``zupt``), for the log.
+    :param final_bias: the biases at the end (refined at the stops with ``zupt``), or
+        ``None`` if nothing calibrated.
     """
 
     trajectory: Trajectory
     biases: list[RestBias]
     counters: Counters
     messages: list[str] = field(default_factory=list)
+    stops: list[str] = field(default_factory=list)
+    final_bias: RestBias | None = None
 
+
+_COV_FIELDS = ('x_x', 'x_y', 'y_y', 'x_yaw', 'y_yaw', 'yaw_yaw', 'v_v', 'v_vl', 'vl_vl', 'v_w',
+               'vl_w', 'w_w')
 
 _COLUMNS = ('x', 'y', 'yaw', 'v', 'yaw_rate', 'd', 'var_xy', 'var_yaw', 'var_v',
             'var_yaw_rate')
@@ -88,6 +114,8 @@ def track_arrays(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
     stamp_ns = np.asarray(stamp_ns, dtype=np.int64)
     accel = np.asarray(accel, dtype=np.float64)
     gyro = np.asarray(gyro, dtype=np.float64)
+    if cfg.zupt:
+        return track_streaming(stamp_ns, accel, gyro, cfg)
     counters = Counters(received=int(stamp_ns.shape[0]))
     finite = np.isfinite(accel).all(axis=1) & np.isfinite(gyro).all(axis=1)
     counters.non_finite = int((~finite).sum())
@@ -118,14 +146,72 @@ def track_arrays(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
                             f'{cfg.time_jump_reset:g} s: calibrating again')
         start += end
     if parts:
-        cols = {k: np.concatenate([p[k] for p in parts]) for k in ('stamp_ns', 'segment')
-                + _COLUMNS}
+        cols = {k: np.concatenate([p[k] for p in parts]) for k in ('stamp_ns', 'segment',
+                                                                   'v_left') + _COLUMNS}
+        cols['cov'] = OdometryCovariance(*(np.concatenate([getattr(p['cov'], f) for p in parts])
+                                           for f in _COV_FIELDS))
     else:
-        cols = {k: np.zeros(0) for k in _COLUMNS}
+        cols = {k: np.zeros(0) for k in _COLUMNS + ('v_left',)}
         cols['stamp_ns'] = np.zeros(0, dtype=np.int64)
         cols['segment'] = np.zeros(0, dtype=np.int64)
     counters.calibrations = len(biases)
-    return OfflineResult(Trajectory(**cols), biases, counters, messages)
+    return OfflineResult(Trajectory(**cols), biases, counters, messages,
+                         final_bias=biases[-1] if biases else None)
+
+
+def track_streaming(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
+                    cfg: TrackerConfig, start_bias: RestBias | None = None) -> OfflineResult:
+    """
+    Run the node's streaming pipeline over arrays, sample by sample (the same numbers).
+
+    Zero-velocity updates make the integration depend on its own past decisions, so with
+    ``zupt`` the offline tools run exactly what the node runs.
+
+    :param start_bias: skip the rest window and start from these biases (a bias file).
+    """
+    tracker = PlanarTracker(cfg, start_bias=start_bias)
+    names = ('x', 'y', 'yaw', 'v', 'yaw_rate', 'd', 'v_left')
+    cols: dict[str, list] = {k: [] for k in ('stamp_ns', 'var_xy', 'var_yaw', 'var_v',
+                                             'var_yaw_rate', 'segment', 'stationary')
+                             + names}
+    biases: list[RestBias] = []
+    messages: list[str] = []
+    stops: list[str] = []
+    covs: list[OdometryCovariance | None] = []
+    rate_var = 0.0
+    step = tracker.step
+    for t, a, g in zip(stamp_ns.tolist(), accel.tolist(), gyro.tolist()):
+        u = step(t, a[0], a[1], a[2], g[0], g[1], g[2])
+        status = u.status
+        if status is Status.CALIBRATED:
+            biases.append(tracker.bias)
+            rate_var = yaw_rate_variance(NoiseModel.from_bias(tracker.bias, cfg.algorithm,
+                                                              cfg.min_speed))
+        elif u.stop:
+            stops.append(f'{t * 1e-9:.3f} s: {u.message}')
+        elif u.message and status is not Status.GAP:
+            messages.append(u.message)
+        s = u.state
+        if s is None:
+            continue
+        cols['stamp_ns'].append(t)
+        for k in names:
+            cols[k].append(getattr(s, k))
+        cols['var_xy'].append(u.var_xy)
+        cols['var_yaw'].append(u.var_yaw)
+        cols['var_v'].append(u.var_v)
+        cols['var_yaw_rate'].append(rate_var)
+        cols['segment'].append(len(biases) - 1)
+        cols['stationary'].append(status is Status.STATIONARY)
+        covs.append(u.cov)
+    arrays = {k: np.asarray(v, dtype=np.float64) for k, v in cols.items()}
+    arrays['stamp_ns'] = np.asarray(cols['stamp_ns'], dtype=np.int64)
+    arrays['segment'] = np.asarray(cols['segment'], dtype=np.int64)
+    arrays['stationary'] = np.asarray(cols['stationary'], dtype=bool)
+    arrays['cov'] = OdometryCovariance(*(np.asarray([0.0 if c is None else float(getattr(c, f))
+                                                     for c in covs]) for f in _COV_FIELDS))
+    return OfflineResult(Trajectory(**arrays), biases, tracker.counters, messages, stops,
+                         tracker.bias)
 
 
 def _track_segment(t: np.ndarray, accel: np.ndarray, gyro: np.ndarray, cfg: TrackerConfig,
@@ -158,19 +244,25 @@ def _integrate(t: np.ndarray, accel: np.ndarray, gyro: np.ndarray, cfg: TrackerC
     start = PlanarState(yaw=cfg.initial_yaw)
     out = ALGORITHMS[cfg.algorithm].batch(dt, a_fwd, a_left, w_z, start, cfg.min_speed)
     model = NoiseModel.from_bias(bias, cfg.algorithm, cfg.min_speed)
-    var_xy, var_yaw, var_v = covariance_batch(model, dt, out.v)
+    cov, _ = error_covariance_batch(model, dt, out, start)
+    var_xy, var_yaw, var_v = cov.var_xy, cov.yaw_yaw, cov.v_v
     ok = ~gap
     rows = {
         'stamp_ns': np.concatenate([t[:1], t[1:][ok]]),
         'x': out.x, 'y': out.y, 'yaw': out.yaw, 'v': out.v, 'yaw_rate': out.yaw_rate,
         'd': out.d, 'var_xy': var_xy, 'var_yaw': var_yaw, 'var_v': var_v,
+        'v_left': out.v_left if out.v_left is not None else np.zeros(out.v.shape[0]),
     }
     first = {'x': start.x, 'y': start.y, 'yaw': start.yaw, 'v': start.v,
              'yaw_rate': start.yaw_rate, 'd': start.d, 'var_xy': 0.0, 'var_yaw': 0.0,
              'var_v': 0.0}
-    for k in _COLUMNS[:-1]:
+    first['v_left'] = start.v_left
+    for k in _COLUMNS[:-1] + ('v_left',):
         rows[k] = np.concatenate([[first[k]], rows[k][ok]])
     rows['var_yaw_rate'] = np.full(rows['stamp_ns'].shape[0], yaw_rate_variance(model))
+    # The start pose is known exactly (the origin): zero covariance there.
+    rows['cov'] = OdometryCovariance(*(np.concatenate([[0.0], np.asarray(getattr(cov, f))[ok]])
+                                       for f in _COV_FIELDS))
     return rows, int(gap.sum())
 
 
@@ -194,3 +286,64 @@ def integrate_with_bias(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarra
                          np.asarray(gyro, np.float64), cfg, bias)
     rows['segment'] = np.zeros(rows['stamp_ns'].shape[0], dtype=np.int64)
     return Trajectory(**rows)
+
+
+@dataclass(frozen=True)
+class ZeroDriftResult:
+    """
+    What :func:`track_zero_drift` found.
+
+    :param result: the track (zero-drift, or the rest-window one when it fell back).
+    :param fit: the fitted offsets, or ``None`` when it fell back.
+    :param warning: why it fell back, or empty.
+    """
+
+    result: OfflineResult
+    fit: ZeroDriftFit | None
+    warning: str = ''
+
+
+def track_zero_drift(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
+                     cfg: TrackerConfig) -> ZeroDriftResult:
+    """
+    Track a whole recording with offsets fitted so the velocity is zero at every stop.
+
+    See :mod:`imu_planar_odom.core.zero_drift`. The rest window and the rules for bad samples
+    are those of :func:`track_arrays` (which runs first, with ``zupt`` off); a recording that
+    cannot be fitted (no stop after the motion, or a time jump back) falls back to that rest
+    result with a warning. The covariance columns are the rest result's.
+    """
+    rest_cfg = replace(cfg, zupt=False)
+    rest = track_arrays(stamp_ns, accel, gyro, rest_cfg)
+    if rest.counters.time_jumps:
+        return ZeroDriftResult(rest, None, 'zero-drift: the stamps jump back (several '
+                               'recordings?): using the rest-window biases')
+    if not rest.biases:
+        return ZeroDriftResult(rest, None, '')
+    stamp_ns = np.asarray(stamp_ns, dtype=np.int64)
+    accel = np.asarray(accel, dtype=np.float64)
+    gyro = np.asarray(gyro, dtype=np.float64)
+    finite = np.isfinite(accel).all(axis=1) & np.isfinite(gyro).all(axis=1)
+    t, a, g = stamp_ns[finite], accel[finite], gyro[finite]
+    keep = np.ones(t.shape[0], dtype=bool)
+    keep[1:] = t[1:] > np.maximum.accumulate(t)[:-1]
+    t, a, g = t[keep], a[keep], g[keep]
+    bias = rest.biases[0]
+    start = int(np.searchsorted(t, bias.end_ns))
+    fit = fit_zero_drift(t, a, g, rest_cfg, bias, start)
+    if fit is None:
+        return ZeroDriftResult(rest, None, describe_fallback(cfg))
+    rows = integrate_fit(t, a, g, rest_cfg, fit, start)
+    tr = rest.trajectory
+    # The rest track has a row for every integrated sample (not for those after gaps).
+    rows_keep = np.isin(rows['stamp_ns'], tr.stamp_ns)
+    cols = {k: v[rows_keep] for k, v in rows.items()}
+    at = np.searchsorted(tr.stamp_ns, cols['stamp_ns'])
+    for k in ('var_xy', 'var_yaw', 'var_v', 'var_yaw_rate', 'segment'):
+        cols[k] = getattr(tr, k)[at]
+    cols['cov'] = OdometryCovariance(*(np.asarray(getattr(tr.cov, f))[at] for f in _COV_FIELDS))
+    cols['stationary'] = cols['stationary'].astype(bool)
+    final = replace(bias, w_z=fit.w_z)
+    if fit.segments:
+        final = replace(final, a_fwd=fit.segments[-1].a_fwd, a_left=fit.segments[-1].a_left)
+    return ZeroDriftResult(replace(rest, trajectory=Trajectory(**cols), final_bias=final), fit)

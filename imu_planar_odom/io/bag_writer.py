@@ -302,11 +302,20 @@ def _check_1d(name: str, arr: np.ndarray, n: int, unit: str) -> np.ndarray:
 
 
 def _cov6(diag: np.ndarray | None, name: str, n: int) -> np.ndarray:
-    """Return (n, 36) row-major 6x6 covariances from (n, 6) diagonals (zeros when None)."""
+    """
+    Return (n, 36) row-major 6x6 covariances from (n, 6) diagonals or (n, 36) full matrices.
+
+    Zeros when None.
+    """
     cov = np.zeros((n, 36))
     if diag is None:
         return cov
     d = np.asarray(diag, dtype=np.float64)
+    if d.shape == (n, 36):
+        if not np.isfinite(d).all() or (d[:, ::7] < 0).any():
+            raise OptionError(f'{name}: need finite covariances with variances >= 0, shape '
+                              f'({n}, 36)')
+        return d.copy()
     if d.shape != (n, 6) or not np.isfinite(d).all() or (d < 0).any():
         raise OptionError(f'{name}: need finite variances >= 0 of shape ({n}, 6) (x, y, z in m², '
                           f'roll, pitch, yaw in rad²), got shape {d.shape}')
@@ -356,15 +365,18 @@ def write_odometry_bag(out: Path, stamp_ns: np.ndarray, x: np.ndarray, y: np.nda
                        path_max_poses: int = 10000,
                        pose_cov_diag: np.ndarray | None = None, force: bool = False,
                        twist_cov_diag: np.ndarray | None = None,
-                       progress: _Progress | None = None) -> BagSummary:
+                       progress: _Progress | None = None,
+                       v_left: np.ndarray | None = None) -> BagSummary:
     """
     Write a planar trajectory as ``nav_msgs/Odometry`` plus a growing ``nav_msgs/Path``.
 
     Odometry, one per sample, log time = header stamp: ``header.frame_id`` = ``odom_frame``,
     ``child_frame_id`` = ``base_frame``; pose (x, y, 0) m in the odom frame with orientation a
     rotation of ``yaw`` rad about +z; twist in the child frame: ``linear.x`` = ``v`` m/s,
-    ``angular.z`` = ``yaw_rate`` rad/s, all else zero. Covariances are 6x6 row-major over
-    (x, y, z, roll, pitch, yaw) from the per-sample diagonals, zeros when not given.
+    ``linear.y`` = ``v_left`` m/s (0 when not given), ``angular.z`` = ``yaw_rate`` rad/s, all
+    else zero. Covariances are 6x6 row-major over (x, y, z, roll, pitch, yaw) and (vx, vy, vz,
+    wx, wy, wz), from per-sample diagonals (N, 6) or full matrices (N, 36), zeros when not
+    given.
 
     Path (for Foxglove): at the first sample and then at the first sample on or after each
     further multiple of ``path_period_s`` of stamp time from the first stamp (one path per
@@ -389,10 +401,13 @@ def write_odometry_bag(out: Path, stamp_ns: np.ndarray, x: np.ndarray, y: np.nda
     :param path_min_distance_m: distance between kept path poses, m (>= 0).
     :param path_max_poses: cap on the poses of one path message (>= 3); see the node's
         ``path_max_poses``.
-    :param pose_cov_diag: shape (N, 6), pose covariance diagonals (m², rad²), or None.
+    :param pose_cov_diag: shape (N, 6), pose covariance diagonals (m², rad²), or (N, 36)
+        full row-major matrices, or None.
     :param force: replace an existing ``out``.
-    :param twist_cov_diag: shape (N, 6), twist covariance diagonals ((m/s)², (rad/s)²), or None.
+    :param twist_cov_diag: shape (N, 6) or (N, 36), twist covariances ((m/s)², (rad/s)²), or
+        None.
     :param progress: called as ``progress(done, total)`` with sample counts while writing.
+    :param v_left: shape (N,), velocity along base_link y, m/s (Algorithm 3), or None.
     :returns: what was written.
     :raises OptionError: bad names, periods, distances or covariances.
     :raises OutputError: ``out`` exists without ``force``, bad arrays or stamps, or a write
@@ -406,6 +421,7 @@ def write_odometry_bag(out: Path, stamp_ns: np.ndarray, x: np.ndarray, y: np.nda
     yaws = _check_1d('yaw', yaw, n, 'rad')
     vs = _check_1d('v', v, n, 'm/s')
     rates = _check_1d('yaw_rate', yaw_rate, n, 'rad/s')
+    lefts = (_check_1d('v_left', v_left, n, 'm/s') if v_left is not None else np.zeros(n))
     pose_cov = _cov6(pose_cov_diag, 'pose_cov_diag', n)
     twist_cov = _cov6(twist_cov_diag, 'twist_cov_diag', n)
     validate_topic(odom_topic)
@@ -432,6 +448,7 @@ def write_odometry_bag(out: Path, stamp_ns: np.ndarray, x: np.ndarray, y: np.nda
     next_path_ns: int | None = None
     stamp_list = stamps.tolist()
     xl, yl, yawl, vl, ratel = xs.tolist(), ys.tolist(), yaws.tolist(), vs.tolist(), rates.tolist()
+    leftl = lefts.tolist()
     with _open_bag(out, force) as writer:
         odom_conn = writer.add_connection(odom_topic, ODOMETRY_TYPE, typestore=TYPESTORE,
                                           offered_qos_profiles=[OFFERED_QOS])
@@ -445,7 +462,7 @@ def write_odometry_bag(out: Path, stamp_ns: np.ndarray, x: np.ndarray, y: np.nda
                 position=types['geometry_msgs/msg/Point'](x=xl[i], y=yl[i], z=0.0),
                 orientation=_yaw_quaternion(yawl[i]))
             twist = types['geometry_msgs/msg/Twist'](
-                linear=_vector3(vl[i], 0.0, 0.0), angular=_vector3(0.0, 0.0, ratel[i]))
+                linear=_vector3(vl[i], leftl[i], 0.0), angular=_vector3(0.0, 0.0, ratel[i]))
             msg = types[ODOMETRY_TYPE](
                 header=_header(stamp, odom_frame),
                 child_frame_id=base_frame,

@@ -1,10 +1,11 @@
 """
-The ``track`` output: one CSV row per pose, header ``t,x,y,yaw,v,d``.
+The ``track`` output: one CSV row per pose, header ``t,x,y,yaw,v,d,stationary``.
 
 ``t`` is the stamp in s (UTC epoch, exact to the ns), ``x`` and ``y`` in m in odom, ``yaw`` in
-rad (unwrapped), ``v`` the speed along base_link +x in m/s (signed for Algorithm 1), ``d`` the
-path length in m. The file is written beside its final name and renamed into place, so a
-crash or Ctrl-C never leaves half a file.
+rad (unwrapped), ``v`` the speed along base_link +x in m/s (signed for Algorithms 1 and 3),
+``d`` the path length in m, ``stationary`` 1 while a zero-velocity update holds the pose. A
+ground truth has the same columns without ``stationary``. The file is written beside its
+final name and renamed into place, so a crash or Ctrl-C never leaves half a file.
 """
 
 from __future__ import annotations
@@ -20,6 +21,9 @@ from imu_planar_odom.io.errors import InputError, OutputError
 import numpy as np
 
 HEADER = 't,x,y,yaw,v,d'
+#: ``track``'s header: a last column ``stationary``, 1 while a zero-velocity update holds the
+#: pose, else 0.
+TRACK_HEADER = HEADER + ',stationary'
 
 
 def write_trajectory_csv(path: Path, traj: Trajectory, force: bool = False) -> None:
@@ -28,30 +32,36 @@ def write_trajectory_csv(path: Path, traj: Trajectory, force: bool = False) -> N
 
     :raises OutputError: ``path`` exists and not ``force``, or it cannot be written.
     """
-    write_pose_csv(path, traj.stamp_ns, traj.x, traj.y, traj.yaw, traj.v, traj.d, force)
+    write_pose_csv(path, traj.stamp_ns, traj.x, traj.y, traj.yaw, traj.v, traj.d, force,
+                   stationary=traj.stationary)
 
 
 def write_pose_csv(path: Path, stamp_ns: np.ndarray, x: np.ndarray, y: np.ndarray,
-                   yaw: np.ndarray, v: np.ndarray, d: np.ndarray, force: bool = False) -> None:
+                   yaw: np.ndarray, v: np.ndarray, d: np.ndarray, force: bool = False,
+                   stationary: np.ndarray | None = None) -> None:
     """
     Write poses as ``t,x,y,yaw,v,d`` rows to ``path`` atomically (a track or a ground truth).
 
     :param stamp_ns: (N,) int64 UTC epoch ns.
     :param x: (N,) m in odom; ``y`` likewise; ``yaw`` rad, unwrapped; ``v`` m/s along
         base_link +x; ``d`` path length, m.
+    :param stationary: (N,) bool: adds the column ``stationary`` (0/1), as ``track`` writes.
     :raises OutputError: ``path`` exists and not ``force``, or it cannot be written.
     """
     path = Path(path)
     check_output(path, force)
     sec, nsec = np.divmod(np.asarray(stamp_ns, dtype=np.int64), 1_000_000_000)
-    lines = [HEADER]
-    lines.extend(f'{s}.{n:09d},{xi:.9f},{yi:.9f},{a:.9f},{vi:.9f},{di:.9f}'
-                 for s, n, xi, yi, a, vi, di in zip(sec.tolist(), nsec.tolist(),
-                                                    np.asarray(x).tolist(),
-                                                    np.asarray(y).tolist(),
-                                                    np.asarray(yaw).tolist(),
-                                                    np.asarray(v).tolist(),
-                                                    np.asarray(d).tolist()))
+    rows = zip(sec.tolist(), nsec.tolist(), np.asarray(x).tolist(), np.asarray(y).tolist(),
+               np.asarray(yaw).tolist(), np.asarray(v).tolist(), np.asarray(d).tolist())
+    if stationary is None:
+        lines = [HEADER]
+        lines.extend(f'{s}.{n:09d},{xi:.9f},{yi:.9f},{a:.9f},{vi:.9f},{di:.9f}'
+                     for s, n, xi, yi, a, vi, di in rows)
+    else:
+        lines = [TRACK_HEADER]
+        held = np.asarray(stationary).tolist()
+        lines.extend(f'{s}.{n:09d},{xi:.9f},{yi:.9f},{a:.9f},{vi:.9f},{di:.9f},{int(h)}'
+                     for (s, n, xi, yi, a, vi, di), h in zip(rows, held))
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.partial', dir=path.parent)
@@ -98,9 +108,11 @@ def read_trajectory_csv(path: Path) -> dict[str, np.ndarray]:
     except (OSError, UnicodeDecodeError) as err:
         raise InputError(path, f'cannot read: {err}') from err
     lines = text.splitlines()
-    header = lines[0].strip() if lines else ''
-    if header.replace(' ', '') != HEADER:
-        raise InputError(path, f'expected the header {HEADER!r}, got {header!r}', line=1)
+    header = lines[0].strip().replace(' ', '') if lines else ''
+    if header not in (HEADER, TRACK_HEADER):
+        raise InputError(path, f'expected the header {HEADER!r} (or {TRACK_HEADER!r}), got '
+                         f'{header!r}', line=1)
+    width = header.count(',') + 1
     stamps: list[int] = []
     rows: list[list[float]] = []
     for number, line in enumerate(lines[1:], start=2):
@@ -108,8 +120,8 @@ def read_trajectory_csv(path: Path) -> dict[str, np.ndarray]:
             continue
         cells = line.split(',')
         try:
-            if len(cells) != 6:
-                raise ValueError(f'expected 6 comma-separated values, got {len(cells)}')
+            if len(cells) != width:
+                raise ValueError(f'expected {width} comma-separated values, got {len(cells)}')
             stamp = _stamp_ns(cells[0])
             values = [float(c) for c in cells[1:]]
             if not all(math.isfinite(v) for v in values):
@@ -122,8 +134,8 @@ def read_trajectory_csv(path: Path) -> dict[str, np.ndarray]:
                              line=number)
         stamps.append(stamp)
         rows.append(values)
-    vals = np.asarray(rows, dtype=np.float64).reshape(-1, 5)
+    vals = np.asarray(rows, dtype=np.float64).reshape(-1, width - 1)
     out = {'t': np.asarray(stamps, dtype=np.int64)}
-    for k, name in enumerate(HEADER.split(',')[1:]):
+    for k, name in enumerate(header.split(',')[1:]):
         out[name] = vals[:, k]
     return out

@@ -8,7 +8,8 @@ import math
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, Quaternion
 from imu_planar_odom.core.algorithms import PlanarState
-from imu_planar_odom.core.covariance import odometry_diagonals
+from imu_planar_odom.core.covariance import (fill_odometry_covariance, odometry_diagonals,
+                                             OdometryCovariance)
 from imu_planar_odom.io.recording import ImuRecording
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu
@@ -104,23 +105,29 @@ def new_odometry(odom_frame: str, base_frame: str) -> Odometry:
 
 
 def fill_odometry(msg: Odometry, stamp_ns: int, s: PlanarState, var_xy: float, var_yaw: float,
-                  var_v: float) -> Odometry:
+                  var_v: float, cov: OdometryCovariance | None = None) -> Odometry:
     """
     Write one pose into ``msg`` (reused between samples to keep per-sample cost flat).
 
     Pose in the odom frame (x, y in m; yaw as a quaternion about +z); twist in the child frame
-    (linear.x = speed in m/s, angular.z = yaw rate in rad/s). Covariances are row-major 6x6 over
-    (x, y, z, roll, pitch, yaw): see :mod:`imu_planar_odom.core.covariance`.
+    (linear.x, linear.y = body velocity in m/s, angular.z = yaw rate in rad/s). Covariances are
+    row-major 6x6 over (x, y, z, roll, pitch, yaw) and (vx, vy, vz, wx, wy, wz): the full
+    blocks of ``cov`` when given, else the diagonal ``var_*`` (see
+    :mod:`imu_planar_odom.core.covariance`).
     """
     ns_to_stamp(stamp_ns, msg.header.stamp)
     pose = msg.pose.pose
     pose.position.x, pose.position.y = s.x, s.y
     yaw_to_quaternion(s.yaw, pose.orientation)
     msg.twist.twist.linear.x = s.v
+    msg.twist.twist.linear.y = s.v_left
     msg.twist.twist.angular.z = s.yaw_rate
-    cov = msg.pose.covariance  # the variable slots of odometry_diagonals' layout
-    cov[0] = cov[7] = var_xy
-    cov[35] = var_yaw
+    if cov is not None:
+        fill_odometry_covariance(cov, msg.pose.covariance, msg.twist.covariance)
+        return msg
+    pc = msg.pose.covariance  # the variable slots of odometry_diagonals' layout
+    pc[0] = pc[7] = var_xy
+    pc[35] = var_yaw
     msg.twist.covariance[0] = var_v
     return msg
 

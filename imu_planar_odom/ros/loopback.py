@@ -151,7 +151,7 @@ def run_node_on_recording(rec: ImuRecording, params: dict[str, object] | None = 
             taken=lambda: node.tracker.counters.received)
         c = node.tracker.counters
         loop.spin_until(lambda: c.received >= n, 'delivery of every Imu message')
-        published = c.integrated + c.calibrations
+        published = c.integrated + c.calibrations + c.stationary
         loop.spin_until(lambda: len(loop.odom) >= published,
                         'Odometry for every integrated sample')
         odom = loop.odom

@@ -9,6 +9,8 @@ Topics (relative, remap as usual):
 - ``odom`` (pub, nav_msgs/Odometry): one per integrated sample, stamped with the IMU stamp,
   ``odom_frame`` -> ``base_frame``.
 - ``path`` (pub, nav_msgs/Path): every ``path_period`` s, decimated and capped.
+- ``~/stationary`` (pub, std_msgs/Bool, transient local): true while a zero-velocity update
+  holds the pose (``zupt``), published on change, so a late subscriber gets the state.
 - ``~/reset`` (srv, std_srvs/Trigger): back to calibration, pose to the origin.
 
 All numerics live in :class:`imu_planar_odom.core.tracker.PlanarTracker`; this class only
@@ -38,6 +40,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 from sensor_msgs.msg import Imu
+from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 _THROTTLE_S = 5.0
@@ -94,6 +97,10 @@ class TrackerNode(Node):
         self._odom_msg = new_odometry(self._values['odom_frame'], self._values['base_frame'])
         self._odom_pub = self.create_publisher(Odometry, 'odom', 50)
         self._path_pub = self.create_publisher(Path, 'path', 5)
+        latched = QoSProfile(depth=1, durability=QoSDurabilityPolicy.TRANSIENT_LOCAL,
+                             reliability=QoSReliabilityPolicy.RELIABLE)
+        self._stationary_pub = self.create_publisher(Bool, '~/stationary', latched)
+        self._stationary: bool | None = None
         self._sub = self.create_subscription(Imu, 'imu', self._on_imu, self._imu_qos())
         self._reset_srv = self.create_service(Trigger, '~/reset', self._on_reset)
         self._clear_path()
@@ -172,13 +179,19 @@ class TrackerNode(Node):
             self._publish_state(u)
             if u.status is Status.CALIBRATED:
                 self._on_calibrated(u)
+            if u.stop:
+                self.get_logger().info(u.message)
+            stationary = u.status is Status.STATIONARY
+            if stationary is not self._stationary:
+                self._stationary = stationary
+                self._stationary_pub.publish(Bool(data=stationary))
         elif u.status is not Status.CALIBRATING:
             self._warn(u)
 
     def _publish_state(self, u: Update) -> None:
         """Publish Odometry (and tf) for one pose; append it to the path when far enough."""
         s = u.state
-        msg = fill_odometry(self._odom_msg, u.stamp_ns, s, u.var_xy, u.var_yaw, u.var_v)
+        msg = fill_odometry(self._odom_msg, u.stamp_ns, s, u.var_xy, u.var_yaw, u.var_v, u.cov)
         self._odom_pub.publish(msg)
         if self._tf is not None:
             self._send_tf(msg)

@@ -42,7 +42,9 @@ class ParamSpec:
 
 _CORE_TEXT = {
     'algorithm': ('', '1 = accelerometer a_fwd + gyroscope w_z (eqs. 2-3); '
-                      '2 = accelerometer only, heading from the velocity (eqs. 4-7)'),
+                      '2 = accelerometer only, heading from the velocity (eqs. 4-7); '
+                      '3 = planar strapdown: gyro heading, both accelerometer axes (motion in '
+                      'any direction, twist linear.y)'),
     'forward_axis': ('', 'phone axis pointing forward (base_link +x): +y (paper), -y, +x, -x'),
     'rest_duration': ('s', 'length of the still window averaged for the biases'),
     'rest_accel_std_max': ('m/s^2', 'max accelerometer std per axis for a window to be still'),
@@ -55,6 +57,16 @@ _CORE_TEXT = {
     'time_jump_reset': ('s', 'a stamp this much earlier than the last recalibrates (looping '
                              'bag)'),
     'initial_yaw': ('rad', 'heading alpha[0] of base_link in odom, CCW from odom +x'),
+    'zupt': ('', 'detect stops: zero the velocity, hold the pose, re-estimate the biases '
+                 '(zero-velocity updates, beyond the paper)'),
+    'zupt_window': ('s', 'length of the sliding window a stop must be still over'),
+    'zupt_accel_std_max': ('m/s^2', 'max accelerometer std per axis over the window for a '
+                                    'stop'),
+    'zupt_gyro_max': ('rad/s', 'max |bias-corrected w_z| in the window for a stop'),
+    'zupt_speed': ('m/s', 'a stop needs the estimated speed at or below this (a constant-speed '
+                          'cruise reads like rest)'),
+    'zupt_pose_correction': ('', 'when a stop begins, correct the pose once for the drift its '
+                                 'velocity reveals (false: the pose stays strictly continuous)'),
 }
 
 
@@ -65,7 +77,7 @@ def _core_specs() -> list[ParamSpec]:
         unit, text = _CORE_TEXT[f.name]
         low, high, _ = RANGES.get(f.name, (None, None, ''))
         if f.name == 'algorithm':
-            low, high = 1, 2
+            low, high = 1, 3
         choices = ('+y', '-y', '+x', '-x') if f.name == 'forward_axis' else ()
         specs.append(ParamSpec(f.name, f.default, unit, text, low, high, core=True,
                                choices=choices))
@@ -116,6 +128,49 @@ def check_param(name: str, value: object) -> str | None:
     return None
 
 
+YAML_HEADER = """\
+# Parameters of the imu_planar_odom `tracker` node, with their defaults.
+# Use: ros2 run imu_planar_odom tracker --ros-args --params-file config/tracker.yaml
+# Units in brackets. Frames: phone (imu_link) x right edge, y top edge, z out of the
+# screen; base_link x forward, y left, z up; odom = base_link when integration starts.
+# test/test_params_yaml.py keeps this file equal to the declared parameters
+# (regenerate it with: python -m imu_planar_odom.ros.params > config/tracker.yaml).
+/**:
+  ros__parameters:
+"""
+
+
+def _yaml_value(value: object) -> str:
+    """Return a default as YAML: booleans lower case, strings single-quoted."""
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, str):
+        return repr(value)
+    return repr(value)
+
+
+def yaml_text(width: int = 99) -> str:
+    """Return ``config/tracker.yaml``: every parameter with its default and a comment."""
+    import textwrap
+    out = [YAML_HEADER]
+    for p in PARAMS:
+        words = [p.description[0].upper() + p.description[1:]]
+        if p.unit:
+            words[0] += f' [{p.unit}]'
+        words[0] += '.'
+        if p.choices:
+            words.append(f'One of: {", ".join(p.choices)}.')
+        elif p.low is not None and not isinstance(p.default, bool):
+            words.append(f'Range {p.low:g}..{p.high:g}.')
+        if p.read_only:
+            words.append('Read-only.')
+        words.append(f'Default: {_yaml_value(p.default)}.')
+        for line in textwrap.wrap(' '.join(words), width=width - 6):
+            out.append(f'    # {line}\n')
+        out.append(f'    {p.name}: {_yaml_value(p.default)}\n')
+    return ''.join(out)
+
+
 def help_table() -> str:
     """Return the parameter table for ``tracker --help``."""
     lines = []
@@ -125,3 +180,7 @@ def help_table() -> str:
         ro = ' (read-only)' if p.read_only else ''
         lines.append(f'  {p.name} = {default}{unit}{ro}\n      {p.description}')
     return '\n'.join(lines)
+
+
+if __name__ == '__main__':
+    print(yaml_text(), end='')

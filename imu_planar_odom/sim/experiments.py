@@ -64,4 +64,37 @@ EXPERIMENTS: tuple[Experiment, ...] = (
     Experiment('lego_inner_tilted', 'LEGO inner track, tilted: +2 mg forward once moving',
                'lego-inner', Sampling(tilt_shift_g=0.002),
                paper='zero-drift offset 6.2e-3 g, >30 % from the rest mean'),
+    Experiment('stopgo', 'stop-and-go line, 5 m in five pushes', 'stopgo'),
 )
+
+
+def heading_drift_at_rest(seconds: float = 15.0, seed: int = 2026) -> tuple[float, float]:
+    """
+    Return the heading drift over ``seconds`` s at rest: (compensated, uncompensated), deg.
+
+    A phone with the paper's gyro bias (5e-3 rad/s, the ``lego-inner`` phone) rests; the
+    heading is integrated from the end of a 1 s rest window with the measured bias removed,
+    and without it (the paper: "less than 5 degrees" predicted for 15 s).
+    """
+    from dataclasses import replace
+    import math
+
+    from imu_planar_odom.core.config import TrackerConfig
+    from imu_planar_odom.core.offline import integrate_with_bias, track_arrays
+    from imu_planar_odom.sim.motion import Motion
+    from imu_planar_odom.sim.phone import read_motion
+    from imu_planar_odom.sim.scenarios import merge_streams, SCENARIOS
+    import numpy as np
+
+    cfg = TrackerConfig(rest_duration=1.0, zupt=False)
+    still = Motion('still', seconds, np.zeros_like, np.zeros_like, np.zeros_like)
+    sampling = Sampling(rest_s=1.5, rest_after_s=0.0, seed=seed)
+    rec = merge_streams(read_motion(still, SCENARIOS['lego-inner'].model, sampling), 'still')
+    result = track_arrays(rec.stamp_ns, rec.accel, rec.gyro, cfg)
+    bias = result.biases[0]
+    start = int(np.searchsorted(rec.stamp_ns, bias.end_ns))
+    t, a, g = rec.stamp_ns[start:], rec.accel[start:], rec.gyro[start:]
+    end = int(np.searchsorted(t, t[0] + int(round(seconds * 1e9))))
+    comp = integrate_with_bias(t, a, g, cfg, bias)
+    raw = integrate_with_bias(t, a, g, cfg, replace(bias, w_z=0.0))
+    return (math.degrees(comp.yaw[end] - comp.yaw[0]), math.degrees(raw.yaw[end] - raw.yaw[0]))

@@ -15,10 +15,12 @@ as on phones), and each reading goes through, in this order:
 5. range clipping (±2 g, ±2000 °/s) and quantisation to the sensor's digit (1 mg,
    70 m°/s).
 
-Timing: the sample k of a sensor is taken at ``k/rate`` (plus its clock offset) moved by a
-uniform random ``±jitter`` of the period, and stamped with that time exactly (irregular
+Timing: the sample k of a sensor is taken at ``k/rate`` (plus its clock offset: the
+accelerometer's first sample comes half a period and 1 ms after the recording start) moved by
+a uniform random ``±jitter`` of the period, and stamped with that time exactly (irregular
 sampling, honest stamps); a fraction ``drop`` of each sensor's samples is then removed at
-random (never the first or the last).
+random (never the first or the last). The accelerometer runs a little past the gyroscope's
+last sample, so the merged recording keeps every gyroscope sample.
 """
 
 from __future__ import annotations
@@ -76,7 +78,7 @@ class Sampling:
     :param seed: seed of the generator (jitter, drops, noise).
     :param forward_axis: the phone axis that points forward (``+y`` in the paper).
     :param start_ns: UTC epoch ns at which the recording starts (the accelerometer's first
-        sample comes 1 ms later).
+        sample comes half a period and 1 ms later).
     """
 
     rate_hz: float = 100.0
@@ -112,15 +114,16 @@ class PhoneStreams:
     gyro: np.ndarray
 
 
-#: Offset of the accelerometer's first sample after the recording start, s.
+#: Offset of the accelerometer's first sample after the recording start, s, besides half a
+#: period (so that no jitter moves a sample before the start).
 ACCEL_CLOCK_OFFSET_S = 0.001
 
 
 def _sample_times(rng: np.random.Generator, sampling: Sampling, total_s: float,
-                  offset_s: float) -> np.ndarray:
+                  offset_s: float, extra: int = 0) -> np.ndarray:
     """Return one sensor's sample stamps (UTC epoch ns), jittered and thinned."""
     period = 1.0 / sampling.rate_hz
-    n = int(math.floor((total_s - offset_s) * sampling.rate_hz)) + 1
+    n = int(math.floor((total_s - offset_s) * sampling.rate_hz)) + 1 + extra
     t = offset_s + np.arange(n) * period
     t = t + rng.uniform(-sampling.jitter, sampling.jitter, n) * period
     keep = rng.random(n) >= sampling.drop
@@ -145,9 +148,13 @@ def read_motion(motion: Motion, model: PhoneModel, sampling: Sampling) -> PhoneS
                          f'{sampling.drop:g}')
     rng = np.random.default_rng(sampling.seed)
     total_s = sampling.rest_s + motion.duration + sampling.rest_after_s
-    accel_ns = _sample_times(rng, sampling, total_s, ACCEL_CLOCK_OFFSET_S)
-    gyro_ns = _sample_times(rng, sampling, total_s,
-                            ACCEL_CLOCK_OFFSET_S + model.gyro_clock_offset_s)
+    # The accelerometer starts first and ends last, so that every gyroscope sample lies
+    # inside its span and the merged recording keeps them all.
+    offset = 0.5 / sampling.rate_hz + ACCEL_CLOCK_OFFSET_S
+    accel_ns = _sample_times(rng, sampling, total_s, offset,
+                             extra=int(math.ceil(model.gyro_clock_offset_s * sampling.rate_hz))
+                             + 1)
+    gyro_ns = _sample_times(rng, sampling, total_s, offset + model.gyro_clock_offset_s)
 
     def since_motion(stamp_ns: np.ndarray) -> np.ndarray:
         return (stamp_ns - sampling.motion_start_ns) * 1e-9

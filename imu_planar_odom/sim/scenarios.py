@@ -72,7 +72,8 @@ class SimulatedRun:
 
     :param streams: the two sensors on their own clocks (what a phone export holds).
     :param recording: both merged onto the gyroscope's stamps (what ``csv2bag`` makes).
-    :param truth: the ground truth at every gyroscope stamp.
+    :param truth: the ground truth at the recording's stamps: every gyroscope sample but those
+        the merge drops in a hole of the accelerometer (``drop``).
     """
 
     streams: PhoneStreams
@@ -98,5 +99,6 @@ def simulate_scenario(name: str, sampling: Sampling | None = None) -> SimulatedR
     scenario = SCENARIOS[name]
     motion = scenario.motion()
     streams = read_motion(motion, scenario.model, sampling)
-    truth = truth_at(motion, streams.gyro_ns, sampling.motion_start_ns)
-    return SimulatedRun(streams, merge_streams(streams, f'simulate {name}'), truth)
+    recording = merge_streams(streams, f'simulate {name}')
+    truth = truth_at(motion, recording.stamp_ns, sampling.motion_start_ns)
+    return SimulatedRun(streams, recording, truth)

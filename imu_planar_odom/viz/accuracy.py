@@ -1,7 +1,7 @@
 """
 The accuracy table of ``make demo`` (``out/demo/accuracy.md``), as Markdown.
 
-Each experiment is scored per algorithm against its ground truth
+Each experiment is scored per algorithm and bias mode against its ground truth
 (:mod:`imu_planar_odom.core.scoring`); the paper's numbers stand beside ours where it gives
 one. Distances in m (or cm where said), headings in degrees, biases in the units named.
 """
@@ -10,13 +10,17 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-import math
 
 from imu_planar_odom.core.bias import RestBias
 from imu_planar_odom.core.scoring import CircleFit, Score
 
 #: Algorithm number -> short name.
-ALGORITHM_NAMES = {1: '1: accel + gyro', 2: '2: accel only'}
+ALGORITHM_NAMES = {1: '1: accel + gyro', 2: '2: accel only', 3: '3: strapdown'}
+
+#: Bias mode -> how ``track`` runs it.
+MODE_FLAGS = {'rest': '`--bias rest --no-zupt` (the paper)',
+              'zupt': '`--zupt` (the live node)',
+              'zero-drift': '`--bias zero-drift` (offline)'}
 
 
 @dataclass(frozen=True)
@@ -25,53 +29,50 @@ class ExperimentScores:
     One experiment's results.
 
     :param title: the experiment.
-    :param scores: algorithm number -> its score.
+    :param scores: (algorithm, mode) -> its score; mode ``rest``, ``zupt`` or ``zero-drift``.
     :param bias: the rest-window biases the tracker measured.
     :param true_bias: the true a_fwd, a_left (m/s², base_link) and w_z (rad/s) at rest.
-    :param moving_a_fwd: the true forward offset once moving (differs with a tilt shift), m/s².
-    :param circles: the wheel's per-turn circle fit of Algorithm 1, if it is the wheel.
+    :param zero_drift_a_fwd: the forward offset the zero-drift fit found (its first moving
+        segment), m/s², or ``None``.
+    :param circles: the wheel's per-turn circle fit of Algorithm 1 (rest), if it is the wheel.
     """
 
     title: str
-    scores: dict[int, Score]
+    scores: dict[tuple[int, str], Score]
     bias: RestBias
     true_bias: tuple[float, float, float]
-    moving_a_fwd: float
+    zero_drift_a_fwd: float | None = None
     circles: CircleFit | None = None
-
-
-def _f(value: float, digits: int = 3, sign: bool = False) -> str:
-    """Return a number for a table cell."""
-    return f'{value:+.{digits}f}' if sign else f'{value:.{digits}f}'
 
 
 def _rows(results: Sequence[ExperimentScores]) -> list[str]:
     """Return the rows of the main table."""
     rows = []
     for r in results:
-        for alg, s in sorted(r.scores.items()):
-            rows.append(f'| {r.title} | {ALGORITHM_NAMES[alg]} | {_f(s.rmse_m)} | '
-                        f'{_f(s.end_error_m)} | {_f(s.path_length_error_m, sign=True)} '
-                        f'({s.path_length_error_pct:+.1f} %) | '
-                        f'{_f(s.heading_error_deg, 2, sign=True)} |')
+        for (alg, mode), s in r.scores.items():
+            rows.append(f'| {r.title} | {ALGORITHM_NAMES[alg]} | {mode} | {s.rmse_m:.3f} | '
+                        f'{s.end_error_m:.3f} | {s.path_length_error_m:+.3f} '
+                        f'({s.path_length_error_pct:+.1f} %) | {s.heading_error_deg:+.2f} |')
     return rows
 
 
 def render_markdown(results: Sequence[ExperimentScores], paper_zero_drift_g: float,
-                    g0: float, preamble: str) -> str:
+                    g0: float, preamble: str, heading_drift_deg: tuple[float, float]) -> str:
     """
     Return ``accuracy.md``.
 
-    :param results: the experiments; the wheel is the one with :attr:`circles`, the tilted
-        track the one whose :attr:`moving_a_fwd` differs from its rest bias.
+    :param results: the experiments; the wheel is the one with :attr:`circles`.
     :param paper_zero_drift_g: the paper's zero-drift forward offset, g.
     :param g0: standard gravity, m/s².
     :param preamble: how the numbers were made, one paragraph.
+    :param heading_drift_deg: measured heading drift over 15 s at rest (compensated,
+        uncompensated), deg.
     """
     lines = ['# Accuracy against ground truth', '', preamble, '',
-             '| experiment | algorithm | position RMSE [m] | end-point error [m] | '
+             'Bias modes: ' + '; '.join(f'**{m}** = {f}' for m, f in MODE_FLAGS.items()) + '.',
+             '', '| experiment | algorithm | biases | position RMSE [m] | end-point error [m] | '
              'path length error [m] | final heading error [deg] |',
-             '|---|---|---:|---:|---:|---:|']
+             '|---|---|---|---:|---:|---:|---:|']
     lines += _rows(results)
     lines += ['', "## The paper's numbers beside ours", '',
               '| quantity | paper (iPhone 4) | ours (simulated iPhone 4) |', '|---|---|---|']
@@ -89,21 +90,24 @@ def render_markdown(results: Sequence[ExperimentScores], paper_zero_drift_g: flo
     lines.append(f'| gyro bias, mean over the rest window ({b.samples} samples) | '
                  f'5·10⁻³ rad/s | {b.w_z * 1e3:.2f}·10⁻³ ± {b.w_z_se * 1e3:.2f}·10⁻³ rad/s '
                  f'(true {true_w * 1e3:.1f}·10⁻³) |')
-    lines.append(f'| heading drift in 15 s from the gyro bias | under 5° predicted | '
-                 f'{math.degrees(true_w * 15):.1f}° uncompensated, '
-                 f'{math.degrees(abs(b.w_z - true_w) * 15):.2f}° after compensation |')
-    tilted = next((r for r in results if abs(r.moving_a_fwd - r.true_bias[0]) > 1e-9), None)
-    if tilted is not None:
-        moving_g, rest_g = tilted.moving_a_fwd / g0, tilted.bias.a_fwd / g0
-        lines.append(f'| forward accelerometer offset: zero-drift value against the rest mean | '
-                     f'{paper_zero_drift_g * 1e3:.1f}·10⁻³ g, more than 30 % from the rest mean '
-                     f'| {tilted.title}: {moving_g * 1e3:.2f}·10⁻³ g once moving (true), rest '
-                     f'mean {rest_g * 1e3:.2f}·10⁻³ g: '
-                     f'{100 * abs(moving_g - rest_g) / abs(moving_g):.0f} % apart |')
-    ratios = [f'{r.title}: {r.scores[2].rmse_m / r.scores[1].rmse_m:.0f}×'
-              for r in results if {1, 2} <= set(r.scores) and r.scores[1].rmse_m > 0]
-    lines.append('| Algorithm 2 against Algorithm 1 | "much better" tracing with Algorithm 1 | '
-                 'RMSE of Algorithm 2 over Algorithm 1: ' + '; '.join(ratios) + ' |')
+    comp, raw = heading_drift_deg
+    lines.append(f'| heading drift over 15 s at rest | under 5° predicted | {raw:+.2f}° '
+                 f'uncompensated, {comp:+.2f}° with the rest-window bias removed |')
+    for r in results:
+        if r.zero_drift_a_fwd is None:
+            continue
+        fit_g, rest_g = r.zero_drift_a_fwd / g0, r.bias.a_fwd / g0
+        lines.append(f'| {r.title}: forward offset that stops the velocity drift (zero-drift '
+                     f'fit) against the rest mean | {paper_zero_drift_g * 1e3:.1f}·10⁻³ g, '
+                     f'more than 30 % from the rest mean | {fit_g * 1e3:.2f}·10⁻³ g fitted, '
+                     f'rest mean {rest_g * 1e3:.2f}·10⁻³ g: '
+                     f'{100 * abs(fit_g - rest_g) / abs(fit_g):.0f} % apart |')
+    ratios = [f'{r.title}: {r.scores[(2, "rest")].rmse_m / r.scores[(1, "rest")].rmse_m:.0f}×'
+              for r in results if (1, 'rest') in r.scores and (2, 'rest') in r.scores
+              and r.scores[(1, 'rest')].rmse_m > 0]
+    lines.append('| Algorithm 2 against Algorithm 1 (rest) | "much better" tracing with '
+                 'Algorithm 1 | RMSE of Algorithm 2 over Algorithm 1: ' + '; '.join(ratios)
+                 + ' |')
     lines += ['', '## Biases: rest-window mean against the truth', '',
               '| experiment | a_fwd [m/s²] | true | a_left [m/s²] | true | w_z [rad/s] | true |',
               '|---|---:|---:|---:|---:|---:|---:|']

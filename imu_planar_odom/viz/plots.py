@@ -259,7 +259,7 @@ def plot_path_length(tracks: Sequence[Track], path: Path, title: str) -> Path:
 
 
 def plot_bias_speed(stamp_ns: np.ndarray, speeds: Sequence[tuple[str, np.ndarray]], path: Path,
-                    title: str) -> Path:
+                    title: str, t0_ns: int | None = None) -> Path:
     """
     Draw several forward-speed curves on the same stamps (paper fig. 4).
 
@@ -271,11 +271,14 @@ def plot_bias_speed(stamp_ns: np.ndarray, speeds: Sequence[tuple[str, np.ndarray
     :param speeds: ``(label, (N,) speed along base_link x in m/s)`` pairs.
     :param path: the PNG to write.
     :param title: the figure title.
+    :param t0_ns: the time origin, ns (default: the first stamp), e.g. the recording's first
+        sample so the axis matches figs. 5-7.
     :returns: ``path``.
     """
     plt = _pyplot()
     stamp = np.asarray(stamp_ns)
-    secs = _seconds(stamp, int(stamp[0])) if len(stamp) else stamp.astype(float)
+    origin = int(stamp[0]) if t0_ns is None and len(stamp) else t0_ns
+    secs = _seconds(stamp, origin) if len(stamp) else stamp.astype(float)
     fig, ax = plt.subplots(figsize=TIME_FIGSIZE)
     ax.axhline(0.0, color='0.3', linewidth=0.8, zorder=1)
     styles = ('-', '--', '-.', ':')

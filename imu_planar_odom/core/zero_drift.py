@@ -1,0 +1,330 @@
+"""
+Drift-free accelerometer offsets fitted offline (``track --bias zero-drift``): beyond the paper.
+
+The paper set its accelerometer offset by hand until the velocity stopped drifting (6.2·10⁻³ g,
+more than 30 % from the mean measured at rest). This does it automatically, for a whole
+recording, and per moving segment:
+
+1. **Still intervals.** A sample is still when it lies in a window of ``zupt_window`` s whose
+   accelerometer axes each have a standard deviation of at most ``zupt_accel_std_max``, whose
+   bias-corrected forward and leftward means are at most three times that in magnitude, and
+   whose
+   bias-corrected yaw rates are all at most ``zupt_gyro_max`` (the stationary detector's
+   tests, :mod:`imu_planar_odom.core.stationary`). Runs of still samples at least
+   ``zupt_window`` long are candidates.
+2. **Which candidates are stops.** A cruise at constant velocity reads like rest, so only the
+   rest window's interval and a still interval that lasts to the end of the recording are
+   taken as stops at first (up to :data:`END_TAIL_S` of the recording may follow the last
+   one: the touch that ends a phone app's recording); a candidate in between becomes a stop
+   when the velocity fitted so far is at most ``zupt_speed`` there (repeated until nothing
+   changes). Samples after the last stop are held too.
+3. **Offsets.** Between two stops the velocity must be zero at both ends: with Algorithm 1 the
+   forward offset is the time mean of a_fwd over the segment, ``Σ dt·a_fwd / Σ dt``; with
+   Algorithms 2 and 3 the body offset ``b = Σ dt·a_b·e^{i·alpha} / Σ dt·e^{i·alpha}`` (a_b =
+   a_fwd + i·a_left, alpha the gyro heading) gives both the forward and the leftward one.
+   The gyro offset is the mean w_z of all still samples (face-up ones).
+4. **Integration.** Each moving segment is integrated from rest with its own offsets; the pose
+   holds during stops.
+
+A recording with no still interval after the motion cannot be fitted: the result falls back to
+the rest-window biases, with a warning.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+import math
+
+from imu_planar_odom.core.algorithms import ALGORITHMS, PlanarState
+from imu_planar_odom.core.bias import RestBias
+from imu_planar_odom.core.config import TrackerConfig
+from imu_planar_odom.core.frames import axis_map
+from imu_planar_odom.core.stationary import MEAN_FACTOR
+import numpy as np
+
+#: The last still interval counts as the rest at the end when at most this much of the
+#: recording follows it, s (the touch that stops a phone app's recording).
+END_TAIL_S = 1.0
+
+
+@dataclass(frozen=True)
+class SegmentFit:
+    """
+    The offsets fitted to one moving segment.
+
+    :param start_ns: stamp of the segment's first sample (the end of the stop before), ns.
+    :param end_ns: stamp of its last sample (the start of the stop after), ns.
+    :param a_fwd: forward offset, m/s² (base_link +x).
+    :param a_left: leftward offset, m/s² (Algorithms 2 and 3; the rest window's for 1).
+    """
+
+    start_ns: int
+    end_ns: int
+    a_fwd: float
+    a_left: float
+
+
+@dataclass(frozen=True)
+class ZeroDriftFit:
+    """
+    The zero-drift offsets of a recording.
+
+    :param segments: one fit per moving segment, in time order.
+    :param w_z: gyro offset, rad/s about +z (mean of the still samples).
+    :param rest: the rest-window biases the fit started from.
+    :param still: (N,) bool over the samples given: inside a stop.
+    """
+
+    segments: tuple[SegmentFit, ...]
+    w_z: float
+    rest: RestBias
+    still: np.ndarray
+
+    def describe(self, g0: float = 9.80665) -> list[str]:
+        """Return one line per segment: fitted offsets beside the rest-window ones, in %."""
+        r = self.rest
+        lines = [f'zero-drift: {len(self.segments)} moving segments between stops; gyro offset '
+                 f'w_z={self.w_z:+.6f} rad/s (rest window {r.w_z:+.6f}, '
+                 f'{_pct(self.w_z, r.w_z)})']
+        for k, s in enumerate(self.segments):
+            lines.append(
+                f'  segment {k + 1} ({(s.end_ns - s.start_ns) * 1e-9:.2f} s): a_fwd='
+                f'{s.a_fwd:+.5f} m/s² ({s.a_fwd / g0 * 1e3:+.2f} mg; rest window '
+                f'{r.a_fwd:+.5f}, {_pct(s.a_fwd, r.a_fwd)}), a_left={s.a_left:+.5f} m/s² '
+                f'(rest window {r.a_left:+.5f}, {_pct(s.a_left, r.a_left)})')
+        return lines
+
+
+def _pct(fitted: float, rest: float) -> str:
+    """Return how far the rest value is from the fitted one, in % of the fitted one."""
+    if fitted == 0.0:
+        return 'n/a'
+    return f'rest off by {100.0 * (rest - fitted) / abs(fitted):+.0f} %'
+
+
+def still_mask(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray, cfg: TrackerConfig,
+               bias: RestBias) -> np.ndarray:
+    """
+    Return the samples that lie in a still window (step 1 of the module docstring).
+
+    :param stamp_ns: (N,) int64 strictly increasing stamps, ns (no gaps over ``max_dt``
+        bridge a window).
+    :param accel: (N, 3) m/s², phone frame; ``gyro`` (N, 3) rad/s.
+    :param bias: the biases that correct the means and the yaw rate.
+    """
+    n = stamp_ns.shape[0]
+    if n == 0:
+        return np.zeros(0, dtype=bool)
+    m = axis_map(cfg.forward_axis)
+    shifted = accel - accel[0]
+    fwd = m.fx * accel[:, 0] + m.fy * accel[:, 1] - bias.a_fwd
+    left = m.lx * accel[:, 0] + m.ly * accel[:, 1] - bias.a_left
+    turning = (np.abs(gyro[:, 2] - bias.w_z) > cfg.zupt_gyro_max).astype(np.int64)
+    data = np.column_stack([shifted, shifted * shifted, fwd, left])
+    c = np.vstack([np.zeros((1, data.shape[1])), np.cumsum(data, axis=0)])
+    ct = np.concatenate([[0], np.cumsum(turning)])
+    span = int(round(cfg.zupt_window * 1e9))
+    idx = np.arange(n)
+    start = np.searchsorted(stamp_ns, stamp_ns - span, side='right') - 1
+    gaps = np.flatnonzero(np.diff(stamp_ns) > cfg.max_dt_ns) + 1
+    floor = np.zeros(n, dtype=np.int64)
+    floor[gaps] = gaps
+    floor = np.maximum.accumulate(floor)
+    ok = (start >= floor) & (idx - start + 1 >= 5)
+    start = np.maximum(start, 0)
+    cnt = (idx - start + 1).astype(np.float64)
+    s = c[idx + 1] - c[start]
+    with np.errstate(invalid='ignore', divide='ignore'):
+        var = (s[:, 3:6] - s[:, 0:3] ** 2 / cnt[:, None]) / (cnt[:, None] - 1)
+    lim = cfg.zupt_accel_std_max
+    mean_lim = MEAN_FACTOR * lim
+    window_still = (ok & np.all(var <= lim * lim, axis=1)
+                    & (np.abs(s[:, 6]) <= mean_lim * cnt) & (np.abs(s[:, 7]) <= mean_lim * cnt)
+                    & (ct[idx + 1] - ct[start] == 0))
+    # Every sample of a still window is still: mark [start, end] of each.
+    marks = np.zeros(n + 1, dtype=np.int64)
+    ends = np.flatnonzero(window_still)
+    np.add.at(marks, start[ends], 1)
+    np.add.at(marks, ends + 1, -1)
+    return np.cumsum(marks[:-1]) > 0
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """Return the [first, last] index pairs of the runs of True in ``mask``."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(edges == 1).tolist(),
+                    (np.flatnonzero(edges == -1) - 1).tolist()))
+
+
+def _core(stamp_ns: np.ndarray, a: int, b: int, cfg: TrackerConfig, first: bool,
+          last: bool) -> tuple[int, int]:
+    """
+    Return a still run shrunk by half of ``zupt_window`` at each inner end.
+
+    The stillness test marks every sample of a still window, so a run's edges may hold the
+    gentle end of a deceleration and the gentle onset of the next push: those are left to the
+    moving segments, which integrate them. Shrinking by a whole window would also hand them
+    still time under another offset (a track that tilts once moving); half a window measured
+    best on the simulated stop-and-go line and tilted LEGO track. A short run shrinks to its
+    middle sample.
+    """
+    span = int(round(0.5 * cfg.zupt_window * 1e9))
+    a2 = a if first else int(np.searchsorted(stamp_ns, stamp_ns[a] + span))
+    b2 = b if last else int(np.searchsorted(stamp_ns, stamp_ns[b] - span, side='right')) - 1
+    if a2 > b2:
+        a2 = b2 = (a + b) // 2
+    return a2, b2
+
+
+def _rests_at_end(stamp_ns: np.ndarray, accel: np.ndarray, last: int, cfg: TrackerConfig,
+                  rest: RestBias) -> bool:
+    """
+    Return True when the still run ending at sample ``last`` is the rest at the end.
+
+    At most :data:`END_TAIL_S` of the recording may follow it, and what follows must not
+    change the velocity by more than ``zupt_speed`` (the touch that stops the app, not the
+    braking after a cruise that read as still).
+    """
+    if stamp_ns[-1] - stamp_ns[last] > END_TAIL_S * 1e9:
+        return False
+    fwd, left = _body(accel[last:], cfg)
+    dt = np.diff(stamp_ns[last:]) * 1e-9
+    dv = complex((dt * (fwd[1:] - rest.a_fwd)).sum(), (dt * (left[1:] - rest.a_left)).sum())
+    return abs(dv) <= cfg.zupt_speed
+
+
+def _body(accel: np.ndarray, cfg: TrackerConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Return the raw forward and leftward specific force, m/s² (base_link)."""
+    m = axis_map(cfg.forward_axis)
+    return (m.fx * accel[:, 0] + m.fy * accel[:, 1],
+            m.lx * accel[:, 0] + m.ly * accel[:, 1])
+
+
+def _fit_segment(t: np.ndarray, fwd: np.ndarray, left: np.ndarray, w_z: np.ndarray,
+                 cfg: TrackerConfig, rest: RestBias, w_bias: float) -> tuple[float, float]:
+    """Return the (a_fwd, a_left) offsets that bring the segment's velocity back to zero."""
+    dt = np.diff(t).astype(np.float64) * 1e-9
+    f, lft = fwd[1:], left[1:]
+    total = float(dt.sum())
+    if total <= 0.0:
+        return rest.a_fwd, rest.a_left
+    if cfg.algorithm == 1:
+        return float((dt * f).sum() / total), rest.a_left
+    yaw = np.cumsum(dt * (w_z[1:] - w_bias))
+    u = np.exp(1j * yaw)
+    e = complex((dt * u).sum())
+    if abs(e) < 0.2 * total:  # turned round: only the forward offset is well defined
+        return float((dt * f).sum() / total), rest.a_left
+    b = complex((dt * (f + 1j * lft) * u).sum()) / e
+    return b.real, b.imag
+
+
+def fit_zero_drift(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
+                   cfg: TrackerConfig, rest: RestBias, start: int) -> ZeroDriftFit | None:
+    """
+    Fit the zero-drift offsets of one calibrated segment of a recording.
+
+    :param stamp_ns: (N,) int64 strictly increasing stamps, ns.
+    :param accel: (N, 3) m/s², phone frame; ``gyro`` (N, 3) rad/s.
+    :param rest: the rest window's biases.
+    :param start: index of the rest window's last sample (integration starts there).
+    :returns: the fit, or ``None`` when no still interval follows the motion.
+    """
+    still = still_mask(stamp_ns, accel, gyro, cfg, rest)
+    still[:start + 1] = True  # the rest window and what precedes it
+    runs = [r for r in _runs(still)
+            if stamp_ns[r[1]] - stamp_ns[r[0]] >= cfg.zupt_window * 1e9 or r[0] == 0]
+    n = stamp_ns.shape[0]
+    if len(runs) < 2 or not _rests_at_end(stamp_ns, accel, runs[-1][1], cfg, rest):
+        return None
+    runs = [_core(stamp_ns, a, b, cfg, first=a == 0, last=b == runs[-1][1])
+            for a, b in runs]
+    fwd, left = _body(accel, cfg)
+    up = accel[:, 2] > 0.0
+    stops = [runs[0], runs[-1]]
+    while True:
+        stop_mask = np.zeros(n, dtype=bool)
+        for a, b in stops:
+            stop_mask[a:b + 1] = True
+        sel = stop_mask & up
+        w_bias = float(gyro[sel, 2].mean()) if sel.any() else rest.w_z
+        fits = []
+        for (a0, a1), (b0, _) in zip(stops[:-1], stops[1:]):
+            fits.append((a1, b0, *_fit_segment(stamp_ns[a1:b0 + 1], fwd[a1:b0 + 1],
+                                               left[a1:b0 + 1], gyro[a1:b0 + 1, 2], cfg,
+                                               rest, w_bias)))
+        fit = ZeroDriftFit(tuple(SegmentFit(int(stamp_ns[a]), int(stamp_ns[b]), f, lft)
+                                 for a, b, f, lft in fits), w_bias, rest, stop_mask)
+        traj_v = _speeds(stamp_ns, accel, gyro, cfg, fit, start)
+        added = [r for r in runs if r not in stops
+                 and float(np.abs(traj_v[r[0]:r[1] + 1]).max()) <= cfg.zupt_speed]
+        if not added:
+            return fit
+        stops = sorted(stops + added)
+
+
+def _speeds(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray, cfg: TrackerConfig,
+            fit: ZeroDriftFit, start: int) -> np.ndarray:
+    """Return |velocity| (m/s) at every sample under ``fit`` (0 before ``start``)."""
+    rows = integrate_fit(stamp_ns, accel, gyro, cfg, fit, start)
+    speed = np.zeros(stamp_ns.shape[0])
+    speed[start:] = np.hypot(rows['v'], rows['v_left'])
+    return speed
+
+
+def integrate_fit(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
+                  cfg: TrackerConfig, fit: ZeroDriftFit, start: int) -> dict[str, np.ndarray]:
+    """
+    Integrate from sample ``start`` on with the fitted offsets; hold the pose in stops.
+
+    :returns: columns ``stamp_ns``, ``x``, ``y``, ``yaw``, ``v``, ``v_left``, ``yaw_rate``,
+        ``d``, ``stationary`` for the samples ``start`` .. N-1 (gaps over ``max_dt`` integrate
+        nothing, as in :func:`imu_planar_odom.core.offline.track_arrays`).
+    """
+    t = stamp_ns[start:]
+    n = t.shape[0]
+    fwd, left = _body(accel[start:], cfg)
+    wz = gyro[start:, 2] - fit.w_z
+    dt_ns = np.diff(t)
+    dt = np.concatenate([[0.0], np.where(dt_ns > cfg.max_dt_ns, 0.0, dt_ns * 1e-9)])
+    b_fwd = np.full(n, fit.rest.a_fwd)
+    b_left = np.full(n, fit.rest.a_left)
+    moving = np.zeros(n, dtype=bool)
+    for s in fit.segments:
+        sel = (t > s.start_ns) & (t <= s.end_ns)
+        b_fwd[sel], b_left[sel] = s.a_fwd, s.a_left
+        moving |= sel
+    cols = {k: np.zeros(n) for k in ('x', 'y', 'yaw', 'v', 'v_left', 'yaw_rate', 'd')}
+    state = PlanarState(yaw=cfg.initial_yaw)
+    algo = ALGORITHMS[cfg.algorithm]
+    k = 0
+    edges = np.flatnonzero(np.diff(np.concatenate([[False], moving, [False]]).astype(np.int8)))
+    bounds = list(zip(edges[::2], edges[1::2]))
+    for a, b in bounds + [(n, n)]:
+        for name in ('x', 'y', 'yaw', 'd'):  # held through the stop before
+            cols[name][k:a] = getattr(state, name)
+        if a >= n:
+            break
+        out = algo.batch(dt[a:b], fwd[a:b] - b_fwd[a:b], left[a:b] - b_left[a:b], wz[a:b],
+                         replace(state, v=0.0, v_left=0.0, yaw_rate=0.0), cfg.min_speed)
+        for name in ('x', 'y', 'yaw', 'v', 'yaw_rate', 'd'):
+            cols[name][a:b] = getattr(out, name)
+        if out.v_left is not None:
+            cols['v_left'][a:b] = out.v_left
+        state = PlanarState(x=float(out.x[-1]), y=float(out.y[-1]), yaw=float(out.yaw[-1]),
+                            d=float(out.d[-1]))
+        k = b
+    cols['stamp_ns'] = t
+    cols['stationary'] = ~moving
+    return cols
+
+
+def describe_fallback(cfg: TrackerConfig) -> str:
+    """Return the warning for a recording that cannot be fitted."""
+    return ('zero-drift: no still interval after the motion (the phone must rest at the end, '
+            f'for at least zupt_window {cfg.zupt_window:g} s): using the rest-window biases')
+
+
+def offset_g(value: float, g0: float = 9.80665) -> float:
+    """Return an offset in m/s² as a fraction of g."""
+    return value / g0 if math.isfinite(value) else math.nan

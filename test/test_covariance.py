@@ -1,0 +1,600 @@
+"""
+The propagated Odometry covariance: exact, consistent, and the right size on the simulator.
+
+- the closed forms equal a dense error-state recursion, and streaming equals batch;
+- zero-velocity updates collapse the velocity and carry the pose (and the bias correlation);
+- a Monte-Carlo of the algorithm recursion itself matches the predicted covariance;
+- the NEES of the position on seeded simulations lies in the chi-square band.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields, replace
+import math
+from statistics import NormalDist
+from types import SimpleNamespace
+
+from imu_planar_odom.core.algorithms import ALGORITHMS, BatchResult, PlanarState
+from imu_planar_odom.core.config import TrackerConfig
+from imu_planar_odom.core.covariance import (CarriedCovariance, covariance_batch,
+                                             error_covariance_batch, ErrorCovariance,
+                                             fill_odometry_covariance, NoiseModel,
+                                             odometry_covariances, odometry_diagonals,
+                                             OdometryCovariance, UNOBSERVED_VARIANCE,
+                                             yaw_rate_variance)
+from imu_planar_odom.core.frames import axis_map
+from imu_planar_odom.core.noise import long_run_std
+from imu_planar_odom.core.offline import track_arrays
+from imu_planar_odom.sim.motion import truth_at
+from imu_planar_odom.sim.phone import PhoneModel, read_motion, Sampling
+from imu_planar_odom.sim.scenarios import merge_streams, SCENARIOS, simulate_scenario
+import numpy as np
+import pytest
+
+J = np.array([[0.0, -1.0], [1.0, 0.0]])  # multiplication by i
+
+
+def _model(algorithm: int, timing: float = 0.0) -> NoiseModel:
+    """Return a model with unequal axes (so a swapped sum would show), m/s², rad/s."""
+    m = NoiseModel.from_variances(sigma_fwd=0.012, sigma_left=0.02, sigma_w=0.002,
+                                  var_b_fwd=1.2e-6, var_b_left=2.5e-6, var_b_w=4e-8,
+                                  algorithm=algorithm)
+    return replace(m, timing_samples=timing)
+
+
+def _inputs(n: int, seed: int, gaps: bool = True) -> tuple[np.ndarray, ...]:
+    """Return dt (s), a_fwd, a_left (m/s²), w_z (rad/s) of a wandering random motion."""
+    rng = np.random.default_rng(seed)
+    dt = rng.uniform(0.005, 0.02, n)
+    if gaps:
+        dt[rng.integers(0, n, 3)] = 0.0
+    a_fwd = rng.normal(0.0, 0.3, n) + 0.05
+    a_left = rng.normal(0.0, 0.3, n)
+    w_z = 0.3 + rng.normal(0.0, 0.5, n)
+    return dt, a_fwd, a_left, w_z
+
+
+def _stream(model: NoiseModel, dt: np.ndarray, a_fwd: np.ndarray, a_left: np.ndarray,
+            w_z: np.ndarray, cov: ErrorCovariance | None = None,
+            start: PlanarState | None = None) -> tuple[list[OdometryCovariance], PlanarState]:
+    """Run the algorithm and :meth:`ErrorCovariance.step` sample by sample."""
+    algo = ALGORITHMS[model.algorithm](start)
+    cov = cov or ErrorCovariance(model)
+    out, s = [], start
+    for h, af, al, w in zip(dt.tolist(), a_fwd.tolist(), a_left.tolist(), w_z.tolist()):
+        s = algo.step(h, af, al, w)
+        out.append(cov.step(h, s))
+    return out, s
+
+
+def _as_arrays(rows: list[OdometryCovariance]) -> OdometryCovariance:
+    """Stack per-sample covariances into one with array fields."""
+    return OdometryCovariance(*(np.array([getattr(r, f.name) for r in rows])
+                                for f in fields(OdometryCovariance)))
+
+
+def _dense(model: NoiseModel, dt: np.ndarray, a_fwd: np.ndarray, a_left: np.ndarray,
+           w_z: np.ndarray, joint0: np.ndarray, start: PlanarState | None = None
+           ) -> tuple[list[tuple[np.ndarray, np.ndarray]], np.ndarray]:
+    """
+    Propagate the linearised error state densely: P <- F·P·Fᵀ + G·Q·Gᵀ per sample.
+
+    State (x, y, yaw, vx, vy, b_f, b_l, b_w): Algorithm 1 keeps its speed error in vx,
+    Algorithm 3 the world velocity error. ``joint0`` is the initial 8x8 covariance.
+
+    :returns: per sample (pose 3x3, twist 3x3 over v, v_left, yaw rate in base_link), and the
+        final 8x8 covariance.
+    """
+    alg = model.algorithm
+    algo = ALGORITHMS[alg](start)
+    p = joint0.copy()
+    q = np.diag([model.sigma_fwd ** 2, model.sigma_left ** 2, model.sigma_w ** 2])
+    out = []
+    for h, af, al, w in zip(dt, a_fwd, a_left, w_z):
+        s = algo.step(h, af, al, w)
+        c, sn = math.cos(s.yaw), math.sin(s.yaw)
+        rot = np.array([[c, -sn], [sn, c]])
+        f = np.eye(8)
+        g = np.zeros((8, 3))
+        f[2, 7], g[2, 2] = -h, h
+        if alg == 1:
+            f[3, 5], g[3, 0] = -h, h
+            jv = J @ (s.v * rot[:, 0])
+            for k in range(2):
+                f[k] += h * (rot[k, 0] * f[3] + jv[k] * f[2])
+                g[k] += h * (rot[k, 0] * g[3] + jv[k] * g[2])
+        else:
+            ja = J @ (rot @ np.array([af, al]))
+            for k in range(2):
+                f[3 + k, 5:7] -= h * rot[k]
+                g[3 + k, 0:2] += h * rot[k]
+                f[3 + k] += h * ja[k] * f[2]
+                g[3 + k] += h * ja[k] * g[2]
+            for k in range(2):
+                f[k] += h * f[3 + k]
+                g[k] += h * g[3 + k]
+        cross_w = -f @ p[:, 7] + g @ q[:, 2]  # with the published rate m_n - δb_w
+        var_w = p[7, 7] + q[2, 2]
+        p = f @ p @ f.T + g @ q @ g.T
+        if alg == 1:
+            twist = np.array([[p[3, 3], 0.0, cross_w[3]], [0.0, UNOBSERVED_VARIANCE, 0.0],
+                              [cross_w[3], 0.0, var_w]])
+        else:
+            vel = np.array([s.v * c - s.v_left * sn, s.v * sn + s.v_left * c])
+            lin = np.zeros((2, 8))
+            lin[:, 3:5] = rot.T
+            lin[:, 2] = -rot.T @ (J @ vel)
+            body = lin @ p @ lin.T
+            cb = lin @ cross_w
+            twist = np.array([[body[0, 0], body[0, 1], cb[0]], [body[1, 0], body[1, 1], cb[1]],
+                              [cb[0], cb[1], var_w]])
+        out.append((p[:3, :3].copy(), twist))
+    return out, p
+
+
+def _dense_zupt(model: NoiseModel, p: np.ndarray, new_biases: bool) -> np.ndarray:
+    """Return the dense covariance after a zero-velocity update (optionally new biases)."""
+    p = p.copy()
+    p[3:5, :] = 0.0
+    p[:, 3:5] = 0.0
+    if new_biases:
+        p[5:, :] = 0.0
+        p[:, 5:] = 0.0
+        p[5, 5], p[6, 6], p[7, 7] = model.var_b_fwd, model.var_b_left, model.var_b_w
+    return p
+
+
+def _joint0(model: NoiseModel, pose: np.ndarray | None = None,
+            cross: np.ndarray | None = None) -> np.ndarray:
+    """Return the initial 8x8 covariance: carried pose, exact velocity, the bias variances."""
+    p = np.zeros((8, 8))
+    p[5, 5], p[6, 6], p[7, 7] = model.var_b_fwd, model.var_b_left, model.var_b_w
+    if pose is not None:
+        p[:3, :3] = pose
+    if cross is not None:
+        p[:3, 5:] = cross
+        p[5:, :3] = cross.T
+    return p
+
+
+def _random_carried(seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Return a random pose covariance (m², rad²) and a pose-bias cross-covariance."""
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=(3, 3)) * np.array([0.05, 0.05, 0.01])
+    return a @ a.T, rng.normal(size=(3, 3)) * 2e-7
+
+
+def _assert_close(got: np.ndarray, want: np.ndarray, rel: float) -> None:
+    """Assert ``got`` equals ``want`` within ``rel`` of the largest entry of ``want``."""
+    scale = np.abs(want).max()
+    assert np.abs(got - want).max() <= rel * scale, np.abs(got - want).max() / scale
+
+
+# -- exactness ------------------------------------------------------------------------------
+
+@pytest.mark.parametrize('algorithm', [1, 3])
+@pytest.mark.parametrize('carried', ['none', 'pose', 'pose+bias'])
+def test_closed_form_equals_dense_linearised_recursion(algorithm: int, carried: str) -> None:
+    model = _model(algorithm)
+    dt, a_fwd, a_left, w_z = _inputs(400, seed=algorithm)
+    pose = cross = None
+    if carried != 'none':
+        pose, cross = _random_carried(4)
+        cross = cross if carried == 'pose+bias' else None
+    ref, _ = _dense(model, dt, a_fwd, a_left, w_z, _joint0(model, pose, cross))
+    start = CarriedCovariance.from_matrix(pose, cross) if pose is not None else None
+    got, _ = _stream(model, dt, a_fwd, a_left, w_z, ErrorCovariance(model, carried=start))
+    for cov, (ref_pose, ref_twist) in zip(got, ref):
+        _assert_close(cov.pose_matrix(), ref_pose, 1e-10)
+        _assert_close(cov.twist_matrix(), ref_twist, 1e-10)
+
+
+@pytest.mark.parametrize('algorithm', [1, 2, 3])
+def test_streaming_equals_batch(algorithm: int) -> None:
+    model = _model(algorithm, timing=1.0)
+    dt, a_fwd, a_left, w_z = _inputs(20_000, seed=11)
+    start = PlanarState(yaw=0.4)
+    pose, cross = _random_carried(5)
+    carried = CarriedCovariance.from_matrix(pose, cross if algorithm != 2 else None)
+    streamed = ErrorCovariance(model, start, carried)
+    rows, _ = _stream(model, dt, a_fwd, a_left, w_z, streamed, start)
+    stream = _as_arrays(rows)
+    out = ALGORITHMS[algorithm].batch(dt, a_fwd, a_left, w_z, start, model.min_speed)
+    batch, end = error_covariance_batch(model, dt, out, start, carried)
+    for f in fields(OdometryCovariance):
+        got, want = getattr(batch, f.name), getattr(stream, f.name)
+        assert got.shape == dt.shape
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
+    np.testing.assert_allclose(end.pose, streamed.carried().pose, rtol=1e-9)
+    np.testing.assert_allclose(end.pose_bias, streamed.carried().pose_bias, rtol=1e-9)
+
+
+@pytest.mark.parametrize('algorithm', [1, 3])
+@pytest.mark.parametrize('new_biases', [False, True])
+def test_zupt_collapses_velocity_and_carries_pose(algorithm: int, new_biases: bool) -> None:
+    model = _model(algorithm)
+    after = replace(model, se_a=0.5 * model.se_a, se_w=2.0 * model.se_w)
+    dt, a_fwd, a_left, w_z = _inputs(600, seed=21, gaps=False)
+    stop = 299
+    first, second = slice(0, stop + 1), slice(stop + 1, None)
+    cov = ErrorCovariance(model)
+    rows1, s = _stream(model, dt[first], a_fwd[first], a_left[first], w_z[first], cov)
+    before = cov.current
+    assert before.v_v > 0.0
+    rest = cov.zupt(after if new_biases else None)
+    assert rest is cov.current
+    assert rest.v_v == rest.v_vl == rest.v_w == rest.vl_w == 0.0
+    if algorithm == 3:
+        assert rest.vl_vl == 0.0
+    # The pose covariance carries unchanged (less the timing term, zero here).
+    np.testing.assert_array_equal(rest.pose_matrix(), before.pose_matrix())
+    assert rest.w_w == pytest.approx(yaw_rate_variance(after if new_biases else model))
+    held = PlanarState(x=s.x, y=s.y, yaw=s.yaw, d=s.d)
+    rows2, _ = _stream(model, dt[second], a_fwd[second], a_left[second], w_z[second], cov,
+                       held)
+    # Reference: the dense recursion with the velocity error zeroed at the stop and, for new
+    # biases, the bias block restarted independent at the new variances.
+    ref1, p = _dense(model, dt[first], a_fwd[first], a_left[first], w_z[first],
+                     _joint0(model))
+    nxt = after if new_biases else model
+    ref2, _ = _dense(nxt, dt[second], a_fwd[second], a_left[second], w_z[second],
+                     _dense_zupt(nxt, p, new_biases), held)
+    for c, (rp, rt) in zip(rows1 + rows2, ref1 + ref2):
+        _assert_close(c.pose_matrix(), rp, 1e-10)
+        _assert_close(c.twist_matrix(), rt, 1e-10)
+    # The batch form continues from the carried covariance alike.
+    if new_biases:
+        out = ALGORITHMS[algorithm].batch(dt[second], a_fwd[second], a_left[second],
+                                          w_z[second], held)
+        carried = CarriedCovariance.from_matrix(before.pose_matrix())
+        batch, _ = error_covariance_batch(after, dt[second], out, held, carried)
+        np.testing.assert_allclose(batch.pose_matrix(), _as_arrays(rows2).pose_matrix(),
+                                   rtol=1e-9, atol=1e-15)
+
+
+@pytest.mark.parametrize('algorithm', [1, 3])
+def test_covariance_is_psd_and_grows_driving_straight(algorithm: int) -> None:
+    model = _model(algorithm, timing=1.0)
+    dt, a_fwd, a_left, w_z = _inputs(20_000, seed=31)
+    out = ALGORITHMS[algorithm].batch(dt, a_fwd, a_left, w_z)
+    cov, _ = error_covariance_batch(model, dt, out)
+    for m in (cov.pose_matrix(), cov.twist_matrix()[:, ::2, ::2] if algorithm == 1
+              else cov.twist_matrix()):
+        eig = np.linalg.eigvalsh(m)
+        assert np.all(eig >= -1e-12 * np.abs(eig).max(axis=1, keepdims=True))
+    assert np.all(np.diff(cov.yaw_yaw) >= 0.0) and np.all(np.diff(cov.w_w) == 0.0)
+    # Straight ahead (speeding up, then cruising): every variance grows.
+    n = 3000
+    dt = np.full(n, 0.01)
+    a_fwd = np.where(np.arange(n) < 500, 0.4, 0.0)
+    zero = np.zeros(n)
+    out = ALGORITHMS[algorithm].batch(dt, a_fwd, zero, zero, PlanarState(yaw=0.7))
+    cov, _ = error_covariance_batch(model, dt, out)
+    trace = cov.x_x + cov.y_y
+    assert np.all(np.diff(trace) > 0.0)
+    assert np.all(np.diff(cov.v_v) > 0.0)
+    if algorithm == 1:
+        assert np.all(np.diff(cov.yaw_yaw) > 0.0)
+    # Along the track (the heading error only moves across it): the bias through Σ dt·T, the
+    # noise of sample k through T_n - T_{k-1}, and the timing term (dt·v)².
+    t = np.cumsum(dt)
+    c, s = math.cos(0.7), math.sin(0.7)
+    along = cov.x_x * c * c + 2 * cov.x_y * c * s + cov.y_y * s * s
+    t_prev = np.concatenate([[0.0], t[:-1]])
+    want = (model.var_b_fwd * np.sum(dt * t) ** 2
+            + model.sigma_fwd ** 2 * np.sum(dt ** 2 * (t[-1] - t_prev) ** 2)
+            + (dt[-1] * out.v[-1]) ** 2)
+    assert along[-1] == pytest.approx(want, rel=1e-9)
+
+
+# -- the linearisation against a Monte-Carlo of the recursion ----------------------------
+
+@pytest.mark.parametrize('algorithm', [1, 3])
+def test_monte_carlo_of_the_recursion_matches(algorithm: int) -> None:
+    """Perturb the inputs of the algorithm's own recursion; compare the error spread."""
+    model = NoiseModel.from_variances(sigma_fwd=0.05, sigma_left=0.08, sigma_w=0.01,
+                                      var_b_fwd=0.004 ** 2, var_b_left=0.006 ** 2,
+                                      var_b_w=0.002 ** 2, algorithm=algorithm)
+    model = replace(model, timing_samples=0.0)
+    n, runs = 1500, 400
+    dt = np.full(n, 0.01)
+    t = np.cumsum(dt)
+    a_fwd = 0.25 * np.sin(0.5 * t)
+    v = np.cumsum(dt * a_fwd) + 0.2
+    w_z = 0.6 * np.sin(0.3 * t + 0.5)
+    a_left = v * w_z  # the centripetal acceleration of the motion
+    cls = ALGORITHMS[algorithm]
+    start = PlanarState(v=0.2)
+    truth = cls.batch(dt, a_fwd, a_left, w_z, start)
+    rng = np.random.default_rng(41)
+    checks = np.array([n // 4, n // 2, 3 * n // 4, n - 1])
+    errors = np.empty((runs, checks.size, 4))
+    sd_b = np.sqrt([model.var_b_fwd, model.var_b_left, model.var_b_w])
+    for r in range(runs):
+        b = rng.normal(0.0, sd_b)
+        est = cls.batch(dt, a_fwd + rng.normal(0.0, model.sigma_fwd, n) - b[0],
+                        a_left + rng.normal(0.0, model.sigma_left, n) - b[1],
+                        w_z + rng.normal(0.0, model.sigma_w, n) - b[2], start)
+        errors[r] = np.stack([est.x - truth.x, est.y - truth.y, est.yaw - truth.yaw,
+                              est.v - truth.v], -1)[checks]
+    # Algorithm 3's velocity is known exactly at the start (Algorithm 1's too: v0 given).
+    pred, _ = error_covariance_batch(model, dt, truth, start)
+    for j, k in enumerate(checks):
+        want = np.zeros((4, 4))
+        want[:3, :3] = pred.pose_matrix()[k]
+        want[3, 3] = pred.v_v[k]
+        sample = np.cov(errors[:, j].T)
+        sd_want, sd_got = np.sqrt(np.diag(want)), np.sqrt(np.diag(sample))
+        np.testing.assert_allclose(sd_got, sd_want, rtol=0.1)  # variances within ~20 %
+        corr_want = want[:3, :3] / np.outer(sd_want[:3], sd_want[:3])
+        corr_got = sample[:3, :3] / np.outer(sd_got[:3], sd_got[:3])
+        np.testing.assert_allclose(corr_got, corr_want, atol=0.12)
+        e = errors[:, j, :3]
+        nees = np.einsum('ri,ij,rj->r', e, np.linalg.inv(want[:3, :3]), e)
+        assert nees.mean() == pytest.approx(3.0, rel=0.15)
+
+
+# -- the long-run noise ---------------------------------------------------------------
+
+def test_long_run_std_of_white_and_interpolated_noise() -> None:
+    rng = np.random.default_rng(51)
+    white = rng.normal(0.0, 0.012, 40_000)
+    assert long_run_std(white) == pytest.approx(0.012, rel=0.05)
+    assert long_run_std(white, lags=0) == pytest.approx(np.std(white, ddof=1), rel=1e-12)
+    # Linear interpolation at 0.44 between samples: per-sample std 0.71 σ, the sums keep σ.
+    merged = 0.56 * white[:-1] + 0.44 * white[1:]
+    assert np.std(merged) == pytest.approx(0.012 * math.hypot(0.56, 0.44), rel=0.03)
+    assert long_run_std(merged) == pytest.approx(0.012, rel=0.05)
+    assert long_run_std(merged, lags=1) == pytest.approx(0.012, rel=0.05)
+    # A sum of n merged samples has the long-run spread, not the per-sample one.
+    sums = merged[:39_900].reshape(-1, 100).sum(axis=1)
+    assert np.std(sums) / 10.0 == pytest.approx(0.012, rel=0.1)
+    # Anti-correlated noise would give ~0: clamped at half the per-sample std.
+    alternating = white[1:] - white[:-1]
+    assert long_run_std(alternating) == pytest.approx(0.5 * np.std(alternating, ddof=1))
+    assert long_run_std(np.array([1.0])) == 0.0
+
+
+def test_merged_simulator_noise_is_correlated() -> None:
+    """Raw σ 0.012 m/s² (and 1 mg digits): the merge leaves ≈ 0.009 per sample, σ for sums."""
+    run = simulate_scenario('straight', Sampling(seed=3, rest_s=40.0, rest_after_s=0.5))
+    a = run.recording.accel[50:3_900, :2]
+    raw = math.sqrt(0.012 ** 2 + (9.80665e-3) ** 2 / 12.0)
+    for k in range(2):
+        assert np.std(a[:, k]) == pytest.approx(0.0087, rel=0.08)
+        assert long_run_std(a[:, k]) == pytest.approx(raw, rel=0.08)
+    g = run.recording.gyro[50:3_900, 2]
+    assert long_run_std(g) == pytest.approx(np.std(g), rel=0.08)  # not interpolated
+
+
+# -- the model from a RestBias, and the Odometry layout ----------------------------------
+
+def _rest_bias(**extra: object) -> SimpleNamespace:
+    """Return a stand-in for :class:`RestBias` with the fields ``from_bias`` reads."""
+    return SimpleNamespace(a_fwd_se=0.0009, a_left_se=0.0011, w_z_se=0.0002,
+                           accel_std=(0.009, 0.008, 0.01), gyro_std=(0.002, 0.002, 0.0021),
+                           a_fwd_std=math.hypot(0.009, 0.008) / math.sqrt(2.0), samples=101,
+                           **extra)
+
+
+def test_noise_model_from_bias_with_and_without_long_run_fields() -> None:
+    old = NoiseModel.from_bias(_rest_bias(), 1, 0.01)
+    assert old.sigma_a == pytest.approx(math.hypot(0.009, 0.008) / math.sqrt(2.0))
+    assert old.sigma_w == 0.0021 and old.se_a == 0.0009 and old.se_a_max == 0.0011
+    assert old.var_b_left == pytest.approx(0.0011 ** 2) and old.var_b_w == 0.0002 ** 2
+    new = NoiseModel.from_bias(_rest_bias(accel_lr_std=(0.012, 0.012, 0.013),
+                                          gyro_lr_std=(0.002, 0.002, 0.0022)), 3, 0.01)
+    assert new.sigma_fwd == pytest.approx(0.012) and new.sigma_left == pytest.approx(0.012)
+    assert new.sigma_w == 0.0022
+    # The heuristic keeps its old numbers (se_a = the larger of the two standard errors).
+    dt = np.full(500, 0.01)
+    v = np.linspace(0.0, 0.5, 500)
+    var_xy, var_yaw, var_v = covariance_batch(old, dt, v)
+    t = np.cumsum(dt)
+    np.testing.assert_allclose(var_v, old.sigma_a ** 2 * np.cumsum(dt * dt)
+                               + (0.0011 * t) ** 2)
+    assert yaw_rate_variance(old) == pytest.approx(0.0021 ** 2 + 0.0002 ** 2)
+    assert yaw_rate_variance(replace(old, algorithm=2)) == UNOBSERVED_VARIANCE
+
+
+@pytest.mark.parametrize('algorithm', [1, 2, 3])
+def test_odometry_layout(algorithm: int) -> None:
+    model = _model(algorithm, timing=1.0)
+    dt, a_fwd, a_left, w_z = _inputs(300, seed=61)
+    rows, _ = _stream(model, dt, a_fwd, a_left, w_z)
+    pose, twist = odometry_covariances(rows[-1])
+    assert pose.shape == twist.shape == (36,)
+    for m in (pose.reshape(6, 6), twist.reshape(6, 6)):
+        np.testing.assert_array_equal(m, m.T)
+        assert np.linalg.eigvalsh(m).min() > -1e-12
+    p, tw = pose.reshape(6, 6), twist.reshape(6, 6)
+    assert p[2, 2] == p[3, 3] == p[4, 4] == UNOBSERVED_VARIANCE
+    assert tw[2, 2] == tw[3, 3] == tw[4, 4] == UNOBSERVED_VARIANCE
+    assert (tw[1, 1] == UNOBSERVED_VARIANCE) == (algorithm != 3)
+    assert (tw[5, 5] == UNOBSERVED_VARIANCE) == (algorithm == 2)
+    np.testing.assert_allclose(p[np.ix_([0, 1, 5], [0, 1, 5])], rows[-1].pose_matrix())
+    # In place, on a message prepared with the constant slots (what new_odometry sets).
+    d_pose, d_twist = odometry_diagonals(0.0, 0.0, 0.0, 0.0)
+    msg_pose, msg_twist = [0.0] * 36, [0.0] * 36
+    msg_pose[::7], msg_twist[::7] = d_pose.tolist(), d_twist.tolist()
+    fill_odometry_covariance(rows[-1], msg_pose, msg_twist)
+    np.testing.assert_array_equal(msg_pose, pose)
+    np.testing.assert_array_equal(msg_twist, twist)
+    arrays = _as_arrays(rows)
+    many_pose, many_twist = odometry_covariances(arrays)
+    assert many_pose.shape == (300, 36)
+    np.testing.assert_array_equal(many_pose[-1], pose)
+    np.testing.assert_array_equal(many_twist[-1], twist)
+    assert rows[-1].var_xy >= max(rows[-1].x_x, rows[-1].y_y)
+
+
+# -- the NEES on the simulator --------------------------------------------------------
+
+def chi2_ppf(p: float, dof: int) -> float:
+    """Return the chi-square quantile (Wilson-Hilferty: within 0.1 % for dof >= 20)."""
+    z = NormalDist().inv_cdf(p)
+    c = 2.0 / (9.0 * dof)
+    return dof * (1.0 - c + z * math.sqrt(c)) ** 3
+
+
+def nees_band(runs: int, dof: int = 2) -> tuple[float, float]:
+    """Return the two-sided 95 % band of the mean of ``runs`` chi-square(dof) values."""
+    k = runs * dof
+    return chi2_ppf(0.025, k) / runs, chi2_ppf(0.975, k) / runs
+
+
+def test_nees_band_for_fifty_runs() -> None:
+    low, high = nees_band(50)
+    assert low == pytest.approx(1.48, abs=0.005) and high == pytest.approx(2.59, abs=0.005)
+    assert chi2_ppf(0.975, 100) == pytest.approx(129.561, rel=1e-3)  # the table value
+
+
+SEEDS = range(50)
+MOMENTS = 10
+
+
+def _plain_config(algorithm: int) -> TrackerConfig:
+    """Return the configuration of plain integration (no stops) for ``algorithm``."""
+    names = {f.name for f in fields(TrackerConfig)}
+    return TrackerConfig(algorithm=algorithm, **({'zupt': False} if 'zupt' in names else {}))
+
+
+def _noise_free_error(name: str, sampling: Sampling, first: int, algorithm: int,
+                      stamps: np.ndarray) -> np.ndarray:
+    """Return the position error (N, 2) of the algorithm on a perfect phone (same stamps)."""
+    motion = SCENARIOS[name].motion()
+    perfect = PhoneModel(accel_bias=(0.0, 0.0, 0.0), gyro_bias=(0.0, 0.0, 0.0),
+                         accel_noise=0.0, gyro_noise=0.0, accel_digit=1e-12,
+                         gyro_digit=1e-12)
+    rec = merge_streams(read_motion(motion, perfect, sampling), 'perfect')
+    np.testing.assert_array_equal(rec.stamp_ns, stamps)
+    out = _integrate(rec, first, algorithm, (0.0, 0.0, 0.0))[1]
+    truth = truth_at(motion, rec.stamp_ns[first + 1:], sampling.motion_start_ns)
+    return np.stack([out.x - truth.x, out.y - truth.y], -1)
+
+
+def _integrate(rec: object, first: int, algorithm: int, bias: tuple[float, float, float]
+               ) -> tuple[np.ndarray, BatchResult]:
+    """Integrate the recording after sample ``first`` as ``track_arrays`` does (no gaps)."""
+    m = axis_map(_plain_config(algorithm).forward_axis)
+    dt = np.diff(rec.stamp_ns[first:]) * 1e-9
+    a_fwd, a_left = m.to_body_arrays(rec.accel[first + 1:, 0], rec.accel[first + 1:, 1])
+    out = ALGORITHMS[algorithm].batch(dt, a_fwd - bias[0], a_left - bias[1],
+                                      rec.gyro[first + 1:, 2] - bias[2], PlanarState())
+    return dt, out
+
+
+def _simulated_nees(name: str, algorithms: tuple[int, ...]) -> dict[str, np.ndarray]:
+    """
+    Return per algorithm the NEES (runs x moments) of the position on seeded simulations.
+
+    'raw <a>': the full model against the truth; 'random <a>': the model without the timing
+    term against the error less the noise-free run's (the stochastic part alone);
+    'heuristic <a>': |e|² / var_xy of the old diagonal.
+    """
+    dur = SCENARIOS[name].motion().duration
+    out: dict[str, list] = {}
+    det: dict[tuple[int, int], np.ndarray] = {}
+    for seed in SEEDS:
+        sampling = Sampling(seed=seed)
+        run = simulate_scenario(name, sampling)
+        rec = run.recording
+        for alg in algorithms:
+            result = track_arrays(rec.stamp_ns, rec.accel, rec.gyro, _plain_config(alg))
+            b = result.biases[0]
+            first = int(np.searchsorted(rec.stamp_ns, b.end_ns))
+            window = slice(int(np.searchsorted(rec.stamp_ns, b.start_ns)), first + 1)
+            m = axis_map(_plain_config(alg).forward_axis)
+            a_fwd, a_left = m.to_body_arrays(rec.accel[window, 0], rec.accel[window, 1])
+            model = NoiseModel.from_samples(a_fwd, a_left, rec.gyro[window, 2], alg)
+            dt, est = _integrate(rec, first, alg, (b.a_fwd, b.a_left, b.w_z))
+            tr = result.trajectory
+            np.testing.assert_allclose(tr.x[1:], est.x, atol=1e-9)  # the pipeline's own
+            cov, _ = error_covariance_batch(model, dt, est)
+            random, _ = error_covariance_batch(replace(model, timing_samples=0.0), dt, est)
+            stamps = rec.stamp_ns[first + 1:]
+            truth = run.truth
+            idx = np.searchsorted(truth.stamp_ns, stamps)
+            np.testing.assert_array_equal(truth.stamp_ns[idx], stamps)
+            err = np.stack([est.x - truth.x[idx], est.y - truth.y[idx]], -1)
+            if (alg, first) not in det:
+                det[alg, first] = _noise_free_error(name, sampling, first, alg, rec.stamp_ns)
+            when = sampling.motion_start_ns + np.round(
+                np.arange(1, MOMENTS + 1) / MOMENTS * dur * 1e9).astype(np.int64)
+            k = np.minimum(np.searchsorted(stamps, when), stamps.shape[0] - 1)
+            published = OdometryCovariance(*(np.asarray(getattr(tr.cov, f))[1:]
+                                             for f in OdometryCovariance.__dataclass_fields__))
+            for key, c, e in ((f'raw {alg}', cov, err[k]),
+                              (f'random {alg}', random, err[k] - det[alg, first][k]),
+                              (f'pipeline {alg}', published, err[k])):
+                p = c.pose_matrix()[k, :2, :2]
+                out.setdefault(key, []).append(np.einsum('ni,nij,nj->n', e, np.linalg.inv(p),
+                                                         e))
+            heuristic = covariance_batch(NoiseModel.from_bias(b, alg, 0.01), dt, est.v)[0]
+            out.setdefault(f'heuristic {alg}', []).append(
+                (err[k] ** 2).sum(axis=1) / heuristic[k])
+    return {key: np.array(v) for key, v in out.items()}
+
+
+@pytest.fixture(scope='module')
+def loop_nees() -> dict[str, np.ndarray]:
+    """Return the NEES of the 'loop' scenario (smooth turns) for Algorithms 1 and 3."""
+    return _simulated_nees('loop', (1, 3))
+
+
+@pytest.fixture(scope='module')
+def lego_nees() -> dict[str, np.ndarray]:
+    """Return the NEES of the 'lego-inner' scenario (curvature steps) for Algorithms 1, 3."""
+    return _simulated_nees('lego-inner', (1, 3))
+
+
+def _report(nees: dict[str, np.ndarray], key: str) -> np.ndarray:
+    """Return the mean NEES per moment over the runs, printed for ``pytest -s``."""
+    mean = nees[key].mean(axis=0)
+    print(f'mean NEES {key}: ' + ' '.join(f'{v:.2f}' for v in mean))
+    return mean
+
+
+def _in_band(mean: np.ndarray) -> bool:
+    """Return True when every moment's mean NEES lies in the band for len(SEEDS) runs."""
+    low, high = nees_band(len(SEEDS))
+    return bool(np.all((mean >= low) & (mean <= high)))
+
+
+@pytest.mark.parametrize('algorithm', [1, 3])
+def test_nees_on_the_loop_lies_in_the_chi_square_band(loop_nees: dict, algorithm: int) -> None:
+    """
+    The issue's check: the loop, no tilt shift, no jitter, 50 seeds, 10 moments.
+
+    'raw': the published covariance against the truth. 'random': without the timing term,
+    against the error less that of a perfect phone (the stochastic part alone).
+    """
+    assert _in_band(_report(loop_nees, f'raw {algorithm}'))
+    assert _in_band(_report(loop_nees, f'random {algorithm}'))
+    # What the node and track publish (the rest window's biases and noise, RestBias).
+    assert _in_band(_report(loop_nees, f'pipeline {algorithm}'))
+
+
+@pytest.mark.parametrize('algorithm', [1, 3])
+def test_nees_of_the_random_part_on_the_lego_track(lego_nees: dict, algorithm: int) -> None:
+    """
+    The LEGO track: the stochastic part fits on average; the raw error is not all noise.
+
+    Its curvature steps make the yaw rate (and the centripetal acceleration) jump between two
+    samples; integrated from samples, each jump leaves a heading error of up to dt·Δw (about
+    4 mrad here), a deterministic error of up to 15 mm that no sensor noise explains: the raw
+    NEES of Algorithm 1 reaches 5 at some moments. Checked here: the stochastic part's NEES
+    averaged over the moments (the per-moment criterion holds for about 3 in 4 blocks of 50
+    seeds of a consistent model, the moments being tested jointly), and that the raw NEES is
+    never below the band (the covariance is not needlessly wide).
+    """
+    low, high = nees_band(len(SEEDS))
+    assert low <= _report(lego_nees, f'random {algorithm}').mean() <= high
+    assert np.all(_report(lego_nees, f'raw {algorithm}') >= low)
+
+
+def test_the_old_heuristic_was_needlessly_wide(loop_nees: dict, lego_nees: dict) -> None:
+    low, _ = nees_band(len(SEEDS))
+    for nees in (loop_nees, lego_nees):
+        mean = _report(nees, 'heuristic 1')
+        assert np.all(mean[MOMENTS // 2:] < low)

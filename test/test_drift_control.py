@@ -1,0 +1,180 @@
+"""
+Beyond the paper: Algorithm 3, zero-velocity updates (ZUPT) and zero-drift offsets.
+
+The targets of the drift-control issue, on the simulator with fixed seeds: each bias mode is
+run exactly as ``track`` runs it (rest = ``--bias rest --no-zupt``, zupt = ``--zupt``,
+zero-drift = ``--bias zero-drift``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+import math
+
+from imu_planar_odom.core.config import TrackerConfig
+from imu_planar_odom.core.offline import track_arrays, track_zero_drift
+from imu_planar_odom.core.scoring import Reference, score_track
+from imu_planar_odom.core.tracker import PlanarTracker, Status
+from imu_planar_odom.sim.motion import Motion, straight
+from imu_planar_odom.sim.phone import read_motion, Sampling
+from imu_planar_odom.sim.scenarios import merge_streams, SCENARIOS, simulate_scenario
+import numpy as np
+import pytest
+
+SEED = 2026
+REST = TrackerConfig(zupt=False)
+ZUPT = TrackerConfig(zupt=True)
+
+
+def scored(run: object, traj: object) -> object:
+    """Return the score of a trajectory against the run's truth."""
+    t = run.truth
+    return score_track(Reference(t.stamp_ns, t.x, t.y, t.yaw, t.d), traj.stamp_ns, traj.x,
+                       traj.y, traj.yaw, traj.d)
+
+
+def modes(run: object, algorithm: int = 1) -> dict[str, object]:
+    """Return the trajectory of each bias mode."""
+    rec = run.recording
+    args = (rec.stamp_ns, rec.accel, rec.gyro)
+    return {'rest': track_arrays(*args, replace(REST, algorithm=algorithm)).trajectory,
+            'zupt': track_arrays(*args, replace(ZUPT, algorithm=algorithm)).trajectory,
+            'zero-drift': track_zero_drift(*args, replace(REST, algorithm=algorithm))
+            .result.trajectory}
+
+
+def test_algorithm_3_tracks_a_phone_slid_sideways() -> None:
+    # The phone moves along its own x axis (to its right) without turning: base_link -y.
+    run = simulate_scenario('straight', Sampling(forward_axis='+x', seed=SEED))
+    rec = run.recording
+    tr3 = track_arrays(rec.stamp_ns, rec.accel, rec.gyro,
+                       TrackerConfig(algorithm=3, zupt=False)).trajectory
+    tr1 = track_arrays(rec.stamp_ns, rec.accel, rec.gyro,
+                       TrackerConfig(algorithm=1, zupt=False)).trajectory
+    assert tr3.x[-1] == pytest.approx(0.0, abs=0.05) and tr3.y[-1] == pytest.approx(-2.0, abs=0.05)
+    assert np.hypot(tr1.x[-1], tr1.y[-1]) < 0.2  # Algorithm 1 cannot see it
+    cruise = np.abs(tr3.v_left + 0.5) < 0.02  # reported as body velocity, leftward negative
+    assert cruise.sum() > 200 and np.abs(tr3.v[cruise]).max() < 0.05
+
+
+def test_stop_and_go_zupt_and_zero_drift_end_within_2_cm() -> None:
+    run = simulate_scenario('stopgo', Sampling(seed=SEED))
+    tracks = modes(run)
+    for mode in ('zupt', 'zero-drift'):
+        tr = tracks[mode]
+        assert math.hypot(tr.x[-1] - 5.0, tr.y[-1]) < 0.02, mode
+    rest = tracks['rest']
+    assert math.hypot(rest.x[-1] - 5.0, rest.y[-1]) > 0.1  # what the stops are worth
+    assert int(tracks['zupt'].stationary.sum()) > 5 * 100  # the five stops held the pose
+
+
+@pytest.mark.parametrize('seed', range(SEED, SEED + 6))
+def test_zero_drift_on_the_tilted_lego_track(seed: int) -> None:
+    # +2 mg once moving: the rest window cannot see it; the fitted offset can.
+    run = simulate_scenario('lego-inner', Sampling(tilt_shift_g=0.002, seed=seed))
+    tracks = modes(run)
+    rest, fitted = scored(run, tracks['rest']), scored(run, tracks['zero-drift'])
+    assert fitted.rmse_m <= 0.25 * rest.rmse_m
+    assert fitted.rmse_m < 0.04
+
+
+@pytest.mark.parametrize('name', ['wheel', 'lego-inner', 'figure8', 'loop', 'stopgo'])
+def test_zupt_never_worse_and_never_stops_a_moving_phone(name: str) -> None:
+    run = simulate_scenario(name, Sampling(seed=SEED))
+    tracks = modes(run)
+    rest, zupt = scored(run, tracks['rest']), scored(run, tracks['zupt'])
+    assert zupt.rmse_m <= rest.rmse_m + max(0.05 * rest.rmse_m, 0.005)
+    tr = tracks['zupt']
+    true_speed = np.abs(run.truth.v[np.searchsorted(run.truth.stamp_ns, tr.stamp_ns)])
+    assert not np.any(tr.stationary & (true_speed > 0.01))
+    assert tr.stationary[-1]  # the rest at the end is found
+
+
+def test_zero_drift_reports_the_papers_offset_gap() -> None:
+    # The paper: the zero-drift offset was 6.2e-3 g, more than 30 % from the rest mean.
+    run = simulate_scenario('lego-inner', Sampling(tilt_shift_g=0.002, seed=SEED))
+    rec = run.recording
+    zd = track_zero_drift(rec.stamp_ns, rec.accel, rec.gyro, REST)
+    fitted = zd.fit.segments[0].a_fwd / 9.80665
+    rest = zd.fit.rest.a_fwd / 9.80665
+    assert fitted == pytest.approx(6.2e-3, abs=0.3e-3)
+    assert abs(fitted - rest) / fitted > 0.3
+    lines = zd.fit.describe()
+    assert 'rest off by -3' in lines[1]  # printed beside each other, in %
+
+
+def still(seconds: float) -> Motion:
+    """Return a motion that does not move for ``seconds`` s."""
+    return Motion('still', seconds, np.zeros_like, np.zeros_like, np.zeros_like)
+
+
+def test_a_recording_that_never_stops_falls_back_with_one_warning() -> None:
+    run = simulate_scenario('loop', Sampling(rest_after_s=0.0, seed=SEED))
+    rec = run.recording
+    zd = track_zero_drift(rec.stamp_ns, rec.accel, rec.gyro, REST)
+    assert zd.fit is None and zd.warning.startswith('zero-drift: no still interval after')
+    plain = track_arrays(rec.stamp_ns, rec.accel, rec.gyro, REST).trajectory
+    assert np.array_equal(zd.result.trajectory.x, plain.x)
+
+
+def test_a_stop_shorter_than_the_window_is_not_a_stop() -> None:
+    motion = SCENARIOS['stopgo'].motion
+    short = replace(ZUPT, zupt_window=2.0)  # longer than the 1.5 s stops
+    run = simulate_scenario('stopgo', Sampling(seed=SEED))
+    rec = run.recording
+    result = track_arrays(rec.stamp_ns, rec.accel, rec.gyro, short)
+    tr = result.trajectory
+    assert result.counters.stops == 1  # only the rest at the end
+    true_speed = np.abs(run.truth.v[np.searchsorted(run.truth.stamp_ns, tr.stamp_ns)])
+    assert not np.any(tr.stationary & (true_speed > 0.01))
+    t = (tr.stamp_ns - Sampling().motion_start_ns) * 1e-9
+    during = t < motion().duration
+    assert np.all(np.abs(np.diff(tr.x[during])) < 0.01)  # no jump of the pose
+
+
+def _stationary_run(accel_edit: object) -> tuple[list, np.ndarray]:
+    """Track a phone that rests, slides 1 m, and rests 4 s with ``accel_edit`` applied."""
+    motion = straight(v_max=0.5, t_ramp=1.0, t_cruise=1.0)
+    sampling = Sampling(rest_s=2.0, rest_after_s=4.0, seed=SEED)
+    rec = merge_streams(read_motion(motion, SCENARIOS['straight'].model, sampling), 'edit')
+    t = (rec.stamp_ns - sampling.motion_start_ns) * 1e-9
+    accel = rec.accel.copy()
+    accel_edit(accel, t > motion.duration + 1.0)
+    tracker = PlanarTracker(ZUPT)
+    updates = [tracker.step(s, *a, *g) for s, a, g in zip(rec.stamp_ns.tolist(),
+                                                          accel.tolist(), rec.gyro.tolist())]
+    xs = np.array([u.state.x for u in updates if u.state is not None])
+    return updates, xs
+
+
+def test_nans_inside_a_stop_are_dropped_and_the_stop_holds() -> None:
+    def nans(a: np.ndarray, late: np.ndarray) -> None:
+        a[np.flatnonzero(late)[::7], 0] = np.nan
+    updates, xs = _stationary_run(nans)
+    assert sum(u.status is Status.NON_FINITE for u in updates) > 10
+    held = [u for u in updates if u.status is Status.STATIONARY]
+    assert len(held) > 300
+    assert [u.stop for u in updates if u.stop] == ['end', 'begin']  # one stop, not broken
+    assert np.all(np.abs(np.diff(xs)) < 0.02)
+
+
+def test_a_face_down_stop_keeps_the_biases() -> None:
+    def flipped(a: np.ndarray, late: np.ndarray) -> None:
+        a[late, 2] *= -1.0
+        a[-40:, 1] += 1.0  # and moved again at the very end, which ends the stop
+    updates, xs = _stationary_run(flipped)
+    ends = [u.message for u in updates if u.stop == 'end']
+    assert any('face-down' in m and 'biases kept' in m for m in ends), ends
+    assert np.all(np.abs(np.diff(xs)) < 0.02)
+
+
+def test_a_phone_resting_tilted_is_not_taken_for_a_stop() -> None:
+    # 8 deg of tilt leaks 1.4 m/s² of gravity into a_x: its mean is far from the bias, so the
+    # window is not still; the biases stay as they were and the pose does not jump.
+    def tilted(a: np.ndarray, late: np.ndarray) -> None:
+        a[late, 0] += 9.80665 * math.sin(math.radians(8.0))
+    updates, xs = _stationary_run(tilted)
+    begins = [u for u in updates if u.stop == 'begin']
+    late_start = updates[-1].stamp_ns - 3_000_000_000
+    assert not [u for u in begins if u.stamp_ns > late_start]
+    assert np.all(np.abs(np.diff(xs)) < 0.02)
