@@ -69,3 +69,9 @@
     path_max_poses: 10000
     # Broadcast odom -> base_link on /tf (needs tf2_ros). Read-only. Default: false.
     publish_tf: false
+    # YAML file the biases are written to at each calibration and each stop (empty: none).
+    # Read-only. Default: ''.
+    bias_file: ''
+    # Start from the biases in bias_file instead of a rest window (a phone that cannot be held
+    # still at start). Read-only. Default: false.
+    use_bias_file: false

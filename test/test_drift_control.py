@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 import math
+from pathlib import Path
 
 from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.offline import track_arrays, track_zero_drift
@@ -22,6 +23,7 @@ import numpy as np
 import pytest
 
 SEED = 2026
+ROOT = Path(__file__).resolve().parents[1]
 REST = TrackerConfig(zupt=False)
 ZUPT = TrackerConfig(zupt=True)
 
@@ -154,7 +156,8 @@ def test_nans_inside_a_stop_are_dropped_and_the_stop_holds() -> None:
     assert sum(u.status is Status.NON_FINITE for u in updates) > 10
     held = [u for u in updates if u.status is Status.STATIONARY]
     assert len(held) > 300
-    assert [u.stop for u in updates if u.stop] == ['end', 'begin']  # one stop, not broken
+    # The rest after calibration, ended by the push, then one stop that the NaNs do not break.
+    assert [u.stop for u in updates if u.stop] == ['begin', 'end', 'begin']
     assert np.all(np.abs(np.diff(xs)) < 0.02)
 
 
@@ -178,3 +181,49 @@ def test_a_phone_resting_tilted_is_not_taken_for_a_stop() -> None:
     late_start = updates[-1].stamp_ns - 3_000_000_000
     assert not [u for u in begins if u.stamp_ns > late_start]
     assert np.all(np.abs(np.diff(xs)) < 0.02)
+
+
+def test_track_modes_stationary_column_and_bias_file(tmp_path: Path,
+                                                     capsys: pytest.CaptureFixture) -> None:
+    from imu_planar_odom.cli.track import main as track_main
+    from imu_planar_odom.io.bias_file import read_bias_file
+    from imu_planar_odom.io.trajectory_csv import read_trajectory_csv, TRACK_HEADER
+    bag = ROOT / 'bags' / 'stopgo'
+    out, biases = tmp_path / 't.csv', tmp_path / 'b.yaml'
+    assert track_main([str(bag), '-o', str(out), '--bias-file', str(biases)]) == 0
+    text = capsys.readouterr().out
+    assert 'algorithm 1, biases zupt:' in text and text.count('stop: ') >= 10
+    assert out.read_text().splitlines()[0] == TRACK_HEADER
+    traj = read_trajectory_csv(out)
+    assert set(np.unique(traj['stationary'])) == {0.0, 1.0}
+    saved = read_bias_file(biases, '+y')
+    assert saved.a_fwd == pytest.approx(0.0588, abs=0.002)  # the stopgo phone's a_y bias
+    # Started from that file: no rest window, the first sample starts the track.
+    assert track_main([str(bag), '-o', str(tmp_path / 'u.csv'), '--bias-file', str(biases),
+                       '--use-bias-file', '--quiet']) == 0
+    started = read_trajectory_csv(tmp_path / 'u.csv')
+    assert started['t'][0] < traj['t'][0] - 900_000_000
+    assert track_main([str(bag), '-o', str(tmp_path / 'z.csv'), '--bias', 'zero-drift']) == 0
+    text = capsys.readouterr().out
+    assert 'zero-drift: 5 moving segments between stops' in text
+    assert 'biases zero-drift' in text and 'rest off by' in text
+    # The wrong axis in a bias file is refused with one line.
+    assert track_main([str(bag), '-o', str(tmp_path / 'w.csv'), '--bias-file', str(biases),
+                       '--use-bias-file', '--forward-axis', '+x']) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f'error: {biases}: written for forward_axis') and err.count('\n') == 1
+    assert not (tmp_path / 'w.csv').exists()
+
+
+def test_bias_file_errors(tmp_path: Path) -> None:
+    from imu_planar_odom.io.bias_file import read_bias_file
+    from imu_planar_odom.io.errors import InputError
+    path = tmp_path / 'b.yaml'
+    for text, message in (("forward_axis: '+y'\na_fwd: nope\n", 'a_fwd: expected a finite'),
+                          ('- 1\n- 2\n', 'expected a mapping'),
+                          ("forward_axis: '+y'\na_fwd: [1\n", 'not YAML')):
+        path.write_text(text)
+        with pytest.raises(InputError, match=message):
+            read_bias_file(path, '+y')
+    with pytest.raises(InputError, match='cannot read'):
+        read_bias_file(tmp_path / 'missing.yaml', '+y')

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.offline import track_arrays
+from imu_planar_odom.core.tracker import Status
 from imu_planar_odom.ros.conversions import imu_messages, quaternion_to_yaw, stamp_to_ns
 from imu_planar_odom.ros.errors import StartupError
 from imu_planar_odom.ros.loopback import Loopback
@@ -214,3 +216,55 @@ def test_loopback_keeps_up_with_a_kilohertz_recording() -> None:
     assert run.counters['received'] == len(rec)
     assert np.array_equal(run.stamp_ns, offline.stamp_ns)
     assert np.allclose(run.x, offline.x, atol=1e-9) and np.allclose(run.y, offline.y, atol=1e-9)
+
+
+def test_stationary_topic_and_bias_file(ros_context: object, tmp_path: Path) -> None:
+    # Stop-and-go: ~/stationary goes true at the rest after calibration, then alternates
+    # with the five pushes; it is transient local, so a late subscriber still gets the state.
+    from imu_planar_odom.sim.phone import Sampling
+    from imu_planar_odom.sim.scenarios import simulate_scenario
+    from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
+    from std_msgs.msg import Bool
+    rec = simulate_scenario('stopgo', Sampling(seed=3)).recording
+    biases = tmp_path / 'biases.yaml'
+    node = _node(ros_context, bias_file=str(biases))
+    h = Loopback(ros_context, [node])
+    latched = QoSProfile(depth=1, durability=QoSDurabilityPolicy.TRANSIENT_LOCAL,
+                         reliability=QoSReliabilityPolicy.RELIABLE)
+    seen: list[bool] = []
+    h.node.create_subscription(Bool, 'tracker/stationary', lambda m: seen.append(m.data),
+                               latched)
+    try:
+        h.wait_matched()
+        c = node.tracker.counters
+        h.feed(imu_messages(rec), taken=lambda: c.received,
+               expect=lambda n: n >= c.integrated + c.calibrations + c.stationary)
+        h.spin_until(lambda: len(seen) >= 11, 'the stationary transitions')
+        assert seen[:11] == [True, False] * 5 + [True]
+        late: list[bool] = []
+        h.node.create_subscription(Bool, 'tracker/stationary', lambda m: late.append(m.data),
+                                   latched)
+        h.spin_until(lambda: late, 'the latched state for a late subscriber')
+        assert late == [True]
+        assert biases.exists()  # written at the calibration and after each stop
+    finally:
+        h.close()
+        node.destroy_node()
+    # A node told to use the file starts at its first sample, without a rest window.
+    from imu_planar_odom.io.bias_file import read_bias_file
+    saved = read_bias_file(biases, '+y')
+    node = _node(ros_context, bias_file=str(biases), use_bias_file=True)
+    try:
+        assert node.tracker.step(*imu_values_of(rec, 0)).status is Status.CALIBRATED
+        assert node.tracker.bias.a_fwd == saved.a_fwd
+    finally:
+        node.destroy_node()
+    with pytest.raises(StartupError, match='forward_axis'):
+        _node(ros_context, bias_file=str(biases), use_bias_file=True, forward_axis='+x')
+    with pytest.raises(StartupError, match='bias_file is empty'):
+        _node(ros_context, use_bias_file=True)
+
+
+def imu_values_of(rec: object, k: int) -> tuple:
+    """Return sample ``k`` of a recording as the tracker's step arguments."""
+    return (int(rec.stamp_ns[k]), *rec.accel[k].tolist(), *rec.gyro[k].tolist())

@@ -38,6 +38,8 @@ RECORDINGS = {
     'haumer_kreis': ['matlab_table_haumer/kreis_acceleration.csv',
                      'matlab_table_haumer/kreis_gyroscope.csv'],
     'igor_rec_bom': ['sensorlogger_table_igor/rec_bom'],
+    'haumer_horizontal': ['matlab_table_haumer/horizontal_acceleration.csv',
+                          'matlab_table_haumer/horizontal_gyroscope.csv'],
 }
 
 
@@ -91,7 +93,9 @@ def test_full_turn_heading(bags: dict[str, Path], tmp_path: Path) -> None:
     yaw = np.degrees(traj['yaw'])
     at30 = yaw[np.searchsorted(t, 29.0):np.searchsorted(t, 31.0)]
     assert at30.min() == pytest.approx(-363.0, abs=8.0)
-    assert yaw[-1] == pytest.approx(1.0, abs=3.0)
+    assert abs(yaw[-1]) < 2.0  # closes within 2 deg, with the node's default stops (zupt)
+    rest = track(tmp_path, [str(bags['sensorlogger_fullyaw'])], '--no-zupt')
+    assert abs(math.degrees(rest['yaw'][-1])) < 2.0
 
 
 def test_l_path_turn(bags: dict[str, Path], tmp_path: Path) -> None:
@@ -141,3 +145,29 @@ def test_replay_of_a_real_bag_matches_track(ros_context: object, bags: dict[str,
         assert abs(s.yaw - traj['yaw'][-1]) < 1e-6
     finally:
         node.destroy_node()
+
+
+def test_line_there_and_back_with_algorithm_3_and_zero_drift(bags: dict[str, Path],
+                                                             tmp_path: Path) -> None:
+    # Wintersteiger "Linie": pushed 69 cm (taped) along phone x and back, phone not turned.
+    traj = track(tmp_path, [str(bags['wintersteiger_Linie'])], '--algorithm', '3',
+                 '--forward-axis', '+x', '--bias', 'zero-drift')
+    r = np.hypot(traj['x'], traj['y'])
+    assert r[-1] < 0.05  # back at the start
+    assert 0.62 <= r.max() <= 0.74
+    assert traj['stationary'][-1] == 1.0 and traj['stationary'][0] == 1.0
+
+
+@pytest.mark.parametrize('name, stated_m', [('phyphox_table_line_auschev', 0.60),
+                                            ('haumer_horizontal', 1.0)])
+def test_one_way_pushes_with_zero_drift(name: str, stated_m: float, bags: dict[str, Path],
+                                        tmp_path: Path) -> None:
+    # Lengths stated by their authors (by eye or roughly): the fit lands near them, the
+    # rest window alone far beyond.
+    fitted = track(tmp_path, [str(bags[name])], '--algorithm', '3', '--forward-axis', '+x',
+                   '--bias', 'zero-drift')
+    rest = track(tmp_path, [str(bags[name])], '--algorithm', '3', '--forward-axis', '+x',
+                 '--bias', 'rest', '--no-zupt')
+    far = float(np.hypot(fitted['x'], fitted['y']).max())
+    assert abs(far - stated_m) < 0.25 * stated_m
+    assert abs(far - stated_m) < abs(float(np.hypot(rest['x'], rest['y']).max()) - stated_m)

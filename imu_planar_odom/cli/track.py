@@ -20,7 +20,7 @@ from imu_planar_odom.cli.arguments import (
 from imu_planar_odom.cli.progress import Progress
 from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.errors import ConfigError
-from imu_planar_odom.io.errors import IoError
+from imu_planar_odom.io.errors import InputError, IoError
 from imu_planar_odom.ros.params import BY_NAME
 
 if TYPE_CHECKING:
@@ -70,7 +70,8 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
             accel_unit: str = 'm/s2', gyro_unit: str = 'rad/s', time_unit: str = 's',
             start_time_ns: int | None = None, bag_out: Path | None = None,
             plot_dir: Path | None = None, truth_csv: Path | None = None, force: bool = False,
-            quiet: bool = False, bias_mode: str = 'rest') -> int:
+            quiet: bool = False, bias_mode: str = 'rest', bias_file: Path | None = None,
+            use_bias_file: bool = False) -> int:
     """
     Run ``track``: read, calibrate, integrate, write; print ``error: …`` and return a code.
 
@@ -78,6 +79,8 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
         track against and to draw in the plots.
     :param bias_mode: ``'rest'`` (the rest window, refined at stops with ``cfg.zupt``) or
         ``'zero-drift'`` (offsets fitted so the velocity is zero at every stop; offline only).
+    :param bias_file: write the final biases there (the node's ``bias_file`` format).
+    :param use_bias_file: start from the biases in ``bias_file`` instead of a rest window.
     :returns: 0 on success, 1 if no rest window was found, 2 on bad input or output.
     """
     from imu_planar_odom.core.offline import track_arrays, track_zero_drift
@@ -105,7 +108,20 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
         say(f'input: {where}: {len(rec)} samples at {rec.rate_hz:.1f} Hz over '
             f'{rec.duration_s:.2f} s')
         fit = None
-        if bias_mode == 'zero-drift':
+        start_bias = None
+        if use_bias_file:
+            from imu_planar_odom.io.bias_file import read_bias_file
+            if bias_file is None:
+                raise InputError('--use-bias-file', 'needs --bias-file PATH')
+            start_bias = read_bias_file(bias_file, cfg.forward_axis, cfg.max_tilt_deg)
+            say(f'starting from the biases in {bias_file}')
+        if start_bias is not None:
+            from imu_planar_odom.core.offline import track_streaming
+            if bias_mode == 'zero-drift':
+                raise InputError('--use-bias-file', 'zero-drift fits its own offsets: it '
+                                 'needs the rest window, not a bias file')
+            result = track_streaming(rec.stamp_ns, rec.accel, rec.gyro, cfg, start_bias)
+        elif bias_mode == 'zero-drift':
             zd = track_zero_drift(rec.stamp_ns, rec.accel, rec.gyro, cfg)
             result, fit = zd.result, zd.fit
             if zd.warning:
@@ -146,6 +162,11 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
         tr = result.trajectory
         score_lines = _score(truth, truth_csv, tr) if truth is not None else []
         write_trajectory_csv(out, tr, force=force)
+        if bias_file is not None and not use_bias_file and result.final_bias is not None:
+            from imu_planar_odom.io.bias_file import write_bias_file
+            write_bias_file(bias_file, result.final_bias, cfg.forward_axis,
+                            int(tr.stamp_ns[-1]))
+            say(f'wrote the biases to {bias_file}')
         c = result.counters
         dropped = {k: v for k, v in c.as_dict().items()
                    if k in ('non_finite', 'not_after', 'gaps', 'time_jumps', 'face_down') and v}
@@ -261,6 +282,10 @@ def build_parser() -> argparse.ArgumentParser:
                              "node's default); zero-drift: offsets fitted per moving segment so "
                              'the velocity is zero at every stop, offline only (needs a rest '
                              'at the end; ignores --zupt) (default: %(default)s)')
+    parser.add_argument('--bias-file', type=Path, metavar='YAML',
+                        help="write the final biases there (the node's bias_file format)")
+    parser.add_argument('--use-bias-file', action='store_true',
+                        help='start from the biases in --bias-file instead of a rest window')
     parser.add_argument('--topic', help='bag input: the Imu topic, when the bag has several')
     parser.add_argument('--format', default='auto', choices=FORMAT_CHOICES,
                         help='phone export: the app (default: auto, from headers and names)')
@@ -304,7 +329,8 @@ def main(argv: list[str] | None = None) -> int:
                    columns=args.columns, accel_unit=args.accel_unit, gyro_unit=args.gyro_unit,
                    time_unit=args.time_unit, start_time_ns=args.start_time,
                    bag_out=args.bag_out, plot_dir=args.plot, truth_csv=args.truth,
-                   force=args.force, bias_mode=args.bias,
+                   force=args.force, bias_mode=args.bias, bias_file=args.bias_file,
+                   use_bias_file=args.use_bias_file,
                    quiet=args.quiet)
 
 

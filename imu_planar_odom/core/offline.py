@@ -202,7 +202,7 @@ def track_streaming(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
         cols['var_v'].append(u.var_v)
         cols['var_yaw_rate'].append(rate_var)
         cols['segment'].append(len(biases) - 1)
-        cols['stationary'].append(status is Status.STATIONARY)
+        cols['stationary'].append(u.stationary)
         covs.append(u.cov)
     arrays = {k: np.asarray(v, dtype=np.float64) for k, v in cols.items()}
     arrays['stamp_ns'] = np.asarray(cols['stamp_ns'], dtype=np.int64)

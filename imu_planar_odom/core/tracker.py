@@ -102,8 +102,13 @@ class Update:
 
     @property
     def stationary(self) -> bool:
-        """Return True while the pose is held by a zero-velocity update."""
-        return self.status is Status.STATIONARY
+        """
+        Return True while the pose is held by a zero-velocity update.
+
+        With ``zupt`` that is so from the calibration instant on: the rest after the window.
+        """
+        return self.status is Status.STATIONARY or (self.status is Status.CALIBRATED
+                                                    and self.stop == 'begin')
 
 
 class PlanarTracker:
@@ -432,4 +437,5 @@ class PlanarTracker:
             self._initial_rest = initial_rest
             self._stop_begin_ns = stamp_ns
             self._still = StillAverage()
-        return Update(Status.CALIBRATED, stamp_ns, start, message=bias.describe())
+        return Update(Status.CALIBRATED, stamp_ns, start, message=bias.describe(),
+                      stop='begin' if self._stationary else '', **self._held_cov())

@@ -88,8 +88,9 @@ class TrackerNode(Node):
             if problem:
                 raise StartupError(f'parameter {problem}')
             self._values[spec.name] = value
+        self._start_bias = self._read_bias_file()
         try:
-            self._tracker = PlanarTracker(self._core_config(self._values))
+            self._tracker = PlanarTracker(self._core_config(self._values), self._start_bias)
         except ConfigError as err:
             raise StartupError(str(err)) from err
         self._tf = self._make_tf_broadcaster() if self._values['publish_tf'] else None
@@ -105,10 +106,11 @@ class TrackerNode(Node):
         self._reset_srv = self.create_service(Trigger, '~/reset', self._on_reset)
         self._clear_path()
         self._path_timer = self.create_timer(self._values['path_period'], self._publish_path)
-        self.get_logger().info(
-            f'calibrating: keep the phone still and face-up for '
-            f'{self._values["rest_duration"]:g} s (algorithm {self._values["algorithm"]}, '
-            f'forward_axis {self._values["forward_axis"]})')
+        if self._start_bias is None:
+            self.get_logger().info(
+                f'calibrating: keep the phone still and face-up for '
+                f'{self._values["rest_duration"]:g} s (algorithm {self._values["algorithm"]}, '
+                f'forward_axis {self._values["forward_axis"]})')
 
     # -- configuration ---------------------------------------------------------------------
 
@@ -116,6 +118,37 @@ class TrackerNode(Node):
     def _core_config(values: dict[str, Any]) -> TrackerConfig:
         """Return the :class:`TrackerConfig` made of the core parameters in ``values``."""
         return TrackerConfig(**{p.name: values[p.name] for p in PARAMS if p.core})
+
+    def _read_bias_file(self) -> Any:
+        """Return the biases of ``bias_file`` when ``use_bias_file``, else None."""
+        if not self._values['use_bias_file']:
+            return None
+        path = self._values['bias_file']
+        if not path:
+            raise StartupError('use_bias_file is true but bias_file is empty: give the file '
+                               'a tracker or track wrote (bias_file:=/path/biases.yaml)')
+        from imu_planar_odom.io.bias_file import read_bias_file
+        from imu_planar_odom.io.errors import IoError
+        try:
+            bias = read_bias_file(path, self._values['forward_axis'],
+                                  self._values['max_tilt_deg'])
+        except IoError as err:
+            raise StartupError(str(err)) from err
+        self.get_logger().info(f'starting from the biases in {path}: {bias.describe()}')
+        return bias
+
+    def _write_bias_file(self, stamp_ns: int) -> None:
+        """Write the current biases to ``bias_file`` (if set); warn when it fails."""
+        path = self._values['bias_file']
+        bias = self._tracker.bias
+        if not path or bias is None:
+            return
+        from imu_planar_odom.io.bias_file import write_bias_file
+        from imu_planar_odom.io.errors import IoError
+        try:
+            write_bias_file(path, bias, self._values['forward_axis'], stamp_ns)
+        except IoError as err:
+            self.get_logger().warning(str(err), throttle_duration_sec=_THROTTLE_S)
 
     def _imu_qos(self) -> QoSProfile:
         """Return the subscription QoS chosen by ``imu_qos`` and ``imu_depth``."""
@@ -149,7 +182,8 @@ class TrackerNode(Node):
             values[p.name] = p.value
         core_changed = any(values[p.name] != self._values[p.name] for p in PARAMS if p.core)
         try:
-            tracker = PlanarTracker(self._core_config(values)) if core_changed else None
+            tracker = (PlanarTracker(self._core_config(values), self._start_bias)
+                       if core_changed else None)
         except ConfigError as err:
             return SetParametersResult(successful=False, reason=str(err))
         if tracker is not None:
@@ -179,9 +213,11 @@ class TrackerNode(Node):
             self._publish_state(u)
             if u.status is Status.CALIBRATED:
                 self._on_calibrated(u)
-            if u.stop:
+            if u.stop and u.status is not Status.CALIBRATED:
                 self.get_logger().info(u.message)
-            stationary = u.status is Status.STATIONARY
+                if u.stop == 'end':
+                    self._write_bias_file(u.stamp_ns)
+            stationary = u.stationary
             if stationary is not self._stationary:
                 self._stationary = stationary
                 self._stationary_pub.publish(Bool(data=stationary))
@@ -219,6 +255,7 @@ class TrackerNode(Node):
         log = self.get_logger()
         bias = self._tracker.bias
         log.info(f'calibrated: {u.message}')
+        self._write_bias_file(u.stamp_ns)
         cfg = self._tracker.cfg
         self._odom_msg.twist.covariance[35] = yaw_rate_variance(
             NoiseModel.from_bias(bias, cfg.algorithm, cfg.min_speed))

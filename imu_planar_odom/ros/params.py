@@ -27,6 +27,7 @@ class ParamSpec:
     :param read_only: a live change makes no sense (QoS, start-up only features).
     :param core: the value belongs to :class:`TrackerConfig`; changing it live restarts
         calibration.
+    :param path: a file path (any string; empty for none).
     """
 
     name: str
@@ -38,6 +39,7 @@ class ParamSpec:
     read_only: bool = False
     core: bool = False
     choices: tuple[str, ...] = ()
+    path: bool = False
 
 
 _CORE_TEXT = {
@@ -99,6 +101,10 @@ PARAMS: tuple[ParamSpec, ...] = tuple(_core_specs()) + (
               'dropped (the whole track stays, coarser)', 3, 1000000),
     ParamSpec('publish_tf', False, '', 'broadcast odom -> base_link on /tf (needs tf2_ros)',
               read_only=True),
+    ParamSpec('bias_file', '', '', 'YAML file the biases are written to at each calibration '
+              'and each stop (empty: none)', read_only=True, path=True),
+    ParamSpec('use_bias_file', False, '', 'start from the biases in bias_file instead of a '
+              'rest window (a phone that cannot be held still at start)', read_only=True),
 )
 
 BY_NAME = {p.name: p for p in PARAMS}
@@ -122,6 +128,8 @@ def check_param(name: str, value: object) -> str | None:
             return f'{name} must be an integer ({spec.unit}), got {value!r}'
         if not math.isfinite(value) or not spec.low <= value <= spec.high:
             return f'{name} must be in [{spec.low:g}, {spec.high:g}] {spec.unit}, got {value!r}'
+    if spec.path:
+        return None if isinstance(value, str) else f'{name} must be a file path, got {value!r}'
     if isinstance(spec.default, str) and not spec.choices:
         if not isinstance(value, str) or not value or value.startswith('/'):
             return f'{name} must be a frame id without a leading slash, got {value!r}'
@@ -165,7 +173,7 @@ def yaml_text(width: int = 99) -> str:
         if p.read_only:
             words.append('Read-only.')
         words.append(f'Default: {_yaml_value(p.default)}.')
-        for line in textwrap.wrap(' '.join(words), width=width - 6):
+        for line in textwrap.wrap(' '.join(words), width=width - 6, break_on_hyphens=False):
             out.append(f'    # {line}\n')
         out.append(f'    {p.name}: {_yaml_value(p.default)}\n')
     return ''.join(out)

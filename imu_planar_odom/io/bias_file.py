@@ -1,0 +1,133 @@
+"""
+Bias files: the biases of a calibration as YAML, so a later run can start from them.
+
+The ``tracker`` node (parameter ``bias_file``) and ``track`` (``--bias-file``) write one at
+each calibration and after each stop that refined the biases; ``use_bias_file`` /
+``--use-bias-file`` start from it instead of waiting for a rest window, for a phone that
+cannot be held still at start. Frames and units: a_fwd, a_left in m/s² along base_link +x, +y
+(the phone axes named by ``forward_axis``, which the file records and a reader checks); w_z in
+rad/s about +z; the noise levels per phone axis (x, y, z).
+"""
+
+from __future__ import annotations
+
+from datetime import datetime, timezone
+import math
+import os
+from pathlib import Path
+import tempfile
+
+from imu_planar_odom.core.bias import RestBias
+from imu_planar_odom.io.errors import InputError, OutputError
+
+_SCALARS = ('a_fwd', 'a_left', 'w_z', 'a_fwd_se', 'a_left_se', 'w_z_se')
+_TRIPLES = ('accel_std', 'gyro_std', 'accel_mean', 'accel_lr_std', 'gyro_lr_std')
+
+_COMMENTS = {
+    'a_fwd': 'forward accelerometer bias, m/s² (base_link +x)',
+    'a_left': 'leftward accelerometer bias, m/s² (base_link +y)',
+    'w_z': 'gyroscope bias, rad/s about +z',
+    'a_fwd_se': 'standard error of a_fwd, m/s²',
+    'a_left_se': 'standard error of a_left, m/s²',
+    'w_z_se': 'standard error of w_z, rad/s',
+    'accel_std': 'per-sample accelerometer noise, m/s², phone x, y, z',
+    'gyro_std': 'per-sample gyroscope noise, rad/s, phone x, y, z',
+    'accel_mean': 'mean specific force at rest, m/s², phone x, y, z',
+    'accel_lr_std': 'long-run accelerometer noise, m/s², phone x, y, z',
+    'gyro_lr_std': 'long-run gyroscope noise, rad/s, phone x, y, z',
+    'tilt_deg': 'tilt at rest, deg',
+    'samples': 'samples the biases were averaged over',
+}
+
+
+def write_bias_file(path: Path, bias: RestBias, forward_axis: str, stamp_ns: int) -> None:
+    """
+    Write ``bias`` to ``path`` atomically (replacing an older file).
+
+    :param forward_axis: the phone axis the body frame was built on (``+y`` ...).
+    :param stamp_ns: when the biases were estimated, UTC epoch ns.
+    :raises OutputError: the file cannot be written.
+    """
+    path = Path(path)
+    when = datetime.fromtimestamp(stamp_ns // 1_000_000_000, tz=timezone.utc)
+    lines = ['# imu_planar_odom biases (written by the tracker node or track; read with',
+             '# use_bias_file / --use-bias-file)',
+             f'stamp: {stamp_ns * 1e-9:.9f}  # UTC epoch s, {when.isoformat()}',
+             f"forward_axis: '{forward_axis}'  # the phone axis base_link +x points along"]
+    for name in _SCALARS:
+        lines.append(f'{name}: {getattr(bias, name)!r}  # {_COMMENTS[name]}')
+    for name in _TRIPLES:
+        value = getattr(bias, name)
+        if value is not None:
+            lines.append(f'{name}: [{", ".join(repr(float(v)) for v in value)}]  '
+                         f'# {_COMMENTS[name]}')
+    lines.append(f'tilt_deg: {bias.tilt_deg!r}  # {_COMMENTS["tilt_deg"]}')
+    lines.append(f'samples: {bias.samples}  # {_COMMENTS["samples"]}')
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.partial', dir=path.parent)
+        with os.fdopen(fd, 'w', encoding='utf-8') as f:
+            f.write('\n'.join(lines) + '\n')
+        os.replace(tmp, path)
+    except OSError as err:
+        raise OutputError(f'{path}: cannot write the bias file: {err}') from err
+
+
+def read_bias_file(path: Path, forward_axis: str, max_tilt_deg: float = 5.0) -> RestBias:
+    """
+    Read a file written by :func:`write_bias_file`.
+
+    :param forward_axis: the tracker's; the file must have been written with the same one.
+    :raises InputError: unreadable, not a mapping, a missing or non-finite value, or another
+        forward axis (with the file and what was expected).
+    """
+    import yaml
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text(encoding='utf-8'))
+    except (OSError, UnicodeDecodeError) as err:
+        raise InputError(path, f'cannot read the bias file: {err}') from err
+    except yaml.YAMLError as err:
+        mark = getattr(err, 'problem_mark', None)
+        raise InputError(path, f'not YAML: {" ".join(str(err).split())}',
+                         line=mark.line + 1 if mark is not None else None) from err
+    if not isinstance(data, dict):
+        raise InputError(path, f'expected a mapping of bias names to values, got '
+                         f'{type(data).__name__}')
+    if data.get('forward_axis') != forward_axis:
+        raise InputError(path, f"written for forward_axis {data.get('forward_axis')!r}, but "
+                         f'the tracker uses {forward_axis!r}: the body biases differ')
+
+    def number(name: str) -> float:
+        value = data.get(name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                or not math.isfinite(value):
+            raise InputError(path, f'{name}: expected a finite number ({_COMMENTS[name]}), got '
+                             f'{value!r}')
+        return float(value)
+
+    def triple(name: str, required: bool) -> tuple[float, float, float] | None:
+        value = data.get(name)
+        if value is None and not required:
+            return None
+        if not (isinstance(value, list) and len(value) == 3 and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                for v in value)):
+            raise InputError(path, f'{name}: expected three finite numbers '
+                             f'({_COMMENTS[name]}), got {value!r}')
+        return (float(value[0]), float(value[1]), float(value[2]))
+
+    values = {name: number(name) for name in _SCALARS}
+    for name in ('a_fwd_se', 'a_left_se', 'w_z_se'):
+        if values[name] < 0:
+            raise InputError(path, f'{name}: a standard error must be >= 0, got {values[name]}')
+    samples = data.get('samples', 0)
+    tilt = number('tilt_deg') if 'tilt_deg' in data else 0.0
+    stamp = data.get('stamp', 0.0)
+    stamp_ns = int(round(float(stamp) * 1e9)) if isinstance(stamp, (int, float)) else 0
+    return RestBias(
+        **values, accel_std=triple('accel_std', True), gyro_std=triple('gyro_std', True),
+        accel_mean=triple('accel_mean', False) or (0.0, 0.0, 9.80665), tilt_deg=tilt,
+        tilt_exceeded=tilt > max_tilt_deg, samples=int(samples) if isinstance(samples, int)
+        else 0, start_ns=stamp_ns, end_ns=stamp_ns,
+        accel_lr_std=triple('accel_lr_std', False), gyro_lr_std=triple('gyro_lr_std', False))
