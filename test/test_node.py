@@ -34,7 +34,7 @@ def _pose(msg) -> tuple[int, float, float, float]:
         p.orientation)
 
 
-@pytest.mark.parametrize('algorithm', [1, 2])
+@pytest.mark.parametrize('algorithm', [1, 2, 3])
 @pytest.mark.parametrize('scenario', ['straight', 'circle'])
 def test_odometry_matches_truth_and_offline(ros_context: object, algorithm: int,
                                             scenario: str) -> None:
@@ -57,7 +57,7 @@ def test_odometry_matches_truth_and_offline(ros_context: object, algorithm: int,
         assert last.header.frame_id == 'odom' and last.child_frame_id == 'base_link'
         i = np.searchsorted(truth.stamp_ns, stamps[-1])
         err = math.hypot(got[-1, 1] - truth.x[i], got[-1, 2] - truth.y[i])
-        if algorithm == 1:
+        if algorithm in (1, 3):
             assert err < 0.05
             yaw_err = math.remainder(got[-1, 3] - truth.yaw[i], 2 * math.pi)
             assert abs(yaw_err) < 0.05
