@@ -25,7 +25,7 @@ def _per_sample_us(tracker: PlanarTracker, rows: list, odom: object | None) -> f
     for t, a, g in rows:
         u = tracker.step(t, *a, *g)
         if odom is not None and u.state is not None:
-            fill_odometry(odom, u.stamp_ns, u.state, u.var_xy, u.var_yaw, u.var_v)
+            fill_odometry(odom, u.stamp_ns, u.state, u.var_xy, u.var_yaw, u.var_v, u.cov)
     return (time.perf_counter() - t0) / len(rows) * 1e6
 
 
@@ -37,8 +37,9 @@ def main() -> None:
     rows = list(zip(rec.stamp_ns.tolist(), rec.accel.tolist(), rec.gyro.tolist()))
     n = len(rows)
     chunk = 100_000
-    for algorithm in (1, 2):
-        cfg = TrackerConfig(algorithm=algorithm)
+    # The node's default (zupt on), the paper's method (zupt off), and the other algorithms.
+    for algorithm, zupt in ((1, True), (1, False), (2, False), (3, True)):
+        cfg = TrackerConfig(algorithm=algorithm, zupt=zupt)
         tracker = PlanarTracker(cfg)
         odom = new_odometry('odom', 'base_link')
         _per_sample_us(tracker, rows[:5000], odom)  # calibrate and warm up
@@ -47,9 +48,11 @@ def main() -> None:
         t0 = time.perf_counter()
         track_arrays(rec.stamp_ns, rec.accel, rec.gyro, cfg)
         batch = (time.perf_counter() - t0) / n * 1e6
-        print(f'algorithm {algorithm}: {n} samples (10 min at 1 kHz); step+Odometry fill '
+        form = 'streaming, as the node' if zupt else 'vectorised'
+        print(f'algorithm {algorithm}, zupt {"on" if zupt else "off"}: {n} samples (10 min at '
+              f'1 kHz); step+Odometry fill '
               f'{first:.2f} us/sample in the first {chunk}, {last:.2f} us in the last '
-              f'{chunk}: late/early = {last / first:.2f} (flat = 1.00); batch '
+              f'{chunk}: late/early = {last / first:.2f} (flat = 1.00); track ({form}) '
               f'{batch:.3f} us/sample: step/batch = {first / batch:.1f}x; budget at 1 kHz: '
               f'{first / 1000 * 100:.1f}% of one core')
 
