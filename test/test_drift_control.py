@@ -227,3 +227,83 @@ def test_bias_file_errors(tmp_path: Path) -> None:
             read_bias_file(path, '+y')
     with pytest.raises(InputError, match='cannot read'):
         read_bias_file(tmp_path / 'missing.yaml', '+y')
+
+
+def test_zero_drift_ignores_handling_before_the_rest_and_refuses_gaps() -> None:
+    run = simulate_scenario('stopgo', Sampling(rest_s=3.0, seed=SEED))
+    rec = run.recording
+    gyro = rec.gyro.copy()
+    t = (rec.stamp_ns - Sampling(rest_s=3.0).motion_start_ns) * 1e-9
+    gyro[t < -2.2, 2] += 0.3  # turned in the hand before it was set down
+    zd = track_zero_drift(rec.stamp_ns, rec.accel, gyro, REST)
+    assert zd.fit is not None and abs(zd.fit.w_z - 0.005) < 5e-4
+    tr = zd.result.trajectory
+    assert math.hypot(tr.x[-1] - 5.0, tr.y[-1]) < 0.02
+    # A gap over max_dt during a push: the velocity across it is unknown.
+    keep = ~((t > 4.0) & (t < 4.6))
+    zd = track_zero_drift(rec.stamp_ns[keep], rec.accel[keep], rec.gyro[keep], REST)
+    assert zd.fit is None and 'gaps longer than max_dt' in zd.warning
+
+
+def test_zero_drift_on_a_recording_that_only_rests_holds_the_pose() -> None:
+    model = SCENARIOS['straight'].model
+    rec = merge_streams(read_motion(still(5.0), model, Sampling(seed=SEED)), 'still')
+    zd = track_zero_drift(rec.stamp_ns, rec.accel, rec.gyro, REST)
+    assert zd.fit is not None and not zd.fit.segments
+    assert 'no motion after the rest window' in zd.fit.describe()[0]
+    tr = zd.result.trajectory
+    assert np.all(tr.x == 0.0) and np.all(tr.y == 0.0) and tr.stationary.all()
+
+
+def test_motion_right_after_a_gap_in_a_stop_is_integrated_and_counted() -> None:
+    run = simulate_scenario('stopgo', Sampling(seed=SEED))
+    rec = run.recording
+    t = (rec.stamp_ns - Sampling().motion_start_ns) * 1e-9
+    # A 0.7 s hole in the second stop that ends just as the next push starts.
+    push2 = 4.0 + 1.5
+    keep = ~((t > push2 - 0.9) & (t < push2 + 0.02))
+    tracker = PlanarTracker(ZUPT)
+    updates = [tracker.step(s, *a, *g) for s, a, g in zip(rec.stamp_ns[keep].tolist(),
+                                                          rec.accel[keep].tolist(),
+                                                          rec.gyro[keep].tolist())]
+    c = tracker.counters
+    poses = sum(u.state is not None for u in updates)
+    assert poses == c.integrated + c.calibrations + c.stationary
+    ends = [u for u in updates if u.stop == 'end']
+    assert all(u.status is Status.INTEGRATED for u in ends[1:])
+    assert c.received == (poses + c.gaps + c.non_finite + c.not_after
+                          + sum(u.status is Status.CALIBRATING for u in updates))
+
+
+def test_a_bias_file_ages(tmp_path: Path) -> None:
+    from imu_planar_odom.core.tracker import aged
+    from imu_planar_odom.io.bias_file import read_bias_file, write_bias_file
+    run = simulate_scenario('straight', Sampling(seed=SEED))
+    rec = run.recording
+    bias = track_arrays(rec.stamp_ns, rec.accel, rec.gyro, REST).biases[0]
+    path = tmp_path / 'b.yaml'
+    write_bias_file(path, bias, '+y', bias.end_ns)
+    back = read_bias_file(path, '+y')
+    assert back.a_fwd == bias.a_fwd and back.w_z_se == bias.w_z_se
+    week = aged(back, back.end_ns + 7 * 86400 * 10**9)
+    assert week.a_fwd == back.a_fwd and week.a_fwd_se > 10 * back.a_fwd_se
+    assert aged(back, back.end_ns).a_fwd_se == pytest.approx(back.a_fwd_se)
+    path.write_text(path.read_text().replace(f'stamp: {bias.end_ns * 1e-9:.9f}', 'stamp: .inf'))
+    from imu_planar_odom.io.errors import InputError
+    with pytest.raises(InputError, match='stamp'):
+        read_bias_file(path, '+y')
+
+
+def test_track_bias_file_never_replaces_an_input_or_output(
+        tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    from imu_planar_odom.cli.track import main as track_main
+    import shutil
+    bag = tmp_path / 'bag'
+    shutil.copytree(ROOT / 'bags' / 'stopgo', bag)
+    before = sorted((p.name, p.stat().st_size) for p in bag.iterdir())
+    out = tmp_path / 't.csv'
+    for target in (out, bag / 'metadata.yaml'):
+        assert track_main([str(bag), '-o', str(out), '--bias-file', str(target)]) == 2
+        assert capsys.readouterr().err.startswith(f'error: {target}')
+    assert not out.exists()
+    assert sorted((p.name, p.stat().st_size) for p in bag.iterdir()) == before

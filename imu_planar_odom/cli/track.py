@@ -94,6 +94,17 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
         check_output(out, force, protected)
         if bag_out is not None:
             check_output(bag_out, force, protected)
+        if bias_file is not None:
+            from imu_planar_odom.io.errors import OutputError
+            # Rewritten as a matter of course (no --force), but never over an input or -o.
+            check_output(bias_file, True, [*inputs] + ([truth_csv] if truth_csv else []))
+            target = Path(bias_file).resolve()
+            if target in (Path(out).resolve(), *([Path(bag_out).resolve()] if bag_out else [])):
+                raise OutputError(f'{bias_file}: --bias-file must differ from the other outputs')
+            for item in inputs:
+                if Path(item).resolve() in target.parents:
+                    raise OutputError(f'{bias_file}: lies inside the input {item}; choose '
+                                      'another path for --bias-file')
         if plot_dir is not None:
             _check_plot_dir(plot_dir)
         truth = None

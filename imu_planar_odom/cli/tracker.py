@@ -13,15 +13,19 @@ import sys
 from imu_planar_odom.ros.params import help_table
 
 DESCRIPTION = """\
-Planar odometry from a smartphone IMU lying face-up (Umek & Kos, Algorithms 1 and 2).
+Planar odometry from a smartphone IMU lying face-up (Umek & Kos, Algorithms 1 and 2, and the
+planar strapdown Algorithm 3), with zero-velocity updates at every stop (zupt).
 
-Subscribes  imu   sensor_msgs/Imu      phone frame: x right edge, y top edge, z out of the
-                                       screen; m/s^2 (+9.81 on z face-up), rad/s
-Publishes   odom  nav_msgs/Odometry    per integrated sample, odom -> base_link
-            path  nav_msgs/Path        every path_period s
-Service     ~/reset std_srvs/Trigger   calibrate again, pose back to the origin
+Subscribes  imu           sensor_msgs/Imu    phone frame: x right edge, y top edge, z out of
+                                             the screen; m/s^2 (+9.81 on z face-up), rad/s
+Publishes   odom          nav_msgs/Odometry  per sample after calibration, odom -> base_link,
+                                             with the propagated covariance
+            path          nav_msgs/Path      every path_period s
+            ~/stationary  std_msgs/Bool      true while a stop holds the pose (latched)
+Service     ~/reset       std_srvs/Trigger   calibrate again, pose back to the origin
 
-Keep the phone still for rest_duration s at start: the biases are averaged there.
+Keep the phone still for rest_duration s at start: the biases are averaged there (or start
+from a bias file: bias_file, use_bias_file). They are refined at every stop.
 """
 
 EPILOG = """\

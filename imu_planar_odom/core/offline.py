@@ -318,6 +318,10 @@ def track_zero_drift(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
     if rest.counters.time_jumps:
         return ZeroDriftResult(rest, None, 'zero-drift: the stamps jump back (several '
                                'recordings?): using the rest-window biases')
+    if rest.counters.gaps:
+        return ZeroDriftResult(rest, None, f'zero-drift: {rest.counters.gaps} gaps longer than '
+                               f'max_dt {cfg.max_dt:g} s, across which the velocity is unknown: '
+                               'using the rest-window biases')
     if not rest.biases:
         return ZeroDriftResult(rest, None, '')
     stamp_ns = np.asarray(stamp_ns, dtype=np.int64)

@@ -111,6 +111,21 @@ class Update:
                                                     and self.stop == 'begin')
 
 
+def aged(bias: RestBias, stamp_ns: int) -> RestBias:
+    """
+    Return known biases as of ``stamp_ns``: their variances grown by the bias random walk.
+
+    A bias file from a week ago is less certain than when it was written (the biases drift);
+    the growth is that of the zero-velocity updates' estimates
+    (:data:`~imu_planar_odom.core.stationary.BIAS_RANDOM_WALK` per second).
+    """
+    age_s = max(stamp_ns - bias.end_ns, 0) * 1e-9
+    return replace(bias, start_ns=stamp_ns, end_ns=stamp_ns,
+                   a_fwd_se=math.sqrt(bias.a_fwd_se ** 2 + BIAS_RANDOM_WALK * age_s),
+                   a_left_se=math.sqrt(bias.a_left_se ** 2 + BIAS_RANDOM_WALK * age_s),
+                   w_z_se=math.sqrt(bias.w_z_se ** 2 + GYRO_RANDOM_WALK * age_s))
+
+
 class PlanarTracker:
     """Streaming calibration + integration for one IMU; see the module docstring."""
 
@@ -185,8 +200,8 @@ class PlanarTracker:
         if self.bias is None:
             if self._start_bias is not None:
                 self._last_ns = stamp_ns
-                return self._calibrated(stamp_ns, replace(self._start_bias, start_ns=stamp_ns,
-                                                          end_ns=stamp_ns), initial_rest=False)
+                return self._calibrated(stamp_ns, aged(self._start_bias, stamp_ns),
+                                        initial_rest=False)
             if last is not None and stamp_ns - last > self._max_dt_ns:
                 self._estimator.reset()  # a rest window never bridges a gap
             self._last_ns = stamp_ns
@@ -217,7 +232,7 @@ class PlanarTracker:
                 self._still.add(stamp_ns, ax, ay, az, wz)
                 c.stationary += 1
                 return Update(Status.STATIONARY, stamp_ns, self.state, **self._held_cov())
-            return self._end_stop(stamp_ns)
+            return self._end_stop(stamp_ns, dt)
         u = self._integrate(stamp_ns, dt, a_fwd, a_left, wz_c)
         if still is True and math.hypot(u.state.v, u.state.v_left) <= self.cfg.zupt_speed:
             return self._begin_stop(u)
@@ -328,7 +343,7 @@ class PlanarTracker:
         return (f'velocity correction a_fwd {d_fwd:+.5f} m/s², a_left {d_left:+.5f} m/s² '
                 f'(now {self.bias.a_fwd:+.5f}, {self.bias.a_left:+.5f} m/s²)', shift)
 
-    def _end_stop(self, stamp_ns: int) -> Update:
+    def _end_stop(self, stamp_ns: int, dt: float) -> Update:
         """
         Fold the stop's means into the biases and resume integrating from rest.
 
@@ -351,7 +366,6 @@ class PlanarTracker:
             # The rest after the calibration window: the biases stay the rest window's, as
             # rest_duration asks (a longer rest_duration averages more of it).
             n = 0
-            note = '; the rest after the calibration window: biases from the rest window'
         elif n and mz < 0.0:
             note = f'; the phone lay face-down (mean a_z {mz:+.2f} m/s²): biases kept'
         elif n:
@@ -365,6 +379,7 @@ class PlanarTracker:
                 m = self._map
                 est[0].update(m.fx * mx + m.fy * my, sig_a * sig_a / n, stamp_ns)
                 est[1].update(m.lx * mx + m.ly * my, sig_a * sig_a / n, stamp_ns)
+        initial = self._initial_rest
         self._initial_rest = False
         self._apply_estimates()
         b = self.bias = replace(self.bias, samples=self.bias.samples + n, end_ns=stamp_ns)
@@ -380,19 +395,25 @@ class PlanarTracker:
             u = self._integrate(t, (t - prev) * 1e-9, m.fx * ax + m.fy * ay - b.a_fwd,
                                 m.lx * ax + m.ly * ay - b.a_left, wz - b.w_z)
             prev = t
+        if u is None:  # nothing held to replay (a gap just before): integrate this sample
+            u = self._integrate(stamp_ns, dt, m.fx * window[-1][1] + m.fy * window[-1][2]
+                                - b.a_fwd, m.lx * window[-1][1] + m.ly * window[-1][2]
+                                - b.a_left, window[-1][4] - b.w_z)
         # All but the current sample were counted as stationary when they came.
         self.counters.integrated -= max(len(held) - 2, 0)
-        span = (still.last_ns - still.first_ns) * 1e-9
+        span = (stamp_ns - self._stop_begin_ns) * 1e-9
+        if initial:
+            message = (f'moving: the rest after calibration lasted {span:.2f} s (biases from '
+                       'the rest window)')
+            return Update(u.status, stamp_ns, u.state, u.var_xy, u.var_yaw, u.var_v, message,
+                          stop='end', cov=u.cov)
         message = (f'stop ended after {n} still samples ({span:.2f} s): bias a_fwd '
                    f'{b.a_fwd - before.a_fwd:+.5f}, a_left '
                    f'{b.a_left - before.a_left:+.5f} m/s², w_z {b.w_z - before.w_z:+.6f} rad/s; '
                    f'now a_fwd={b.a_fwd:+.5f}±{b.a_fwd_se:.5f}, a_left={b.a_left:+.5f}±'
                    f'{b.a_left_se:.5f} m/s², w_z={b.w_z:+.6f}±{b.w_z_se:.6f} rad/s{note}')
-        if u is None:
-            return Update(Status.STATIONARY, stamp_ns, self.state, **self._held_cov(),
-                          message=message, stop='end')
         return Update(u.status, stamp_ns, u.state, u.var_xy, u.var_yaw, u.var_v, message,
-                      stop='end')
+                      stop='end', cov=u.cov)
 
     def _apply_estimates(self) -> None:
         """Copy the Kalman estimates into :attr:`bias`."""

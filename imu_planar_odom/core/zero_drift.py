@@ -83,7 +83,10 @@ class ZeroDriftFit:
     def describe(self, g0: float = 9.80665) -> list[str]:
         """Return one line per segment: fitted offsets beside the rest-window ones, in %."""
         r = self.rest
-        lines = [f'zero-drift: {len(self.segments)} moving segments between stops; gyro offset '
+        count = len(self.segments)
+        what = (f'{count} moving segment{"s" if count != 1 else ""} between stops' if count
+                else 'no motion after the rest window: the pose holds')
+        lines = [f'zero-drift: {what}; gyro offset '
                  f'w_z={self.w_z:+.6f} rad/s (rest window {r.w_z:+.6f}, '
                  f'{_pct(self.w_z, r.w_z)})']
         for k, s in enumerate(self.segments):
@@ -203,7 +206,8 @@ def _body(accel: np.ndarray, cfg: TrackerConfig) -> tuple[np.ndarray, np.ndarray
 def _fit_segment(t: np.ndarray, fwd: np.ndarray, left: np.ndarray, w_z: np.ndarray,
                  cfg: TrackerConfig, rest: RestBias, w_bias: float) -> tuple[float, float]:
     """Return the (a_fwd, a_left) offsets that bring the segment's velocity back to zero."""
-    dt = np.diff(t).astype(np.float64) * 1e-9
+    dt_ns = np.diff(t)
+    dt = np.where(dt_ns > cfg.max_dt_ns, 0.0, dt_ns * 1e-9)  # as the integration does
     f, lft = fwd[1:], left[1:]
     total = float(dt.sum())
     if total <= 0.0:
@@ -231,13 +235,19 @@ def fit_zero_drift(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
     :returns: the fit, or ``None`` when no still interval follows the motion.
     """
     still = still_mask(stamp_ns, accel, gyro, cfg, rest)
-    still[:start + 1] = True  # the rest window and what precedes it
-    runs = [r for r in _runs(still)
-            if stamp_ns[r[1]] - stamp_ns[r[0]] >= cfg.zupt_window * 1e9 or r[0] == 0]
+    first = int(np.searchsorted(stamp_ns, rest.start_ns))
+    still[first:start + 1] = True  # the rest window itself (not what came before it)
+    runs = [r for r in _runs(still) if r[1] >= start and (
+        stamp_ns[r[1]] - stamp_ns[r[0]] >= cfg.zupt_window * 1e9 or r[0] <= start)]
     n = stamp_ns.shape[0]
+    if len(runs) == 1 and runs[0][1] == n - 1:
+        # All rest after the calibration: nothing moved, nothing to fit; the pose holds.
+        sel = still[start:] & (accel[start:, 2] > 0.0)
+        w = float(gyro[start:, 2][sel].mean()) if sel.any() else rest.w_z
+        return ZeroDriftFit((), w, rest, still)
     if len(runs) < 2 or not _rests_at_end(stamp_ns, accel, runs[-1][1], cfg, rest):
         return None
-    runs = [_core(stamp_ns, a, b, cfg, first=a == 0, last=b == runs[-1][1])
+    runs = [_core(stamp_ns, a, b, cfg, first=a <= start, last=b == runs[-1][1])
             for a, b in runs]
     fwd, left = _body(accel, cfg)
     up = accel[:, 2] > 0.0

@@ -37,6 +37,7 @@ _COMMENTS = {
     'gyro_lr_std': 'long-run gyroscope noise, rad/s, phone x, y, z',
     'tilt_deg': 'tilt at rest, deg',
     'samples': 'samples the biases were averaged over',
+    'stamp': 'when the biases were estimated, UTC epoch s',
 }
 
 
@@ -121,13 +122,20 @@ def read_bias_file(path: Path, forward_axis: str, max_tilt_deg: float = 5.0) -> 
     for name in ('a_fwd_se', 'a_left_se', 'w_z_se'):
         if values[name] < 0:
             raise InputError(path, f'{name}: a standard error must be >= 0, got {values[name]}')
+    for name in ('accel_std', 'gyro_std', 'accel_lr_std', 'gyro_lr_std'):
+        value = triple(name, name in ('accel_std', 'gyro_std'))
+        if value is not None and min(value) <= 0.0:
+            raise InputError(path, f'{name}: noise levels must be > 0, got {list(value)}')
     samples = data.get('samples', 0)
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 0:
+        raise InputError(path, f'samples: expected a count >= 0, got {samples!r}')
     tilt = number('tilt_deg') if 'tilt_deg' in data else 0.0
-    stamp = data.get('stamp', 0.0)
-    stamp_ns = int(round(float(stamp) * 1e9)) if isinstance(stamp, (int, float)) else 0
+    stamp = number('stamp')
+    if stamp < 0:
+        raise InputError(path, f'stamp: expected UTC epoch s >= 0, got {stamp}')
+    stamp_ns = int(round(stamp * 1e9))
     return RestBias(
         **values, accel_std=triple('accel_std', True), gyro_std=triple('gyro_std', True),
         accel_mean=triple('accel_mean', False) or (0.0, 0.0, 9.80665), tilt_deg=tilt,
-        tilt_exceeded=tilt > max_tilt_deg, samples=int(samples) if isinstance(samples, int)
-        else 0, start_ns=stamp_ns, end_ns=stamp_ns,
+        tilt_exceeded=tilt > max_tilt_deg, samples=samples, start_ns=stamp_ns, end_ns=stamp_ns,
         accel_lr_std=triple('accel_lr_std', False), gyro_lr_std=triple('gyro_lr_std', False))

@@ -132,8 +132,8 @@ class TrackerNode(Node):
         try:
             bias = read_bias_file(path, self._values['forward_axis'],
                                   self._values['max_tilt_deg'])
-        except IoError as err:
-            raise StartupError(str(err)) from err
+        except (IoError, ValueError, OverflowError) as err:
+            raise StartupError(f'bias_file {path}: {err}') from err
         self.get_logger().info(f'starting from the biases in {path}: {bias.describe()}')
         return bias
 
@@ -310,7 +310,8 @@ class TrackerNode(Node):
         self._tracker.reset()
         self._clear_path()
         response.success = True
-        response.message = (f'calibrating: keep the phone still for '
+        response.message = ('restarted from the biases in bias_file' if self._start_bias
+                            is not None else f'calibrating: keep the phone still for '
                             f'{self._values["rest_duration"]:g} s')
         self.get_logger().info('reset: ' + response.message)
         return response
