@@ -154,6 +154,7 @@ class PlanarTracker:
         self._algo = None
         self._cov: ErrorCovariance | None = None
         self._rest_cov: OdometryCovariance | None = None
+        self._held_fields: dict[str, object] = {}
         self._detector = StationaryDetector(self.cfg) if self.cfg.zupt else None
         self._stationary = False
         self._initial_rest = False
@@ -266,11 +267,13 @@ class PlanarTracker:
 
     def _held_cov(self) -> dict[str, object]:
         """Return the Update covariance fields while stationary: the pose's, zero velocity."""
-        c = self._rest_cov
-        if c is None:
-            return {}
-        return {'var_xy': float(c.var_xy), 'var_yaw': float(c.yaw_yaw), 'var_v': 0.0,
-                'cov': c}
+        return self._held_fields
+
+    def _set_rest_cov(self, cov: OdometryCovariance) -> None:
+        """Keep the covariance at rest and the Update fields made of it (once per stop)."""
+        self._rest_cov = cov
+        self._held_fields = {'var_xy': float(cov.var_xy), 'var_yaw': float(cov.yaw_yaw),
+                             'var_v': 0.0, 'cov': cov}
 
     def _start_segment(self, state: PlanarState) -> None:
         """Start integrating from ``state`` at rest with the current biases."""
@@ -278,7 +281,7 @@ class PlanarTracker:
         self._algo = make_algorithm(cfg.algorithm, state, cfg.min_speed)
         self._cov = ErrorCovariance(NoiseModel.from_bias(self.bias, cfg.algorithm,
                                                          cfg.min_speed), state, self._carried)
-        self._rest_cov = self._cov.current
+        self._set_rest_cov(self._cov.current)
         self._segment_t = 0.0
         self._segment_e = 0j
         self._segment_v2 = 0.0
@@ -290,7 +293,7 @@ class PlanarTracker:
         c = self.counters
         c.stops += 1
         s = u.state
-        self._rest_cov = self._cov.zupt()
+        self._set_rest_cov(self._cov.zupt())
         self._carried = CarriedCovariance(self._cov.carried().pose)
         changes, shift = self._velocity_correction(s, u.stamp_ns)
         self._stop_begin_ns = u.stamp_ns
