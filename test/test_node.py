@@ -268,3 +268,13 @@ def test_stationary_topic_and_bias_file(ros_context: object, tmp_path: Path) -> 
 def imu_values_of(rec: object, k: int) -> tuple:
     """Return sample ``k`` of a recording as the tracker's step arguments."""
     return (int(rec.stamp_ns[k]), *rec.accel[k].tolist(), *rec.gyro[k].tolist())
+
+
+def test_live_node_with_zupt_ends_the_stop_and_go_line_within_2_cm() -> None:
+    # The drift-control target, through DDS and the real node with its default parameters.
+    from imu_planar_odom.io.bag_reader import read_imu_bag
+    from imu_planar_odom.ros.loopback import run_node_on_recording
+    bag = Path(__file__).resolve().parents[1] / 'bags' / 'stopgo'
+    run = run_node_on_recording(read_imu_bag(bag).recording)
+    assert math.hypot(run.x[-1] - 5.0, run.y[-1]) < 0.02
+    assert run.counters['stops'] == 5
