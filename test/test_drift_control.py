@@ -307,3 +307,13 @@ def test_track_bias_file_never_replaces_an_input_or_output(
         assert capsys.readouterr().err.startswith(f'error: {target}')
     assert not out.exists()
     assert sorted((p.name, p.stat().st_size) for p in bag.iterdir()) == before
+
+
+def test_a_rest_off_the_biases_is_reported_once() -> None:
+    # The phone comes to rest tilted by 3 deg: still, but 0.5 m/s² off; not a stop, said once.
+    def tilted(a: np.ndarray, late: np.ndarray) -> None:
+        a[late, 1] += 9.80665 * math.sin(math.radians(3.0))
+    updates, _ = _stationary_run(tilted)
+    said = [u.message for u in updates if 'reads still' in u.message]
+    assert len(said) == 1 and 'not taken for a stop' in said[0]
+    assert '+0.51' in said[0]

@@ -81,6 +81,9 @@ class StationaryDetector:
         self._s2 = [0.0, 0.0, 0.0]
         self._body = [0.0, 0.0]
         self._turning = 0
+        #: (forward, leftward) mean, m/s², of a window that is quiet and not turning but whose
+        #: bias-corrected mean is too far from zero; else None (set by :meth:`add`).
+        self.offset: tuple[float, float] | None = None
 
     @property
     def samples(self) -> list[tuple[int, float, float, float, float, float, float, bool]]:
@@ -134,12 +137,21 @@ class StationaryDetector:
                 s1[k] -= d
                 s2[k] -= d * d
         n = len(win)
+        self.offset = None
         if self._turning:
             return False
+        full = n >= MIN_WINDOW_SAMPLES and stamp_ns - win[0][0] >= span
         if abs(body[0]) > self._mean_max * n or abs(body[1]) > self._mean_max * n:
+            if full and self._quiet(n):
+                self.offset = (body[0] / n, body[1] / n)
             return False
-        if n < MIN_WINDOW_SAMPLES or stamp_ns - win[0][0] < span:
+        if not full:
             return None
+        return self._quiet(n)
+
+    def _quiet(self, n: int) -> bool:
+        """Return True when every accelerometer axis of the window is within the std limit."""
+        s1, s2 = self._s1, self._s2
         return all((s2[k] - s1[k] * s1[k] / n) / (n - 1) <= self._var_max for k in range(3))
 
 

@@ -35,7 +35,11 @@ from imu_planar_odom.core.covariance import (CarriedCovariance, ErrorCovariance,
 from imu_planar_odom.core.errors import FaceDownError
 from imu_planar_odom.core.frames import axis_map
 from imu_planar_odom.core.stationary import (BIAS_RANDOM_WALK, BiasEstimate, GYRO_RANDOM_WALK,
-                                             SPIKE_SIGMAS, StationaryDetector, StillAverage)
+                                             MEAN_FACTOR, SPIKE_SIGMAS, StationaryDetector,
+                                             StillAverage)
+
+#: A phone that reads still this long, s, but off its biases is reported once.
+OFFSET_WARN_S = 2.0
 
 
 class Status(enum.Enum):
@@ -159,6 +163,8 @@ class PlanarTracker:
         self._stationary = False
         self._initial_rest = False
         self._stop_begin_ns = 0
+        self._offset_since: int | None = None
+        self._offset_warned = False
         self._still = StillAverage()
         self._estimates: list[BiasEstimate] = []
         self._segment_t = 0.0
@@ -237,6 +243,18 @@ class PlanarTracker:
         u = self._integrate(stamp_ns, dt, a_fwd, a_left, wz_c)
         if still is True and math.hypot(u.state.v, u.state.v_left) <= self.cfg.zupt_speed:
             return self._begin_stop(u)
+        if detector.offset is None:
+            self._offset_since = None
+        elif self._offset_since is None:
+            self._offset_since = stamp_ns
+        elif stamp_ns - self._offset_since >= OFFSET_WARN_S * 1e9 and not self._offset_warned:
+            self._offset_warned = True
+            f, lft = detector.offset
+            return replace(u, message=(
+                f'the phone reads still for {OFFSET_WARN_S:g} s but its specific force is '
+                f'{f:+.3f} m/s² forward and {lft:+.3f} m/s² leftward off the biases (over '
+                f'{MEAN_FACTOR:g}·zupt_accel_std_max): not taken for a stop. If it rests, the '
+                'biases are off (tilted? ~/reset calibrates again)'))
         return u
 
     def _integrate(self, stamp_ns: int, dt: float, a_fwd: float, a_left: float,

@@ -215,6 +215,8 @@ class TrackerNode(Node):
                 self._on_calibrated(u)
             if u.stop and u.status is not Status.CALIBRATED:
                 self.get_logger().info(u.message)
+            elif u.message and u.status is Status.INTEGRATED:
+                self.get_logger().warning(u.message, throttle_duration_sec=_THROTTLE_S)
                 if u.stop == 'end':
                     self._write_bias_file(u.stamp_ns)
             stationary = u.stationary
