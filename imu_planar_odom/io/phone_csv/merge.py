@@ -178,15 +178,21 @@ def _gap_note(stamp_ns: np.ndarray) -> str | None:
             f'ms; the longest is {dt[worst] * 1e-6:.1f} ms at t={t:.3f} s')
 
 
-def inside_holes(base_ns: np.ndarray, other: Stream) -> np.ndarray:
+def inside_holes(base_ns: np.ndarray, other: Stream,
+                 period_ns: float | None = None) -> np.ndarray:
     """
     Return a mask of ``base_ns`` stamps that fall inside a hole of ``other``.
 
     A hole is an interval between two consecutive ``other`` samples longer than
     :data:`GAP_FACTOR` times ``other``'s median period: interpolating across it would invent
     data, so such stamps are dropped and the gap stays visible to the tracker (``max_dt``).
+
+    :param period_ns: ``other``'s median period, ns (default: computed from ``other``).
     """
-    holes, _ = find_gaps(other.stamp_ns)
+    if period_ns is None:
+        holes, _ = find_gaps(other.stamp_ns)
+    else:
+        holes = np.flatnonzero(np.diff(other.stamp_ns) > GAP_FACTOR * period_ns)
     if holes.size == 0:
         return np.zeros(base_ns.shape[0], dtype=bool)
     dt = np.diff(other.stamp_ns)
@@ -196,6 +202,28 @@ def inside_holes(base_ns: np.ndarray, other: Stream) -> np.ndarray:
     in_hole[holes] = True
     k = np.clip(k, 0, dt.shape[0])
     return in_hole[k] & (base_ns != other.stamp_ns[k])
+
+
+def merge_onto_gyro(accel: Stream, gyro_ns: np.ndarray,
+                    accel_period_ns: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Return which gyroscope stamps are kept and the accelerometer interpolated at them.
+
+    The one merge rule of :func:`build_recording` and of the live merge
+    (:class:`imu_planar_odom.io.stream_merge.StreamingMerger`): a gyroscope stamp is kept when
+    it lies inside the accelerometer's span and not strictly inside one of its holes (a step
+    longer than :data:`GAP_FACTOR` times the accelerometer's median period).
+
+    :param accel: the accelerometer, m/s² (phone frame).
+    :param gyro_ns: (N,) int64 increasing gyroscope stamps, UTC epoch ns.
+    :param accel_period_ns: the accelerometer's median period, ns; by default the median of
+        ``accel`` itself (the live merge passes the median of what it has seen).
+    :returns: (mask over ``gyro_ns``, (K, 3) accelerometer values at the kept stamps).
+    """
+    mask = (gyro_ns >= accel.stamp_ns[0]) & (gyro_ns <= accel.stamp_ns[-1])
+    mask &= ~inside_holes(gyro_ns, accel, accel_period_ns)
+    stamp = gyro_ns[mask]
+    return mask, np.ascontiguousarray(interpolate(accel, stamp), dtype=np.float64)
 
 
 def build_recording(fmt: str, accel: Stream, gyro: Stream, anchor: str,
@@ -211,11 +239,10 @@ def build_recording(fmt: str, accel: Stream, gyro: Stream, anchor: str,
     :param notes: reader notes (sign flips, unit changes, ...); merge notes are appended.
     :raises InputError: the two streams do not overlap in time.
     """
-    mask = overlap(gyro, accel)
-    holes = mask & inside_holes(gyro.stamp_ns, accel)
-    mask &= ~holes
+    span = overlap(gyro, accel)
+    mask, acc = merge_onto_gyro(accel, gyro.stamp_ns)
+    holes = span & ~mask
     stamp = np.ascontiguousarray(gyro.stamp_ns[mask])
-    acc = np.ascontiguousarray(interpolate(accel, stamp), dtype=np.float64)
     gyr = np.ascontiguousarray(gyro.values[mask], dtype=np.float64)
     out = list(notes)
     for s in (accel, gyro):
