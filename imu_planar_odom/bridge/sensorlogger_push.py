@@ -1,0 +1,408 @@
+"""
+Sensor Logger's HTTP push: one POSTed JSON batch to accelerometer and gyroscope samples.
+
+Sensor Logger POSTs, once every batch period, ``{"messageId": n, "sessionId": "...",
+"deviceId": "...", "payload": [{"name": ..., "time": <UTC epoch ns>, "values": {"x": ..,
+"y": .., "z": ..}}, ...]}``. Names, units and axes are those of the CSV export of the same name
+(:mod:`imu_planar_odom.io.phone_csv.sensorlogger`), and so are the rules:
+
+* ``totalacceleration`` is the acceleration with gravity and is preferred: once a session has
+  sent it, ``accelerometer`` and ``gravity`` are not used (they are counted in ``foreign``).
+* Until then ``accelerometer`` (linear, no gravity) plus ``gravity`` is summed on the
+  accelerometer's stamps, gravity linearly interpolated, only inside the span gravity covers
+  (:func:`imu_planar_odom.io.phone_csv.merge.add_streams`). Gravity is kept across batches
+  (the last :data:`HOLD_NS` of it), so accelerometer samples that arrive a batch after the
+  gravity around them still find it; accelerometer samples later than the last gravity
+  sample wait for the next batch (at most :data:`HOLD_NS` behind the newest stamp), then are
+  dropped and counted (``unpaired``), as are those before the session's first gravity
+  sample.
+* ``gyroscope`` is the calibrated rate, rad/s, passed on as is.
+* Un-standardised iOS accelerations have the opposite sign on all three axes and are flipped;
+  if their median norm is below :data:`~imu_planar_odom.io.phone_csv.merge.WITH_G_MIN` they
+  are in g and scaled by :data:`~imu_planar_odom.io.phone_csv.options.STANDARD_GRAVITY`.
+  The push carries no platform: ``platform='ios'`` means un-standardised iOS, ``'android'``
+  axes as written (Android, or iOS with standardisation on), and ``'auto'`` decides once per
+  session from the first batch that yields accelerations with gravity, by the sign of
+  gravity (:func:`gravity_sign`): negative means un-standardised iOS. The unit (g or m/s²) is
+  decided from the same samples.
+
+Other sensors (``location``, ``battery``, ``camera`` frames as base64, ...) are counted by name
+in ``foreign`` and never parsed beyond their name. Samples of the four sensors above whose
+values are not finite (``NaN``, ``Infinity``, or ``null``, which is what JavaScript's
+``JSON.stringify`` writes for them) are dropped and counted. Anything else that does not fit
+the schema raises :class:`PushError` (HTTP 400) and leaves the parser's state untouched. A
+batch whose ``sessionId`` differs from the previous one starts a new session
+(:meth:`PushParser.reset`).
+
+Pure Python: no HTTP here; the output is in stream order per sensor, for
+:class:`imu_planar_odom.io.stream_merge.StreamingMerger`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import json
+import math
+from typing import Any
+
+from imu_planar_odom.io.phone_csv.merge import median_norm, WITH_G_MIN
+from imu_planar_odom.io.phone_csv.options import STANDARD_GRAVITY
+from imu_planar_odom.io.phone_csv.sensorlogger import ACCEL, GRAVITY, GYRO, TOTAL
+import numpy as np
+
+#: Values of the ``platform`` parameter.
+PLATFORMS: tuple[str, ...] = ('auto', 'android', 'ios')
+
+#: Sensor names (lower case) the parser reads; every other name is foreign.
+IMU_NAMES: tuple[str, ...] = (TOTAL, ACCEL, GRAVITY, GYRO)
+
+#: How long, ns, an accelerometer sample waits for the gravity after its stamp, and how much
+#: gravity is kept for accelerometer samples that arrive late.
+HOLD_NS = 2_000_000_000
+
+#: Largest valid ``time``, ns (int64).
+MAX_TIME_NS = (1 << 63) - 1
+
+#: Characters of an offending value shown in a :class:`PushError` message.
+SHOW_MAX = 60
+
+#: One sample: (stamp, UTC epoch ns; x, y, z in the sensor's unit, phone frame).
+Sample = tuple[int, float, float, float]
+
+
+class PushError(Exception):
+    """
+    A push body that is not Sensor Logger's schema: answer it with HTTP :attr:`status`.
+
+    :param message: one line naming the field (``payload[3].time``) and the value.
+    :param status: the HTTP status to answer with (400, bad request).
+    """
+
+    def __init__(self, message: str, status: int = 400) -> None:
+        super().__init__(message)
+        self.message = message
+        self.status = status
+
+
+@dataclass(frozen=True)
+class PushBatch:
+    """
+    One push, parsed.
+
+    :param message_id: Sensor Logger's ``messageId`` (counts up within a session).
+    :param session_id: its ``sessionId``.
+    :param device_id: its ``deviceId``.
+    :param accel: specific force with gravity, ``(stamp_ns, x, y, z)``, UTC epoch ns and m/s²,
+        phone frame, ROS/Android convention (+9.81 on z face-up), in stream order; it may hold
+        accelerometer samples of the previous batch that waited for gravity.
+    :param gyro: angular rate ``(stamp_ns, x, y, z)``, UTC epoch ns and rad/s, phone frame.
+    :param foreign: sensor name -> number of its entries not used: other sensors, and
+        ``accelerometer``/``gravity`` once the session sends ``totalacceleration``.
+    :param dropped_nonfinite: samples of the sensors read whose values were not finite.
+    :param unpaired: accelerometer samples dropped because no gravity sample covered them.
+    """
+
+    message_id: int
+    session_id: str
+    device_id: str
+    accel: list[Sample]
+    gyro: list[Sample]
+    foreign: dict[str, int] = field(default_factory=dict)
+    dropped_nonfinite: int = 0
+    unpaired: int = 0
+
+
+def _show(value: Any) -> str:
+    """Return a short one-line description of a JSON value for a message."""
+    if isinstance(value, dict):
+        keys = list(value)[:6]
+        more = ', ...' if len(value) > len(keys) else ''
+        return f'an object with keys [{", ".join(repr(k)[:20] for k in keys)}{more}]'
+    if isinstance(value, list):
+        return f'a list of {len(value)} item' + ('' if len(value) == 1 else 's')
+    if isinstance(value, str):
+        text = repr(value[:SHOW_MAX])
+        return text + ('...' if len(value) > SHOW_MAX else '')
+    if value is None:
+        return 'null'
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    text = repr(value)
+    return text[:SHOW_MAX] + ('...' if len(text) > SHOW_MAX else '')
+
+
+def _decode(body: bytes) -> Any:
+    """
+    Return the JSON document of a push body.
+
+    :raises PushError: empty, not UTF-8 (or -16/-32) text, or not JSON.
+    """
+    if not body or not body.strip():
+        raise PushError('body: empty; expected a JSON object')
+    try:
+        return json.loads(body)
+    except json.JSONDecodeError as err:
+        near = err.doc[max(err.pos - 20, 0):err.pos + 20]
+        raise PushError(f'body: not valid JSON ({err.msg} at line {err.lineno} column '
+                        f'{err.colno}, near {near!r}); expected a JSON object') from err
+    except UnicodeDecodeError as err:
+        raise PushError(f'body: not UTF-8 text ({err.reason} at byte {err.start}); expected a '
+                        'JSON object') from err
+    except RecursionError as err:
+        raise PushError('body: JSON nested too deeply; expected a JSON object') from err
+
+
+def _member(obj: dict[str, Any], key: str, where: str, types: tuple[type, ...],
+            expected: str) -> Any:
+    """
+    Return ``obj[key]`` checked to be one of ``types`` (a bool is never an integer).
+
+    :param where: the path of ``obj`` in the document, for the message (``''`` at the top).
+    :param expected: what the field should be, for the message.
+    :raises PushError: the key is missing or its value has the wrong type.
+    """
+    name = f'{where}.{key}' if where else key
+    if key not in obj:
+        raise PushError(f'{name}: missing; expected {expected}')
+    value = obj[key]
+    if isinstance(value, bool) or not isinstance(value, types):
+        raise PushError(f'{name}: expected {expected}, got {_show(value)}')
+    return value
+
+
+def _axis(values: dict[str, Any], axis: str, where: str, unit: str) -> float:
+    """
+    Return one axis of a ``values`` object as a float (NaN when not finite or ``null``).
+
+    :raises PushError: the axis is missing or not a number.
+    """
+    name = f'{where}.values.{axis}'
+    if axis not in values:
+        raise PushError(f'{name}: missing; expected a number ({unit})')
+    value = values[axis]
+    if value is None:
+        return math.nan
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise PushError(f'{name}: expected a number ({unit}), got {_show(value)}')
+    try:
+        return float(value)
+    except OverflowError:
+        return math.nan
+
+
+@dataclass
+class _Parsed:
+    """The samples of one valid push, before any state is touched (lists in payload order)."""
+
+    message_id: int
+    session_id: str
+    device_id: str
+    samples: dict[str, list[Sample]]
+    foreign: dict[str, int]
+    dropped_nonfinite: int
+
+
+def _entry(entry: Any, i: int, parsed: _Parsed) -> None:
+    """
+    Check ``payload[i]`` and file it: a sample of a sensor read, non-finite, or foreign.
+
+    :raises PushError: not an object with a string ``name``; for the sensors read, ``time``
+        not a non-negative int64 (UTC epoch ns) or ``values`` not ``{x, y, z}`` numbers.
+    """
+    where = f'payload[{i}]'
+    if not isinstance(entry, dict):
+        raise PushError(f'{where}: expected an object with a name, got {_show(entry)}')
+    name = _member(entry, 'name', where, (str,), 'a sensor name (string)')
+    sensor = name.lower()
+    if sensor not in IMU_NAMES:
+        parsed.foreign[name] = parsed.foreign.get(name, 0) + 1
+        return
+    t = _member(entry, 'time', where, (int,), 'an integer (UTC epoch ns)')
+    if not 0 <= t <= MAX_TIME_NS:
+        raise PushError(f'{where}.time: {t} is outside 0..{MAX_TIME_NS}; expected UTC epoch ns')
+    values = _member(entry, 'values', where, (dict,), 'an object with x, y, z')
+    unit = 'rad/s' if sensor == GYRO else 'm/s² or g'
+    x, y, z = (_axis(values, a, where, unit) for a in ('x', 'y', 'z'))
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+        parsed.dropped_nonfinite += 1
+        return
+    parsed.samples[sensor].append((t, x, y, z))
+
+
+def _parse_document(body: bytes) -> _Parsed:
+    """
+    Check a push body against the schema and sort its entries by sensor (no state).
+
+    :raises PushError: invalid JSON, or a field missing or of the wrong type.
+    """
+    doc = _decode(body)
+    if not isinstance(doc, dict):
+        raise PushError(f'body: expected a JSON object, got {_show(doc)}')
+    message_id = _member(doc, 'messageId', '', (int,), 'an integer')
+    session_id = _member(doc, 'sessionId', '', (str,), 'a string')
+    device_id = _member(doc, 'deviceId', '', (str,), 'a string')
+    payload = _member(doc, 'payload', '', (list,), 'a list of sensor entries')
+    parsed = _Parsed(message_id, session_id, device_id, {n: [] for n in IMU_NAMES}, {}, 0)
+    for i, entry in enumerate(payload):
+        _entry(entry, i, parsed)
+    return parsed
+
+
+def gravity_sign(values: np.ndarray) -> float:
+    """
+    Return the sign (+1, -1) of gravity in accelerations with gravity, 0 when it cannot tell.
+
+    Gravity is read on the axis where the median sample is largest: z for a phone lying
+    face-up (+g on Android, -g un-standardised iOS), y for one held upright in portrait (+g on
+    Android, -g iOS). On x (landscape) both platforms read either sign, so it returns 0, as it
+    does when the median is 0.
+
+    :param values: (N, 3) accelerations with gravity, m/s² or g, phone frame, as sent.
+    """
+    med = np.median(np.asarray(values, dtype=np.float64).reshape(-1, 3), axis=0)
+    axis = int(np.argmax(np.abs(med)))
+    if axis == 0 or med[axis] == 0.0:
+        return 0.0
+    return float(np.sign(med[axis]))
+
+
+class PushParser:
+    """
+    Parse Sensor Logger push bodies of one session at a time (see the module docstring).
+
+    :param platform: ``'auto'`` (decided from the sign of gravity), ``'android'`` (axes as
+        written: Android, or iOS with standardisation on) or ``'ios'`` (un-standardised iOS:
+        accelerations flipped, and scaled from g when their median norm is below
+        :data:`~imu_planar_odom.io.phone_csv.merge.WITH_G_MIN`).
+    :raises ValueError: an unknown platform.
+    """
+
+    def __init__(self, platform: str = 'auto') -> None:
+        if platform not in PLATFORMS:
+            raise ValueError(f'unknown platform {platform!r}: expected one of {PLATFORMS}')
+        self.platform = platform
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the session: platform decision, unit, gravity and waiting samples."""
+        self._decision: str | None = None if self.platform == 'auto' else self.platform
+        self._scale: float | None = 1.0 if self._decision == 'android' else None
+        self._use_total = False
+        self._gravity: list[Sample] = []
+        self._pending: list[Sample] = []
+        self._session: str | None = None
+
+    @property
+    def platform_decision(self) -> str | None:
+        """Return ``'android'`` or ``'ios'`` (un-standardised), ``None`` until decided."""
+        return self._decision
+
+    @property
+    def accel_scale(self) -> float | None:
+        """Return the factor the accelerations are multiplied by (g -> m/s²), or ``None``."""
+        return self._scale
+
+    @property
+    def session_id(self) -> str | None:
+        """Return the ``sessionId`` of the current session (``None`` before the first batch)."""
+        return self._session
+
+    def parse(self, body: bytes) -> PushBatch:
+        """
+        Parse one push body.
+
+        :param body: the POSTed bytes (UTF-8 JSON).
+        :returns: the batch's accelerations with gravity (m/s², ROS convention) and rates.
+        :raises PushError: invalid JSON or schema (status 400); the state is left unchanged.
+        """
+        parsed = _parse_document(body)
+        if self._session is not None and parsed.session_id != self._session:
+            self.reset()
+        self._session = parsed.session_id
+        foreign = dict(parsed.foreign)
+        samples = parsed.samples
+        unpaired = 0
+        if samples[TOTAL]:
+            self._use_total = True
+        if self._use_total:
+            raw = samples[TOTAL]
+            for name in (ACCEL, GRAVITY):
+                if samples[name]:
+                    foreign[name] = foreign.get(name, 0) + len(samples[name])
+            unpaired += len(self._pending)
+            self._pending = []
+            self._gravity = []
+        else:
+            raw, unpaired = self._add_gravity(samples[ACCEL], samples[GRAVITY])
+        return PushBatch(parsed.message_id, parsed.session_id, parsed.device_id,
+                         self._to_ros(raw), list(samples[GYRO]), foreign,
+                         parsed.dropped_nonfinite, unpaired)
+
+    def _add_gravity(self, accel: list[Sample],
+                     gravity: list[Sample]) -> tuple[list[Sample], int]:
+        """
+        Return linear acceleration plus interpolated gravity where gravity covers it.
+
+        :param accel: this batch's ``accelerometer`` samples (no gravity), as sent.
+        :param gravity: this batch's ``gravity`` samples, as sent.
+        :returns: the sums (as sent: sign and unit not yet converted) and the number of
+            accelerometer samples dropped for want of gravity.
+        """
+        grav = sorted(self._gravity + gravity, key=lambda s: s[0])
+        grav = [g for k, g in enumerate(grav) if k == 0 or g[0] != grav[k - 1][0]]
+        candidates = self._pending + accel
+        newest = max((s[0] for s in candidates + grav), default=None)
+        if not grav:
+            out: list[Sample] = []
+            waiting = candidates
+            unpaired = 0
+        else:
+            g_ns = np.array([g[0] for g in grav], dtype=np.int64)
+            g_val = np.array([g[1:] for g in grav], dtype=np.float64)
+            before = [a for a in candidates if a[0] < g_ns[0]]
+            waiting = [a for a in candidates if a[0] > g_ns[-1]]
+            inside = [a for a in candidates if g_ns[0] <= a[0] <= g_ns[-1]]
+            unpaired = len(before)
+            out = []
+            if inside:
+                t0 = int(g_ns[0])
+                src = (g_ns - t0).astype(np.float64)
+                dst = np.array([a[0] - t0 for a in inside], dtype=np.float64)
+                lin = np.array([a[1:] for a in inside], dtype=np.float64)
+                summed = lin + np.column_stack([np.interp(dst, src, g_val[:, k])
+                                                for k in range(3)])
+                out = [(a[0], float(v[0]), float(v[1]), float(v[2]))
+                       for a, v in zip(inside, summed)]
+        if grav:
+            # Keep the gravity a late accelerometer sample (up to HOLD_NS) may fall between.
+            cutoff = grav[-1][0] - HOLD_NS
+            first = next(k for k, g in enumerate(grav) if g[0] >= cutoff)
+            self._gravity = grav[max(first - 1, 0):]
+        if newest is not None:
+            stale = [a for a in waiting if a[0] < newest - HOLD_NS]
+            unpaired += len(stale)
+            waiting = [a for a in waiting if a[0] >= newest - HOLD_NS]
+        self._pending = waiting
+        return out, unpaired
+
+    def _decide(self, raw: list[Sample]) -> None:
+        """Decide the platform (``auto``) and the unit from the first accelerations with g."""
+        values = np.array([s[1:] for s in raw], dtype=np.float64)
+        if self._decision is None:
+            self._decision = 'ios' if gravity_sign(values) < 0 else 'android'
+        if self._scale is None:
+            self._scale = (STANDARD_GRAVITY if self._decision == 'ios'
+                           and median_norm(values) < WITH_G_MIN else 1.0)
+
+    def _to_ros(self, raw: list[Sample]) -> list[Sample]:
+        """Return accelerations with gravity, as sent, in m/s² and the ROS/Android convention."""
+        if not raw:
+            return []
+        if self._decision is None or self._scale is None:
+            self._decide(raw)
+        if self._decision == 'android':
+            return list(raw)
+        scale = self._scale
+        if scale == 1.0:
+            return [(t, -x, -y, -z) for t, x, y, z in raw]
+        return [(t, -x * scale, -y * scale, -z * scale) for t, x, y, z in raw]
