@@ -35,8 +35,8 @@ S1 = Σ dt_k²·U_{k-1}, S2 = Σ dt_k²·U_{k-1}·U_{k-1}ᵀ; a bias error δb_f
 -Σ dt_m·T_m·u_m, a heading error δalpha_0 through i·(r_n - r_0). :class:`ErrorCovariance`
 keeps these sums (about 20 floats for Algorithm 1, 40 for Algorithm 3; constant cost per
 sample, plain floats) and :func:`error_covariance_batch` forms them with ``np.cumsum``; both
-evaluate the same expressions (:func:`_assemble1`, :func:`_assemble3`), so they agree to
-rounding.
+evaluate the same expressions (:func:`_assemble1`, :func:`_assemble3`: every product written
+out, no per-sample containers), so they agree to rounding.
 
 The published twist is in base_link: for Algorithm 3 the body velocity e^{-i·alpha}·V, whose
 error also carries the heading error, -i·v_body·δalpha. The yaw rate is the bias-corrected
@@ -338,6 +338,18 @@ def yaw_rate_variance(model: NoiseModel) -> float:
 
 
 # -- the linear combination shared by both forms -------------------------------------------
+#
+# Every error component e_i (x, y, yaw, ...) is e_i = a_i·p0 + g_i·δb + noise, with a_i its
+# sensitivity to the carried pose error (x, y, yaw) and g_i to the bias errors (δb_f, δb_l,
+# δb_w) (the rows listed by :func:`_assemble1` and :func:`_assemble3`), so that
+#
+#     cov(e_i, e_j) = noise_ij + g_i·z_j + a_i·y_j,   z_j = B·g_j + C0ᵀ·a_j,
+#                                                     y_j = P0·a_j + C0·g_j,
+#
+# B = diag(var δb). The assembly writes these dot products out term by term, in the order of
+# the general sum, leaving out only the products with the rows' structural zeros (and the C0
+# and P0 terms when those are zero): the same numbers, for floats (one sample, the per-sample
+# path of the node) and (N,) arrays (the batch) alike, without dictionaries or tuples.
 
 Vec3 = tuple[ArrayOrFloat, ArrayOrFloat, ArrayOrFloat]
 
@@ -345,10 +357,11 @@ Vec3 = tuple[ArrayOrFloat, ArrayOrFloat, ArrayOrFloat]
 class _Start:
     """The constant part of a segment: noise, bias variances and the carried covariance."""
 
-    __slots__ = ('sf2', 'sl2', 'sw2', 'b', 'p0', 'c0', 'zero_p0', 'zero_c0', 'tk2')
+    __slots__ = ('sf2', 'sl2', 'sw2', 'b', 'p0', 'c0', 'zero_p0', 'zero_c0', 'tk2', 'p0f',
+                 'c0f', 'carries', 'sfl', 'w_w')
 
     def __init__(self, model: NoiseModel, carried: CarriedCovariance) -> None:
-        """Take the squares once."""
+        """Take the squares once, and flatten the carried matrices row by row."""
         self.sf2 = model.sigma_fwd ** 2
         self.sl2 = model.sigma_left ** 2
         self.sw2 = model.sigma_w ** 2
@@ -358,41 +371,15 @@ class _Start:
         self.c0 = carried.pose_bias
         self.zero_p0 = carried.pose == ZERO3
         self.zero_c0 = carried.pose_bias == ZERO3
-
-
-def _combine(start: _Start, rows: dict[str, tuple[Vec3, Vec3]], noise: dict[str, ArrayOrFloat],
-             pairs: tuple[tuple[str, str], ...]) -> dict[tuple[str, str], ArrayOrFloat]:
-    """
-    Return cov(e_i, e_j) for ``pairs`` of error components e = A·p0 + G·δb + noise.
-
-    :param rows: per component, (a, g): its sensitivity to the carried pose error (x, y, yaw)
-        and to the bias errors (δb_f, δb_l, δb_w).
-    :param noise: per pair 'i,j', the white-noise part (missing: zero).
-    """
-    b0, b1, b2 = start.b
-    z = {k: (g[0] * b0, g[1] * b1, g[2] * b2) for k, (_, g) in rows.items()}
-    c0, p0 = start.c0, start.p0
-    if not start.zero_c0:
-        for k, (a, g) in rows.items():
-            zk = z[k]
-            z[k] = tuple(zk[m] + a[0] * c0[0][m] + a[1] * c0[1][m] + a[2] * c0[2][m]
-                         for m in range(3))
-    y = None
-    if not (start.zero_p0 and start.zero_c0):
-        y = {}
-        for k, (a, g) in rows.items():
-            y[k] = tuple(p0[m][0] * a[0] + p0[m][1] * a[1] + p0[m][2] * a[2]
-                         + c0[m][0] * g[0] + c0[m][1] * g[1] + c0[m][2] * g[2]
-                         for m in range(3))
-    out = {}
-    for i, j in pairs:
-        gi, zj = rows[i][1], z[j]
-        val = noise.get(f'{i},{j}', 0.0) + gi[0] * zj[0] + gi[1] * zj[1] + gi[2] * zj[2]
-        if y is not None:
-            ai, yj = rows[i][0], y[j]
-            val = val + ai[0] * yj[0] + ai[1] * yj[1] + ai[2] * yj[2]
-        out[i, j] = val
-    return out
+        #: P0 and C0 as nine floats each: (m00, m01, m02, m10, ..., m22).
+        self.p0f = tuple(float(v) for row in carried.pose for v in row)
+        self.c0f = tuple(float(v) for row in carried.pose_bias for v in row)
+        #: Whether the a_i·y_j terms are there (something is carried).
+        self.carries = not (self.zero_p0 and self.zero_c0)
+        #: σf² - σl², the rotated accelerometer noise's cross term (Algorithm 3).
+        self.sfl = self.sf2 - self.sl2
+        #: The published yaw rate's variance: the gyro noise and its bias error.
+        self.w_w = self.sw2 + self.b[2]
 
 
 def _carry(start: _Start, rows: dict[str, tuple[Vec3, Vec3]]) -> Matrix3:
@@ -423,10 +410,6 @@ def _last(value: ArrayOrFloat) -> float:
     return float(value)
 
 
-_POSE_PAIRS = (('x', 'x'), ('x', 'y'), ('y', 'y'), ('x', 'yaw'), ('y', 'yaw'),
-               ('yaw', 'yaw'))
-
-
 class _Sums1:
     """Running sums of Algorithm 1 (floats streaming, arrays in batch); see _assemble1."""
 
@@ -451,43 +434,92 @@ def _timing(s: _Sums1 | _Sums3, st: _Start
     return k2 * kx * kx, k2 * kx * ky, k2 * ky * ky
 
 
-def _assemble1(s: _Sums1, st: _Start) -> tuple[OdometryCovariance, dict]:
+def _pose_rows1(s: _Sums1) -> dict[str, tuple[Vec3, Vec3]]:
+    """
+    Return the Algorithm 1 pose rows: per component (x, y, yaw), its (a, g).
+
+    a: sensitivity to the carried pose error (x, y, yaw); g: to the bias errors (δb_f, δb_l,
+    δb_w). With W = r - r_0, P = Σ dt·T·u and Q = Σ dt·T·v·u (:func:`_assemble1`).
+    """
+    return {
+        'x': ((1.0, 0.0, -s.wy), (-s.px, 0.0, s.qy)),
+        'y': ((0.0, 1.0, s.wx), (-s.py, 0.0, -s.qx)),
+        'yaw': ((0.0, 0.0, 1.0), (0.0, 0.0, -s.t)),
+    }
+
+
+def _assemble1(s: _Sums1, st: _Start) -> OdometryCovariance:
     """
     Return the Algorithm 1 covariance from its sums (floats or arrays alike).
 
     Components: x, y, yaw of the pose; v the forward speed. Sums, with U = Σ dt·u and
     W = Σ dt·v·u (= r - r_0): S0 = Σ dt², S1 = Σ dt²·U_prev, S2 = Σ dt²·U_prev·U_prevᵀ,
-    R1 and R2 likewise of W, P = Σ dt·T·u, Q = Σ dt·T·v·u.
+    R1 and R2 likewise of W, P = Σ dt·T·u, Q = Σ dt·T·v·u. Rows (a; g), as
+    :func:`_pose_rows1`: x (1, 0, -Wy; -Px, 0, Qy), y (0, 1, Wx; -Py, 0, -Qx),
+    yaw (0, 0, 1; 0, 0, -T).
     """
     sf2, sw2 = st.sf2, st.sw2
-    s0, ux, uy, wx, wy = s.s0, s.ux, s.uy, s.wx, s.wy
+    b0, _, b2 = st.b
+    t, s0, ux, uy, wx, wy = s.t, s.s0, s.ux, s.uy, s.wx, s.wy
+    s1x, s1y, r1x, r1y = s.s1x, s.s1y, s.r1x, s.r1y
+    px, py, qx, qy = s.px, s.py, s.qx, s.qy
     # Accelerometer noise through U_n - U_{k-1}; gyro noise through i·(W_n - W_{k-1}).
-    a_xx = s0 * ux * ux - 2.0 * ux * s.s1x + s.s2xx
-    a_xy = s0 * ux * uy - ux * s.s1y - s.s1x * uy + s.s2xy
-    a_yy = s0 * uy * uy - 2.0 * uy * s.s1y + s.s2yy
-    g_xx = s0 * wx * wx - 2.0 * wx * s.r1x + s.r2xx
-    g_xy = s0 * wx * wy - wx * s.r1y - s.r1x * wy + s.r2xy
-    g_yy = s0 * wy * wy - 2.0 * wy * s.r1y + s.r2yy
-    noise = {
-        'x,x': sf2 * a_xx + sw2 * g_yy, 'x,y': sf2 * a_xy - sw2 * g_xy,
-        'y,y': sf2 * a_yy + sw2 * g_xx,
-        'x,yaw': -sw2 * (s0 * wy - s.r1y), 'y,yaw': sw2 * (s0 * wx - s.r1x),
-        'yaw,yaw': sw2 * s0,
-    }
-    t = s.t
-    rows = {
-        'x': ((1.0, 0.0, -wy), (-s.px, 0.0, s.qy)),
-        'y': ((0.0, 1.0, wx), (-s.py, 0.0, -s.qx)),
-        'yaw': ((0.0, 0.0, 1.0), (0.0, 0.0, -t)),
-    }
-    c = _combine(st, rows, noise, _POSE_PAIRS)
-    txx, txy, tyy = _timing(s, st)
-    cov = OdometryCovariance(
-        x_x=c['x', 'x'] + txx, x_y=c['x', 'y'] + txy, y_y=c['y', 'y'] + tyy, x_yaw=c['x', 'yaw'],
-        y_yaw=c['y', 'yaw'], yaw_yaw=c['yaw', 'yaw'],
-        v_v=sf2 * s0 + st.b[0] * t * t, v_vl=0.0 * t, vl_vl=UNOBSERVED_VARIANCE + 0.0 * t,
-        v_w=0.0 * t, vl_w=0.0 * t, w_w=sw2 + st.b[2] + 0.0 * t)
-    return cov, rows
+    a_xx = s0 * ux * ux - 2.0 * ux * s1x + s.s2xx
+    a_xy = s0 * ux * uy - ux * s1y - s1x * uy + s.s2xy
+    a_yy = s0 * uy * uy - 2.0 * uy * s1y + s.s2yy
+    g_xx = s0 * wx * wx - 2.0 * wx * r1x + s.r2xx
+    g_xy = s0 * wx * wy - wx * r1y - r1x * wy + s.r2xy
+    g_yy = s0 * wy * wy - 2.0 * wy * r1y + s.r2yy
+    # z_j = B·g_j (+ C0ᵀ·a_j), components δb_f and δb_w (no row has a δb_l part).
+    # The white noise of the heading terms.
+    x_yaw = -sw2 * (s0 * wy - r1y)
+    y_yaw = sw2 * (s0 * wx - r1x)
+    zx0, zx2 = -px * b0, qy * b2
+    zy0, zy2 = -py * b0, -qx * b2
+    za2 = -t * b2  # z_yaw's first component is zero unless C0 is carried
+    if not st.zero_c0:
+        c00, c01, c02, c10, c11, c12, c20, c21, c22 = st.c0f
+        zx0 = zx0 + c00 - wy * c20
+        zx2 = zx2 + c02 - wy * c22
+        zy0 = zy0 + c10 + wx * c20
+        zy2 = zy2 + c12 + wx * c22
+        za2 = za2 + c22
+        x_yaw = x_yaw - px * c20
+        y_yaw = y_yaw - py * c20
+    # The white noise, then g_i·z_j.
+    x_x = sf2 * a_xx + sw2 * g_yy - px * zx0 + qy * zx2
+    x_y = sf2 * a_xy - sw2 * g_xy - px * zy0 + qy * zy2
+    y_y = sf2 * a_yy + sw2 * g_xx - py * zy0 - qx * zy2
+    x_yaw = x_yaw + qy * za2
+    y_yaw = y_yaw - qx * za2
+    yaw_yaw = sw2 * s0 - t * za2
+    if st.carries:
+        # y_j = P0·a_j (+ C0·g_j), then a_i·y_j.
+        p00, p01, p02, p10, p11, p12, p20, p21, p22 = st.p0f
+        yx0, yx2 = p00 - p02 * wy, p20 - p22 * wy
+        yy0, yy1, yy2 = p01 + p02 * wx, p11 + p12 * wx, p21 + p22 * wx
+        ya0, ya1, ya2 = p02, p12, p22
+        if not st.zero_c0:
+            yx0 = yx0 - c00 * px + c02 * qy
+            yx2 = yx2 - c20 * px + c22 * qy
+            yy0 = yy0 - c00 * py - c02 * qx
+            yy1 = yy1 - c10 * py - c12 * qx
+            yy2 = yy2 - c20 * py - c22 * qx
+            ya0 = ya0 - c02 * t
+            ya1 = ya1 - c12 * t
+            ya2 = ya2 - c22 * t
+        x_x = x_x + yx0 - wy * yx2
+        x_y = x_y + yy0 - wy * yy2
+        y_y = y_y + yy1 + wx * yy2
+        x_yaw = x_yaw + ya0 - wy * ya2
+        y_yaw = y_yaw + ya1 + wx * ya2
+        yaw_yaw = yaw_yaw + ya2
+    # The timing term (:func:`_timing`).
+    k2, ht = st.tk2, s.ht
+    kx, ky = ht * s.vx, ht * s.vy
+    return OdometryCovariance(
+        x_x + k2 * kx * kx, x_y + k2 * kx * ky, y_y + k2 * ky * ky, x_yaw, y_yaw, yaw_yaw,
+        sf2 * s0 + b0 * t * t, 0.0, UNOBSERVED_VARIANCE, 0.0, 0.0, st.w_w)
 
 
 class _Sums3:
@@ -506,7 +538,21 @@ class _Sums3:
         self.cos = 1.0
 
 
-def _assemble3(s: _Sums3, st: _Start) -> tuple[OdometryCovariance, dict]:
+def _pose_rows3(s: _Sums3) -> dict[str, tuple[Vec3, Vec3]]:
+    """
+    Return the Algorithm 3 pose rows: per component (x, y, yaw), its (a, g).
+
+    a: sensitivity to the carried pose error (x, y, yaw); g: to the bias errors (δb_f, δb_l,
+    δb_w). With D = Σ dt·C, P = Σ dt·U and L = Σ dt·K (:func:`_assemble3`).
+    """
+    return {
+        'x': ((1.0, 0.0, -s.dy), (-s.px, s.py, s.ly)),
+        'y': ((0.0, 1.0, s.dx), (-s.py, -s.px, -s.lx)),
+        'yaw': ((0.0, 0.0, 1.0), (0.0, 0.0, -s.t)),
+    }
+
+
+def _assemble3(s: _Sums3, st: _Start) -> OdometryCovariance:
     """
     Return the Algorithm 3 covariance from its sums (floats or arrays alike).
 
@@ -515,74 +561,122 @@ def _assemble3(s: _Sums3, st: _Start) -> tuple[OdometryCovariance, dict]:
     the accelerometer noise rotated into odom summed with weights dt²·{1, T_prev, T_prev²}
     (zc*, zs*: the cos², cos·sin parts); the gyro noise through a = C_prev and
     b = D_prev - T_prev·C_prev (sa, sb, saa, sab, sbb: Σ dt² times a, b and their products).
+    Rows (a; g): x (1, 0, -Dy; -Px, Py, Ly), y (0, 1, Dx; -Py, -Px, -Lx), yaw (0, 0, 1;
+    0, 0, -T), Vx (0, 0, -Cy; -Ux, Uy, Ky), Vy (0, 0, Cx; -Uy, -Ux, -Kx), w (0, 0, 0;
+    0, 0, -1); the first three are :func:`_pose_rows3`.
     """
-    sf2, sl2, sw2 = st.sf2, st.sl2, st.sw2
-    t, s0 = s.t, s.s0
+    sf2, sl2, sw2, sfl = st.sf2, st.sl2, st.sw2, st.sfl
+    b0, b1, b2 = st.b
+    t, s0, h = s.t, s.s0, s.h
     cx, cy, dx, dy = s.cx, s.cy, s.dx, s.dy
-
-    def rotated(sum_w: ArrayOrFloat, zc: ArrayOrFloat, zs: ArrayOrFloat
-                ) -> tuple[ArrayOrFloat, ArrayOrFloat, ArrayOrFloat]:
-        """Return Σ w·dt²·R·diag(σf², σl²)·Rᵀ as (xx, xy, yy) from its weighted sums."""
-        return (sf2 * zc + sl2 * (sum_w - zc), (sf2 - sl2) * zs, sf2 * (sum_w - zc) + sl2 * zc)
-
-    z0 = rotated(s0, s.zc0, s.zs0)
-    z1 = rotated(s.s1t, s.zc1, s.zs1)
-    z2 = rotated(s.s2t, s.zc2, s.zs2)
-    t2 = t * t
-    acc_rr = tuple(t2 * z0[k] - 2.0 * t * z1[k] + z2[k] for k in range(3))
+    ux, uy, px, py, kx, ky, lx, ly = s.ux, s.uy, s.px, s.py, s.kx, s.ky, s.lx, s.ly
+    # Σ w·dt²·R·diag(σf², σl²)·Rᵀ as (xx, xy, yy) for the weights w = 1, T_prev, T_prev².
+    zc, rest = s.zc0, s0 - s.zc0
+    z0xx, z0xy, z0yy = sf2 * zc + sl2 * rest, sfl * s.zs0, sf2 * rest + sl2 * zc
+    zc, rest = s.zc1, s.s1t - s.zc1
+    z1xx, z1xy, z1yy = sf2 * zc + sl2 * rest, sfl * s.zs1, sf2 * rest + sl2 * zc
+    zc, rest = s.zc2, s.s2t - s.zc2
+    z2xx, z2xy, z2yy = sf2 * zc + sl2 * rest, sfl * s.zs2, sf2 * rest + sl2 * zc
+    t2, two_t = t * t, 2.0 * t
     sax, say, sbx, sby = s.sax, s.say, s.sbx, s.sby
+    saaxx, saaxy, saayy = s.saaxx, s.saaxy, s.saayy
     # Σ dt²·(D - T·a - b)(D - T·a - b)ᵀ and Σ dt²·(C - a)(C - a)ᵀ, a = C_prev, b = E_prev.
-    grr_xx = (s0 * dx * dx + t2 * s.saaxx + s.sbbxx - 2.0 * t * dx * sax - 2.0 * dx * sbx
-              + 2.0 * t * s.sabxx)
-    grr_xy = (s0 * dx * dy + t2 * s.saaxy + s.sbbxy - t * (dx * say + sax * dy)
+    grr_xx = (s0 * dx * dx + t2 * saaxx + s.sbbxx - two_t * dx * sax - 2.0 * dx * sbx
+              + two_t * s.sabxx)
+    grr_xy = (s0 * dx * dy + t2 * saaxy + s.sbbxy - t * (dx * say + sax * dy)
               - (dx * sby + sbx * dy) + t * (s.sabxy + s.sabyx))
-    grr_yy = (s0 * dy * dy + t2 * s.saayy + s.sbbyy - 2.0 * t * dy * say - 2.0 * dy * sby
-              + 2.0 * t * s.sabyy)
-    gvv_xx = s0 * cx * cx - 2.0 * cx * sax + s.saaxx
-    gvv_xy = s0 * cx * cy - cx * say - sax * cy + s.saaxy
-    gvv_yy = s0 * cy * cy - 2.0 * cy * say + s.saayy
-    noise = {
-        # J·X·Jᵀ = [[X_yy, -X_xy], [-X_xy, X_xx]] for the i· of the heading error.
-        'x,x': acc_rr[0] + sw2 * grr_yy, 'x,y': acc_rr[1] - sw2 * grr_xy,
-        'y,y': acc_rr[2] + sw2 * grr_xx,
-        'x,yaw': -sw2 * (s0 * dy - t * say - sby), 'y,yaw': sw2 * (s0 * dx - t * sax - sbx),
-        'yaw,yaw': sw2 * s0,
-        'vx,vx': z0[0] + sw2 * gvv_yy, 'vx,vy': z0[1] - sw2 * gvv_xy,
-        'vy,vy': z0[2] + sw2 * gvv_xx,
-        'yaw,vx': -sw2 * (s0 * cy - say), 'yaw,vy': sw2 * (s0 * cx - sax),
-        # The current sample's gyro noise m_n is in the published rate and in the state.
-        'w,w': sw2 + 0.0 * t, 'yaw,w': sw2 * s.h,
-        'vx,w': -sw2 * s.h * s.dcy, 'vy,w': sw2 * s.h * s.dcx,
-    }
-    rows = {
-        'x': ((1.0, 0.0, -dy), (-s.px, s.py, s.ly)),
-        'y': ((0.0, 1.0, dx), (-s.py, -s.px, -s.lx)),
-        'yaw': ((0.0, 0.0, 1.0), (0.0, 0.0, -t)),
-        'vx': ((0.0, 0.0, -cy), (-s.ux, s.uy, s.ky)),
-        'vy': ((0.0, 0.0, cx), (-s.uy, -s.ux, -s.kx)),
-        'w': ((0.0, 0.0, 0.0), (0.0, 0.0, -1.0)),
-    }
-    pairs = _POSE_PAIRS + (('yaw', 'vx'), ('yaw', 'vy'), ('vx', 'vx'), ('vx', 'vy'),
-                           ('vy', 'vy'), ('yaw', 'w'), ('vx', 'w'), ('vy', 'w'), ('w', 'w'))
-    c = _combine(st, rows, noise, pairs)
+    grr_yy = (s0 * dy * dy + t2 * saayy + s.sbbyy - two_t * dy * say - 2.0 * dy * sby
+              + two_t * s.sabyy)
+    gvv_xx = s0 * cx * cx - 2.0 * cx * sax + saaxx
+    gvv_xy = s0 * cx * cy - cx * say - sax * cy + saaxy
+    gvv_yy = s0 * cy * cy - 2.0 * cy * say + saayy
+    # The white noise of the heading terms.
+    x_yaw = -sw2 * (s0 * dy - t * say - sby)
+    y_yaw = sw2 * (s0 * dx - t * sax - sbx)
+    # z_j = B·g_j (+ C0ᵀ·a_j); z_yaw's first two components are zero unless C0 is carried,
+    # w's is (0, 0, -var δb_w) whatever is carried (a_w = 0).
+    zx0, zx1, zx2 = -px * b0, py * b1, ly * b2
+    zy0, zy1, zy2 = -py * b0, -px * b1, -lx * b2
+    za2 = -t * b2
+    zvx0, zvx1, zvx2 = -ux * b0, uy * b1, ky * b2
+    zvy0, zvy1, zvy2 = -uy * b0, -ux * b1, -kx * b2
+    zero_c0 = st.zero_c0
+    if not zero_c0:
+        c00, c01, c02, c10, c11, c12, c20, c21, c22 = st.c0f
+        zx0, zx1, zx2 = zx0 + c00 - dy * c20, zx1 + c01 - dy * c21, zx2 + c02 - dy * c22
+        zy0, zy1, zy2 = zy0 + c10 + dx * c20, zy1 + c11 + dx * c21, zy2 + c12 + dx * c22
+        za2 = za2 + c22
+        zvx0, zvx1, zvx2 = zvx0 - cy * c20, zvx1 - cy * c21, zvx2 - cy * c22
+        zvy0, zvy1, zvy2 = zvy0 + cx * c20, zvy1 + cx * c21, zvy2 + cx * c22
+        x_yaw = x_yaw - px * c20 + py * c21
+        y_yaw = y_yaw - py * c20 - px * c21
+    # The white noise (J·X·Jᵀ = [[X_yy, -X_xy], [-X_xy, X_xx]] for the i· of the heading
+    # error), then g_i·z_j.
+    x_x = (t2 * z0xx - two_t * z1xx + z2xx + sw2 * grr_yy
+           - px * zx0 + py * zx1 + ly * zx2)
+    x_y = (t2 * z0xy - two_t * z1xy + z2xy - sw2 * grr_xy
+           - px * zy0 + py * zy1 + ly * zy2)
+    y_y = (t2 * z0yy - two_t * z1yy + z2yy + sw2 * grr_xx
+           - py * zy0 - px * zy1 - lx * zy2)
+    x_yaw = x_yaw + ly * za2
+    y_yaw = y_yaw - lx * za2
+    aa = sw2 * s0 - t * za2
+    avx = -sw2 * (s0 * cy - say) - t * zvx2
+    avy = sw2 * (s0 * cx - sax) - t * zvy2
+    vxvx = z0xx + sw2 * gvv_yy - ux * zvx0 + uy * zvx1 + ky * zvx2
+    vxvy = z0xy - sw2 * gvv_xy - ux * zvy0 + uy * zvy1 + ky * zvy2
+    vyvy = z0yy + sw2 * gvv_xx - uy * zvy0 - ux * zvy1 - kx * zvy2
+    # The current sample's gyro noise m_n is in the published rate and in the state.
+    aw = sw2 * h + t * b2
+    vxw = -sw2 * h * s.dcy - ky * b2
+    vyw = sw2 * h * s.dcx + kx * b2
+    if st.carries:
+        # y_j = P0·a_j (+ C0·g_j), then a_i·y_j.
+        p00, p01, p02, p10, p11, p12, p20, p21, p22 = st.p0f
+        yx0, yx2 = p00 - p02 * dy, p20 - p22 * dy
+        yy0, yy1, yy2 = p01 + p02 * dx, p11 + p12 * dx, p21 + p22 * dx
+        ya0, ya1, ya2 = p02, p12, p22
+        yvx2, yvy2 = -p22 * cy, p22 * cx
+        if not zero_c0:
+            yx0 = yx0 - c00 * px + c01 * py + c02 * ly
+            yx2 = yx2 - c20 * px + c21 * py + c22 * ly
+            yy0 = yy0 - c00 * py - c01 * px - c02 * lx
+            yy1 = yy1 - c10 * py - c11 * px - c12 * lx
+            yy2 = yy2 - c20 * py - c21 * px - c22 * lx
+            ya0, ya1, ya2 = ya0 - c02 * t, ya1 - c12 * t, ya2 - c22 * t
+            yvx2 = yvx2 - c20 * ux + c21 * uy + c22 * ky
+            yvy2 = yvy2 - c20 * uy - c21 * ux - c22 * kx
+            # y_w = -C0·(0, 0, 1): only its yaw component meets a nonzero a_i.
+            aw = aw - c22
+            vxw = vxw + cy * c22
+            vyw = vyw - cx * c22
+        x_x = x_x + yx0 - dy * yx2
+        x_y = x_y + yy0 - dy * yy2
+        y_y = y_y + yy1 + dx * yy2
+        x_yaw = x_yaw + ya0 - dy * ya2
+        y_yaw = y_yaw + ya1 + dx * ya2
+        aa = aa + ya2
+        avx = avx + yvx2
+        avy = avy + yvy2
+        vxvx = vxvx - cy * yvx2
+        vxvy = vxvy - cy * yvy2
+        vyvy = vyvy + cx * yvy2
     # Body velocity e^{-i·alpha}·V: its error is R(-alpha)·(δV - i·V·δalpha).
     vx, vy, cos, sin = s.vx, s.vy, s.cos, s.sin
-    aa, avx, avy = c['yaw', 'yaw'], c['yaw', 'vx'], c['yaw', 'vy']
-    qxx = c['vx', 'vx'] + 2.0 * vy * avx + vy * vy * aa
-    qxy = c['vx', 'vy'] - vx * avx + vy * avy - vx * vy * aa
-    qyy = c['vy', 'vy'] - 2.0 * vx * avy + vx * vx * aa
-    qxw = c['vx', 'w'] + vy * c['yaw', 'w']
-    qyw = c['vy', 'w'] - vx * c['yaw', 'w']
+    qxx = vxvx + 2.0 * vy * avx + vy * vy * aa
+    qxy = vxvy - vx * avx + vy * avy - vx * vy * aa
+    qyy = vyvy - 2.0 * vx * avy + vx * vx * aa
+    qxw = vxw + vy * aw
+    qyw = vyw - vx * aw
     cc, ss, cs = cos * cos, sin * sin, cos * sin
-    txx, txy, tyy = _timing(s, st)
-    cov = OdometryCovariance(
-        x_x=c['x', 'x'] + txx, x_y=c['x', 'y'] + txy, y_y=c['y', 'y'] + tyy, x_yaw=c['x', 'yaw'],
-        y_yaw=c['y', 'yaw'], yaw_yaw=aa,
-        v_v=cc * qxx + 2.0 * cs * qxy + ss * qyy,
-        v_vl=-cs * qxx + (cc - ss) * qxy + cs * qyy,
-        vl_vl=ss * qxx - 2.0 * cs * qxy + cc * qyy,
-        v_w=cos * qxw + sin * qyw, vl_w=-sin * qxw + cos * qyw, w_w=c['w', 'w'])
-    return cov, rows
+    # The timing term (:func:`_timing`).
+    k2, ht = st.tk2, s.ht
+    tx, ty = ht * vx, ht * vy
+    return OdometryCovariance(
+        x_x + k2 * tx * tx, x_y + k2 * tx * ty, y_y + k2 * ty * ty, x_yaw, y_yaw, aa,
+        cc * qxx + 2.0 * cs * qxy + ss * qyy, -cs * qxx + (cc - ss) * qxy + cs * qyy,
+        ss * qxx - 2.0 * cs * qxy + cc * qyy, cos * qxw + sin * qyw, -sin * qxw + cos * qyw,
+        st.w_w)
 
 
 class ErrorCovariance:
@@ -617,7 +711,9 @@ class ErrorCovariance:
         self._s3 = _Sums3()
         self._s3.cos, self._s3.sin = c, s
         self._heuristic = DiagonalCovariance(model)
-        self._rows: dict | None = None
+        self._alg = model.algorithm
+        #: Whether Algorithm 1 or 3 has integrated a sample since the segment began.
+        self._moved = False
         self.current = self._at_rest()
 
     def _at_rest(self) -> OdometryCovariance:
@@ -641,7 +737,7 @@ class ErrorCovariance:
         :param state: the algorithm's state after the sample (pose, v, v_left; odom/base_link).
         :returns: the covariance after the sample (also kept as :attr:`current`).
         """
-        alg = self.model.algorithm
+        alg = self._alg
         if alg == 1:
             cov = self._step1(dt, state)
         elif alg == 3:
@@ -659,44 +755,50 @@ class ErrorCovariance:
     def _step1(self, h: float, state: PlanarState) -> OdometryCovariance:
         """Update the Algorithm 1 sums with one sample and assemble."""
         s = self._s1
-        c, sn = math.cos(state.yaw), math.sin(state.yaw)
-        v = state.v
+        yaw, v = state.yaw, state.v
+        c, sn = math.cos(yaw), math.sin(yaw)
         hh = h * h
         ux, uy, wx, wy = s.ux, s.uy, s.wx, s.wy  # U_{n-1}, W_{n-1}
-        s.t += h
+        s.t = t = s.t + h
         s.s0 += hh
-        s.s1x += hh * ux
-        s.s1y += hh * uy
-        s.s2xx += hh * ux * ux
-        s.s2xy += hh * ux * uy
-        s.s2yy += hh * uy * uy
-        s.r1x += hh * wx
-        s.r1y += hh * wy
-        s.r2xx += hh * wx * wx
-        s.r2xy += hh * wx * wy
-        s.r2yy += hh * wy * wy
+        hux, huy = hh * ux, hh * uy
+        s.s1x += hux
+        s.s1y += huy
+        s.s2xx += hux * ux
+        s.s2xy += hux * uy
+        s.s2yy += huy * uy
+        hwx, hwy = hh * wx, hh * wy
+        s.r1x += hwx
+        s.r1y += hwy
+        s.r2xx += hwx * wx
+        s.r2xy += hwx * wy
+        s.r2yy += hwy * wy
+        hv = h * v
         s.ux = ux + h * c
         s.uy = uy + h * sn
-        s.wx = wx + h * v * c
-        s.wy = wy + h * v * sn
-        ht = h * s.t
+        s.wx = wx + hv * c
+        s.wy = wy + hv * sn
+        ht = h * t
+        htv = ht * v
         s.px += ht * c
         s.py += ht * sn
-        s.qx += ht * v * c
-        s.qy += ht * v * sn
+        s.qx += htv * c
+        s.qy += htv * sn
         s.vx, s.vy = v * c, v * sn
         if h > 0.0:
             s.ht = h
-        cov, self._rows = _assemble1(s, self._st)
-        return cov
+        self._moved = True
+        return _assemble1(s, self._st)
 
     def _step3(self, h: float, state: PlanarState) -> OdometryCovariance:
         """Update the Algorithm 3 sums with one sample and assemble."""
         s = self._s3
-        c, sn = math.cos(state.yaw), math.sin(state.yaw)
-        vx = state.v * c - state.v_left * sn
-        vy = state.v * sn + state.v_left * c
-        cx, cy = vx - self._v0[0], vy - self._v0[1]
+        yaw, v, vl = state.yaw, state.v, state.v_left
+        c, sn = math.cos(yaw), math.sin(yaw)
+        vx = v * c - vl * sn
+        vy = v * sn + vl * c
+        v0x, v0y = self._v0
+        cx, cy = vx - v0x, vy - v0y
         ax, ay = s.cx, s.cy  # a = C_{n-1}
         tp = s.t  # T_{n-1}
         bx, by = s.dx - tp * ax, s.dy - tp * ay  # b = D_{n-1} - T_{n-1}·C_{n-1}
@@ -704,7 +806,8 @@ class ErrorCovariance:
         s.t = t = tp + h
         s.s0 += hh
         cc, cs = c * c, c * sn
-        w1, w2 = hh * tp, hh * tp * tp
+        w1 = hh * tp
+        w2 = w1 * tp
         s.zc0 += hh * cc
         s.zs0 += hh * cs
         s.s1t += w1
@@ -713,38 +816,39 @@ class ErrorCovariance:
         s.s2t += w2
         s.zc2 += w2 * cc
         s.zs2 += w2 * cs
-        s.sax += hh * ax
-        s.say += hh * ay
-        s.sbx += hh * bx
-        s.sby += hh * by
-        s.saaxx += hh * ax * ax
-        s.saaxy += hh * ax * ay
-        s.saayy += hh * ay * ay
-        s.sabxx += hh * ax * bx
-        s.sabxy += hh * ax * by
-        s.sabyx += hh * ay * bx
-        s.sabyy += hh * ay * by
-        s.sbbxx += hh * bx * bx
-        s.sbbxy += hh * bx * by
-        s.sbbyy += hh * by * by
+        hax, hay, hbx, hby = hh * ax, hh * ay, hh * bx, hh * by
+        s.sax += hax
+        s.say += hay
+        s.sbx += hbx
+        s.sby += hby
+        s.saaxx += hax * ax
+        s.saaxy += hax * ay
+        s.saayy += hay * ay
+        s.sabxx += hax * bx
+        s.sabxy += hax * by
+        s.sabyx += hay * bx
+        s.sabyy += hay * by
+        s.sbbxx += hbx * bx
+        s.sbbxy += hbx * by
+        s.sbbyy += hby * by
         dcx, dcy = cx - ax, cy - ay
         s.cx, s.cy = cx, cy
         s.dx += h * cx
         s.dy += h * cy
-        s.ux += h * c
-        s.uy += h * sn
-        s.px += h * s.ux
-        s.py += h * s.uy
-        s.kx += t * dcx
-        s.ky += t * dcy
-        s.lx += h * s.kx
-        s.ly += h * s.ky
+        s.ux = ux = s.ux + h * c
+        s.uy = uy = s.uy + h * sn
+        s.px += h * ux
+        s.py += h * uy
+        s.kx = kx = s.kx + t * dcx
+        s.ky = ky = s.ky + t * dcy
+        s.lx += h * kx
+        s.ly += h * ky
         s.h, s.dcx, s.dcy = h, dcx, dcy
         s.vx, s.vy, s.cos, s.sin = vx, vy, c, sn
         if h > 0.0:
             s.ht = h
-        cov, self._rows = _assemble3(s, self._st)
-        return cov
+        self._moved = True
+        return _assemble3(s, self._st)
 
     def carried(self) -> CarriedCovariance:
         """
@@ -756,11 +860,12 @@ class ErrorCovariance:
         cur = self.current
         cross = self._carried.pose_bias
         txx = txy = tyy = 0.0
-        if self._rows is not None:
-            cross = _carry(self._st, self._rows)
+        if self._moved:
+            s1, s3 = self._s1, self._s3
+            one = self._alg == 1
+            cross = _carry(self._st, _pose_rows1(s1) if one else _pose_rows3(s3))
             # The timing error goes with the motion: it is not carried.
-            txx, txy, tyy = _timing(self._s1 if self.model.algorithm == 1 else self._s3,
-                                    self._st)
+            txx, txy, tyy = _timing(s1 if one else s3, self._st)
         return CarriedCovariance(_pose_tuple(cur, -1, txx, txy, tyy), cross)
 
     def zupt(self, model: NoiseModel | None = None) -> OdometryCovariance:
@@ -818,7 +923,7 @@ def _batch1(dt: np.ndarray, out: BatchResult, st: _Start
     s.px, s.py = np.cumsum(ht * c), np.cumsum(ht * sn)
     s.qx, s.qy = np.cumsum(ht * v * c), np.cumsum(ht * v * sn)
     s.ht, s.vx, s.vy = _filled(dt), v * c, v * sn
-    return (*_assemble1(s, st), s)
+    return _assemble1(s, st), _pose_rows1(s), s
 
 
 def _batch3(dt: np.ndarray, out: BatchResult, st: _Start, v0: tuple[float, float]
@@ -858,7 +963,7 @@ def _batch3(dt: np.ndarray, out: BatchResult, st: _Start, v0: tuple[float, float
     s.h, s.dcx, s.dcy = dt, dcx, dcy
     s.vx, s.vy, s.cos, s.sin = vx, vy, c, sn
     s.ht = _filled(dt)
-    return (*_assemble3(s, st), s)
+    return _assemble3(s, st), _pose_rows3(s), s
 
 
 def error_covariance_batch(model: NoiseModel, dt: np.ndarray, out: BatchResult,
