@@ -454,6 +454,15 @@ def push_recording(folder: Path, names: dict[str, str], foreign: bool = True
     return bodies, counts
 
 
+def assert_merges_like(accel: list, gyro: list, rec: object) -> None:
+    """Assert the parsed samples, merged as csv2bag merges, are the reader's recording."""
+    built = build_recording('sensorlogger', as_stream('accelerometer', accel),
+                            as_stream('gyroscope', gyro), 'push', ['push'])
+    assert np.array_equal(built.stamp_ns, rec.stamp_ns)
+    assert np.array_equal(built.accel, rec.accel)
+    assert np.array_equal(built.gyro, rec.gyro)
+
+
 def reader_stream(path: Path, sensor: str) -> Stream:
     """Return one file as the Sensor Logger reader reads it (before merging)."""
     return _read_xyz(probe(expand_inputs([path])[0]), sensor, ProgressMeter(0, None))
@@ -508,11 +517,7 @@ def test_real_total_acceleration_push_equals_the_reader() -> None:
     assert nonfinite == 0 and unpaired == 0
     # Merged as csv2bag merges: the very recording the reader builds.
     rec = read_recording([folder])
-    built = build_recording('sensorlogger', as_stream('accelerometer', accel),
-                            as_stream('gyroscope', gyro), 'push', ['push'])
-    assert np.array_equal(built.stamp_ns, rec.stamp_ns)
-    assert np.array_equal(built.accel, rec.accel)
-    assert np.array_equal(built.gyro, rec.gyro)
+    assert_merges_like(accel, gyro, rec)
 
 
 @pytest.mark.realdata
@@ -535,11 +540,7 @@ def test_real_accelerometer_plus_gravity_push_equals_the_reader() -> None:
     files = [folder / f for f in ('Accelerometer.csv', 'Gravity.csv', 'Gyroscope.csv',
                                   'Metadata.csv')]
     rec = read_recording(files)
-    built = build_recording('sensorlogger', as_stream('accelerometer', accel),
-                            as_stream('gyroscope', gyro), 'push', ['push'])
-    assert np.array_equal(built.stamp_ns, rec.stamp_ns)
-    assert np.array_equal(built.accel, rec.accel)
-    assert np.array_equal(built.gyro, rec.gyro)
+    assert_merges_like(accel, gyro, rec)
 
 
 @pytest.mark.realdata

@@ -80,13 +80,12 @@ def command(name: str, out: Path, sampling: Sampling, fmt: str = 'bag',
             samples = len(run.recording)
         else:
             from imu_planar_odom.io.phone_export import write_phone_export
-            from imu_planar_odom.sim.scenarios import SCENARIOS as TABLE
             from imu_planar_odom.sim.motion import truth_at
             s = run.streams
             export = write_phone_export(fmt, out, sampling.start_ns, s.accel_ns, s.accel,
                                         s.gyro_ns, s.gyro, force=force)
             # The truth at the stamps the export's readers compute from its text.
-            truth = truth_at(TABLE[name].motion(), export.gyro_stamp_ns,
+            truth = truth_at(SCENARIOS[name].motion(), export.gyro_stamp_ns,
                              sampling.motion_start_ns)
             wrote = f'{fmt} export {export.folder} ({", ".join(export.files)})'
             samples = int(export.gyro_stamp_ns.shape[0])

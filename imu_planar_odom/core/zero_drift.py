@@ -33,7 +33,6 @@ the rest-window biases, with a warning.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-import math
 
 from imu_planar_odom.core.algorithms import ALGORITHMS, PlanarState
 from imu_planar_odom.core.bias import RestBias
@@ -333,8 +332,3 @@ def describe_fallback(cfg: TrackerConfig) -> str:
     """Return the warning for a recording that cannot be fitted."""
     return ('zero-drift: no still interval after the motion (the phone must rest at the end, '
             f'for at least zupt_window {cfg.zupt_window:g} s): using the rest-window biases')
-
-
-def offset_g(value: float, g0: float = 9.80665) -> float:
-    """Return an offset in m/s² as a fraction of g."""
-    return value / g0 if math.isfinite(value) else math.nan

@@ -23,14 +23,12 @@ class Experiment:
     :param title: what it shows, for tables and figures.
     :param scenario: the ``simulate`` scenario.
     :param sampling: the options given to ``simulate`` (defaults otherwise).
-    :param paper: what the paper reports for it, for the accuracy table.
     """
 
     key: str
     title: str
     scenario: str
     sampling: Sampling = field(default_factory=Sampling)
-    paper: str = ''
 
     def bag(self, root: Path) -> Path:
         """Return the bag directory under ``root`` (the ``bags/`` folder)."""
@@ -56,14 +54,11 @@ class Experiment:
 PAPER_ZERO_DRIFT_OFFSET_G = 6.2e-3
 
 EXPERIMENTS: tuple[Experiment, ...] = (
-    Experiment('lego_inner', 'LEGO inner track (7.08 m)', 'lego-inner',
-               paper='figs. 5-8: Algorithm 1 "much more faithful" than Algorithm 2'),
-    Experiment('wheel', 'bicycle wheel, r = 22 cm, ten turns', 'wheel',
-               paper='fig. 9: "circles with the radius of about r = 22 cm"'),
+    Experiment('lego_inner', 'LEGO inner track (7.08 m)', 'lego-inner'),
+    Experiment('wheel', 'bicycle wheel, r = 22 cm, ten turns', 'wheel'),
     Experiment('demo_loop', 'rounded square, 1 m sides (6.40 m)', 'loop'),
     Experiment('lego_inner_tilted', 'LEGO inner track, tilted: +2 mg forward once moving',
-               'lego-inner', Sampling(tilt_shift_g=0.002),
-               paper='zero-drift offset 6.2e-3 g, >30 % from the rest mean'),
+               'lego-inner', Sampling(tilt_shift_g=0.002)),
     Experiment('stopgo', 'stop-and-go line, 5 m in five pushes', 'stopgo'),
 )
 
