@@ -13,9 +13,9 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
-        (f'share/{PACKAGE}/config', glob('config/*.yaml')),
+        (f'share/{PACKAGE}/config', glob('config/*.yaml') + glob('config/*.phyphox')),
     ],
-    install_requires=['setuptools'],
+    install_requires=['setuptools', 'aiohttp>=3.9'],
     zip_safe=True,
     maintainer='imu_planar_odom maintainers',
     maintainer_email='maintainers@imu-planar-odom.invalid',
@@ -30,6 +30,7 @@ setup(
             f'track = {PACKAGE}.cli.track:main',
             f'demo = {PACKAGE}.cli.demo:main',
             f'simulate = {PACKAGE}.cli.simulate:main',
+            f'phone_bridge = {PACKAGE}.cli.phone_bridge:main',
         ],
     },
 )

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import lru_cache
 
-from imu_planar_odom.bridge.clock import ClockMapper, MAX_SLEW, SETTLE_S
+from imu_planar_odom.bridge.clock import ClockMapper, DEADBAND_S, MAX_SLEW, SETTLE_S
 import numpy as np
 import pytest
 
@@ -75,10 +75,11 @@ def test_mapped_stamps_are_within_a_few_ms_of_ros_time(seed: int, drift_ppm: flo
     # Right after settling: the smallest delay of the first 2 s (10 batches), a few ms.
     assert np.abs(err).max() < 10e6
     # Once the slew has taken up the settling error, what is left is the smallest delay of the
-    # window: 0.2 ms on average (the minimum of 100 delays of mean 20 ms), rarely over 1 ms.
+    # window (0.2 ms on average: the minimum of 100 delays of mean 20 ms), plus up to the
+    # deadband the drift may build up before the offset is retargeted.
     later = r.phone_ns[r.settled] > r.phone_ns[0] + 20e9
     assert np.abs(err[later]).max() < 3e6
-    assert 0.0 < err[later].mean() < 0.5e6
+    assert abs(err[later].mean()) < DEADBAND_S * 1e9 / 2 + 0.5e6
     assert abs(r.mapper.offset_ns - int(r.true_ns[-1] - r.phone_ns[-1])) < 3e6
     assert r.mapper.rejected == 0 and r.mapper.resets == 0
 
@@ -92,6 +93,24 @@ def test_spacing_equals_the_phones_within_max_slew(seed: int, drift_ppm: float) 
     assert np.all(spacing_error <= MAX_SLEW * dt + 2)  # 2 ns: integer rounding
     assert np.all(np.diff(mapped) > 0)
     assert r.remap_ok  # a stamp's mapping does not move once observed
+
+
+def test_without_drift_the_spacing_is_exactly_the_phones() -> None:
+    # The estimate wanders by a fraction of a ms (the window minimum of random delays): inside
+    # the deadband, so after settling every published step equals the phone's, to the ns.
+    r = run(4, 0.0)
+    mapped, phone = r.mapped_ns[r.settled], r.phone_ns[r.settled]
+    assert np.array_equal(np.diff(mapped), np.diff(phone))
+    assert np.abs(mapped - r.true_ns[r.settled]).max() < DEADBAND_S * 1e9 + 1.5e6
+
+
+def test_with_drift_the_offset_is_retargeted_rarely() -> None:
+    # 30 ppm over 10 min is 18 ms: about 9 retargets of 2 ms, each slewed over 2 s; in between
+    # the spacing is the phone's exactly.
+    r = run(1, 30.0)
+    mapped, phone = r.mapped_ns[r.settled], r.phone_ns[r.settled]
+    exact = np.diff(mapped) == np.diff(phone)
+    assert 0.9 < exact.mean() < 1.0
 
 
 def test_zero_slew_keeps_the_phones_spacing_exactly() -> None:

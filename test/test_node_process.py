@@ -56,3 +56,80 @@ def test_tracker_process_exits_with_one_line_on_bad_parameters() -> None:
         lines = out.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith('error: ') and what in lines[0]
         assert 'Traceback' not in out.stdout + out.stderr
+
+
+BRIDGE_CONFIG = CONFIG.parent / 'phone_bridge.yaml'
+
+
+def _free_port() -> int:
+    import socket
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+def test_phone_bridge_process_publishes_a_push_and_exits_0_on_sigint(
+        ros_context: object) -> None:
+    import signal
+    import time
+
+    from imu_planar_odom.ros.loopback import RELIABLE_ALL
+    from push_client import body, entry, raw_request
+    from sensor_msgs.msg import Imu
+
+    port = _free_port()
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'imu_planar_odom.cli.phone_bridge', '--ros-args',
+         '--params-file', str(BRIDGE_CONFIG), '-p', f'port:={port}', '-p', 'qos:=reliable',
+         '-p', 'stamps:=phone_raw', '-r', 'imu:=/phone/imu'],
+        env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    h = Loopback(ros_context)
+    got: list[Imu] = []
+    h.node.create_subscription(Imu, '/phone/imu', got.append, RELIABLE_ALL)
+    try:
+        h.spin_until(lambda: h.node.count_publishers('/phone/imu') >= 1, 'the bridge')
+        sent: list[int] = []
+
+        def push_until_heard() -> bool:
+            # The bridge may not have matched our subscription yet: push a new batch every
+            # 0.3 s until samples come back.
+            if got:
+                return len(got) >= 19
+            if not sent or time.monotonic() - sent[-1] > 0.3:
+                k, t0 = len(sent), time.time_ns()
+                sent.append(time.monotonic())
+                ents = [entry('totalacceleration', t0 + i * 10_000_000, 0.0, 0.1, 9.8)
+                        for i in range(20)]
+                ents += [entry('gyroscope', t0 + i * 10_000_000 + 3_000_000, 0.0, 0.0, 0.01)
+                         for i in range(20)]
+                stamps.update(e['time'] for e in ents[20:])
+                data = body(ents, message_id=k)
+                status, _ = raw_request(port, 'POST /push HTTP/1.1\nHost: p\nContent-Type: '
+                                        f'application/json\nContent-Length: {len(data)}\n'
+                                        'Connection: close', data)
+                assert status == 200
+            return False
+
+        stamps: set[int] = set()
+        h.spin_until(push_until_heard, '19 merged samples')
+        assert all(stamp_to_ns(m.header.stamp) in stamps for m in got)  # phone_raw: untouched
+        assert got[0].header.frame_id == 'imu_link'
+    finally:
+        h.close()
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 0, out
+    assert 'Traceback' not in out and 'listening on http://127.0.0.1:' in out
+
+
+def test_phone_bridge_process_exits_with_one_line_on_bad_parameters(tmp_path: Path) -> None:
+    for args, what in ([('-p', 'bind_address:=0.0.0.0'), 'token'],
+                       [('-p', 'source:=bluetooth'), 'source'],
+                       [('-p', 'token_file:=' + str(tmp_path / 'none')), 'token_file']):
+        out = subprocess.run([sys.executable, '-m', 'imu_planar_odom.cli.phone_bridge',
+                              '--ros-args', '--params-file', str(BRIDGE_CONFIG), *args],
+                             capture_output=True, text=True, timeout=60, check=False)
+        assert out.returncode == 2, out
+        lines = out.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith('error: ') and what in lines[0], lines
+        assert 'Traceback' not in out.stdout + out.stderr

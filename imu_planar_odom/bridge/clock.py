@@ -19,7 +19,9 @@ window lags the offset by up to ``drift × window`` (30 ppm × 20 s = 0.6 ms).
 observation) the applied offset is the estimate itself, and it may jump. Afterwards it only
 moves toward the estimate by slewing, at most ``max_slew`` ns per ns of phone time (default
 :data:`MAX_SLEW` = 1 ms/s = 1000 ppm: far above a phone clock's ~30 ppm, or 0.1 s per hour, so
-the drift is followed, and small enough that spacing errors stay < 0.1 %). So once settled the
+the drift is followed, and small enough that spacing errors stay < 0.1 %), and only once the
+estimate has moved more than :data:`DEADBAND_S` from the current target: between such
+retargets the spacing is exactly the phone's. So once settled the
 spacing of two mapped stamps equals the phone's to within ``max_slew`` times the phone's
 spacing (plus 1 ns of integer rounding, and 1 more per observation in between);
 ``max_slew=0`` gives exactly the phone's spacing, the offset frozen at its settled value.
@@ -62,6 +64,10 @@ import numpy as np
 #: The mapping modes: add the estimated offset, or keep the phone's (UTC) stamps.
 MODES = ('offset', 'phone_raw')
 
+#: The applied offset is retargeted only when the estimate moves further than this from the
+#: current target, s: the estimate's wander (a fraction of a ms on a LAN) leaves the spacing
+#: of published stamps exactly the phone's; a 30 ppm drift retargets every ~70 s.
+DEADBAND_S = 2e-3
 #: Sliding window of the minimum, s of phone time.
 WINDOW_S = 20.0
 #: Settling period from the first observation, s of phone time: the offset may jump.
@@ -102,6 +108,8 @@ class ClockMapper:
     :param drift_block_s: blocks the drift is fitted to, s of phone time.
     :param drift_span_s: span of blocks kept for the drift, s of phone time.
     :param drift_min_s: span of blocks needed before a drift is reported, s of phone time.
+    :param deadband_s: the estimate must move this far from the current target before the
+        applied offset is retargeted, s (0: follow every change of the estimate).
     :raises ValueError: on an unknown mode or a parameter out of range.
     """
 
@@ -109,7 +117,8 @@ class ClockMapper:
                  settle_s: float = SETTLE_S, max_slew: float = MAX_SLEW,
                  step_threshold_s: float = STEP_THRESHOLD_S,
                  step_confirm_s: float = STEP_CONFIRM_S, drift_block_s: float = DRIFT_BLOCK_S,
-                 drift_span_s: float = DRIFT_SPAN_S, drift_min_s: float = DRIFT_MIN_S) -> None:
+                 drift_span_s: float = DRIFT_SPAN_S, drift_min_s: float = DRIFT_MIN_S,
+                 deadband_s: float = DEADBAND_S) -> None:
         if mode not in MODES:
             raise ValueError(f'unknown clock mode {mode!r}: expected one of {", ".join(MODES)}')
         if not 0.0 <= max_slew < 1.0:
@@ -119,7 +128,7 @@ class ClockMapper:
             if not value > 0.0:
                 raise ValueError(f'{name} must be > 0 s, got {value}')
         for name, value in (('settle_s', settle_s), ('step_confirm_s', step_confirm_s),
-                            ('drift_min_s', drift_min_s)):
+                            ('drift_min_s', drift_min_s), ('deadband_s', deadband_s)):
             if not value >= 0.0:
                 raise ValueError(f'{name} must be >= 0 s, got {value}')
         if not drift_span_s >= drift_min_s:
@@ -129,6 +138,7 @@ class ClockMapper:
         self._window_ns = _ns(window_s)
         self._settle_ns = _ns(settle_s)
         self._max_slew = float(max_slew)
+        self._deadband_ns = _ns(deadband_s)
         self._step_ns = _ns(step_threshold_s)
         self._confirm_ns = _ns(step_confirm_s)
         self._block_ns = _ns(drift_block_s)
@@ -246,6 +256,9 @@ class ClockMapper:
             self._settled = t - self._first_ns >= self._settle_ns
             self._knot_ns, self._knots = [t], [(t, estimate, estimate)]
             return self._reset_needed
+        target = self._knots[-1][2]
+        if abs(estimate - target) <= self._deadband_ns:
+            return self._reset_needed  # keep slewing (or holding) toward the same target
         applied = self._applied_ns(t)
         if t == self._knot_ns[-1]:
             self._knots[-1] = (t, self._knots[-1][1], estimate)

@@ -41,10 +41,10 @@ Pure Python: no HTTP here; the output is in stream order per sensor, for
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import json
 import math
 from typing import Any
 
+from imu_planar_odom.bridge.json_text import load, show
 from imu_planar_odom.io.phone_csv.merge import median_norm, WITH_G_MIN
 from imu_planar_odom.io.phone_csv.options import STANDARD_GRAVITY
 from imu_planar_odom.io.phone_csv.sensorlogger import ACCEL, GRAVITY, GYRO, TOTAL
@@ -62,9 +62,6 @@ HOLD_NS = 2_000_000_000
 
 #: Largest valid ``time``, ns (int64).
 MAX_TIME_NS = (1 << 63) - 1
-
-#: Characters of an offending value shown in a :class:`PushError` message.
-SHOW_MAX = 60
 
 #: One sample: (stamp, UTC epoch ns; x, y, z in the sensor's unit, phone frame).
 Sample = tuple[int, float, float, float]
@@ -112,44 +109,16 @@ class PushBatch:
     unpaired: int = 0
 
 
-def _show(value: Any) -> str:
-    """Return a short one-line description of a JSON value for a message."""
-    if isinstance(value, dict):
-        keys = list(value)[:6]
-        more = ', ...' if len(value) > len(keys) else ''
-        return f'an object with keys [{", ".join(repr(k)[:20] for k in keys)}{more}]'
-    if isinstance(value, list):
-        return f'a list of {len(value)} item' + ('' if len(value) == 1 else 's')
-    if isinstance(value, str):
-        text = repr(value[:SHOW_MAX])
-        return text + ('...' if len(value) > SHOW_MAX else '')
-    if value is None:
-        return 'null'
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    text = repr(value)
-    return text[:SHOW_MAX] + ('...' if len(text) > SHOW_MAX else '')
-
-
 def _decode(body: bytes) -> Any:
     """
     Return the JSON document of a push body.
 
     :raises PushError: empty, not UTF-8 (or -16/-32) text, or not JSON.
     """
-    if not body or not body.strip():
-        raise PushError('body: empty; expected a JSON object')
     try:
-        return json.loads(body)
-    except json.JSONDecodeError as err:
-        near = err.doc[max(err.pos - 20, 0):err.pos + 20]
-        raise PushError(f'body: not valid JSON ({err.msg} at line {err.lineno} column '
-                        f'{err.colno}, near {near!r}); expected a JSON object') from err
-    except UnicodeDecodeError as err:
-        raise PushError(f'body: not UTF-8 text ({err.reason} at byte {err.start}); expected a '
-                        'JSON object') from err
-    except RecursionError as err:
-        raise PushError('body: JSON nested too deeply; expected a JSON object') from err
+        return load(body)
+    except ValueError as err:
+        raise PushError(f'body: {err}; expected a JSON object') from err
 
 
 def _member(obj: dict[str, Any], key: str, where: str, types: tuple[type, ...],
@@ -166,7 +135,7 @@ def _member(obj: dict[str, Any], key: str, where: str, types: tuple[type, ...],
         raise PushError(f'{name}: missing; expected {expected}')
     value = obj[key]
     if isinstance(value, bool) or not isinstance(value, types):
-        raise PushError(f'{name}: expected {expected}, got {_show(value)}')
+        raise PushError(f'{name}: expected {expected}, got {show(value)}')
     return value
 
 
@@ -183,7 +152,7 @@ def _axis(values: dict[str, Any], axis: str, where: str, unit: str) -> float:
     if value is None:
         return math.nan
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise PushError(f'{name}: expected a number ({unit}), got {_show(value)}')
+        raise PushError(f'{name}: expected a number ({unit}), got {show(value)}')
     try:
         return float(value)
     except OverflowError:
@@ -191,7 +160,7 @@ def _axis(values: dict[str, Any], axis: str, where: str, unit: str) -> float:
 
 
 @dataclass
-class _Parsed:
+class PushDocument:
     """The samples of one valid push, before any state is touched (lists in payload order)."""
 
     message_id: int
@@ -202,7 +171,7 @@ class _Parsed:
     dropped_nonfinite: int
 
 
-def _entry(entry: Any, i: int, parsed: _Parsed) -> None:
+def _entry(entry: Any, i: int, parsed: PushDocument) -> None:
     """
     Check ``payload[i]`` and file it: a sample of a sensor read, non-finite, or foreign.
 
@@ -211,7 +180,7 @@ def _entry(entry: Any, i: int, parsed: _Parsed) -> None:
     """
     where = f'payload[{i}]'
     if not isinstance(entry, dict):
-        raise PushError(f'{where}: expected an object with a name, got {_show(entry)}')
+        raise PushError(f'{where}: expected an object with a name, got {show(entry)}')
     name = _member(entry, 'name', where, (str,), 'a sensor name (string)')
     sensor = name.lower()
     if sensor not in IMU_NAMES:
@@ -229,7 +198,7 @@ def _entry(entry: Any, i: int, parsed: _Parsed) -> None:
     parsed.samples[sensor].append((t, x, y, z))
 
 
-def _parse_document(body: bytes) -> _Parsed:
+def read_document(body: bytes) -> PushDocument:
     """
     Check a push body against the schema and sort its entries by sensor (no state).
 
@@ -237,12 +206,12 @@ def _parse_document(body: bytes) -> _Parsed:
     """
     doc = _decode(body)
     if not isinstance(doc, dict):
-        raise PushError(f'body: expected a JSON object, got {_show(doc)}')
+        raise PushError(f'body: expected a JSON object, got {show(doc)}')
     message_id = _member(doc, 'messageId', '', (int,), 'an integer')
     session_id = _member(doc, 'sessionId', '', (str,), 'a string')
     device_id = _member(doc, 'deviceId', '', (str,), 'a string')
     payload = _member(doc, 'payload', '', (list,), 'a list of sensor entries')
-    parsed = _Parsed(message_id, session_id, device_id, {n: [] for n in IMU_NAMES}, {}, 0)
+    parsed = PushDocument(message_id, session_id, device_id, {n: [] for n in IMU_NAMES}, {}, 0)
     for i, entry in enumerate(payload):
         _entry(entry, i, parsed)
     return parsed
@@ -309,13 +278,22 @@ class PushParser:
 
     def parse(self, body: bytes) -> PushBatch:
         """
-        Parse one push body.
+        Parse one push body: :func:`read_document`, then :meth:`apply`.
 
         :param body: the POSTed bytes (UTF-8 JSON).
         :returns: the batch's accelerations with gravity (m/s², ROS convention) and rates.
         :raises PushError: invalid JSON or schema (status 400); the state is left unchanged.
         """
-        parsed = _parse_document(body)
+        return self.apply(read_document(body))
+
+    def apply(self, parsed: PushDocument) -> PushBatch:
+        """
+        Take one checked document into the session: gravity, platform, unit.
+
+        :param parsed: a body read by :func:`read_document` (the server checks its session
+            and ``messageId`` in between).
+        :returns: the batch's accelerations with gravity (m/s², ROS convention) and rates.
+        """
         if self._session is not None and parsed.session_id != self._session:
             self.reset()
         self._session = parsed.session_id

@@ -1,15 +1,14 @@
 """
 ``tracker``: the planar IMU odometry node (``ros2 run imu_planar_odom tracker``).
 
-``main`` follows the Jazzy examples of ros2/examples: ``rclpy.init``, spin, and on
-KeyboardInterrupt or ExternalShutdownException a quiet exit through ``rclpy.try_shutdown``.
+``main`` is :func:`imu_planar_odom.cli.node_main.run_node`: the Jazzy examples' ``main``.
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
 
+from imu_planar_odom.cli.node_main import run_node
 from imu_planar_odom.ros.params import help_table
 
 DESCRIPTION = """\
@@ -39,38 +38,11 @@ example:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the node until Ctrl-C; return 0, or 2 with one ``error:`` line on bad parameters."""
-    args = sys.argv if argv is None else argv
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-    from rclpy.utilities import remove_ros_args
+    def make_node() -> object:
+        from imu_planar_odom.ros.node import TrackerNode
+        return TrackerNode()
 
-    parser = argparse.ArgumentParser(
-        prog='tracker', description=DESCRIPTION, epilog=EPILOG.format(table=help_table()),
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    try:
-        parser.parse_args(remove_ros_args(args)[1:])
-    except RuntimeError as err:  # rclpy's RCLInvalidROSArgsError
-        print(f'error: bad --ros-args: {" ".join(str(err).split())}', file=sys.stderr)
-        return 2
-
-    from imu_planar_odom.ros.errors import StartupError
-    from imu_planar_odom.ros.node import TrackerNode
-
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = TrackerNode()
-        rclpy.spin(node)
-    except StartupError as err:
-        print(f'error: {err}', file=sys.stderr)
-        return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(argv, 'tracker', DESCRIPTION, EPILOG.format(table=help_table()), make_node)
 
 
 if __name__ == '__main__':

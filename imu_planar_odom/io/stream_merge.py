@@ -80,6 +80,11 @@ class StreamingMerger:
         self._last_accel_ns: int | None = None
         self._last_gyro_ns: int | None = None
 
+    @property
+    def waiting(self) -> int:
+        """Return the gyroscope samples buffered, waiting for an accelerometer sample."""
+        return len(self._gyro)
+
     def add_accel(self, stamp_ns: int, x: float, y: float, z: float) -> None:
         """Add one accelerometer sample (m/s², phone frame), in its stream's order."""
         self.counters.accel += 1

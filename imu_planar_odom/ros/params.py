@@ -152,16 +152,17 @@ def _yaml_value(value: object) -> str:
     """Return a default as YAML: booleans lower case, strings single-quoted."""
     if isinstance(value, bool):
         return str(value).lower()
-    if isinstance(value, str):
-        return repr(value)
+    if isinstance(value, (list, tuple)):
+        return '[' + ', '.join(_yaml_value(v) for v in value) + ']'
     return repr(value)
 
 
-def yaml_text(width: int = 99) -> str:
-    """Return ``config/tracker.yaml``: every parameter with its default and a comment."""
+def yaml_text(width: int = 99, params: tuple[ParamSpec, ...] = PARAMS,
+              header: str = YAML_HEADER) -> str:
+    """Return ``config/tracker.yaml`` (or another node's): each parameter, default, comment."""
     import textwrap
-    out = [YAML_HEADER]
-    for p in PARAMS:
+    out = [header]
+    for p in params:
         words = [p.description[0].upper() + p.description[1:]]
         if p.unit:
             words[0] += f' [{p.unit}]'
@@ -179,10 +180,10 @@ def yaml_text(width: int = 99) -> str:
     return ''.join(out)
 
 
-def help_table() -> str:
-    """Return the parameter table for ``tracker --help``."""
+def help_table(params: tuple[ParamSpec, ...] = PARAMS) -> str:
+    """Return the parameter table for ``tracker --help`` (or another node's)."""
     lines = []
-    for p in PARAMS:
+    for p in params:
         default = str(p.default).lower() if isinstance(p.default, bool) else p.default
         unit = f' [{p.unit}]' if p.unit else ''
         ro = ' (read-only)' if p.read_only else ''

@@ -1,0 +1,143 @@
+"""
+From phone samples in bursts to Imu samples on the ROS clock, in stamp order (no ROS here).
+
+Both sources (Sensor Logger's push, phyphox's remote access) hand a :class:`BridgePipeline`
+what they got at once: the new accelerometer and gyroscope samples (phone clock, UTC epoch ns;
+m/s² with gravity and rad/s, phone frame, ROS convention) and when they arrived (ROS clock,
+ns). The pipeline
+
+1. observes the clock: the newest phone stamp of the burst against its arrival
+   (:class:`~imu_planar_odom.bridge.clock.ClockMapper`); a phone clock step restarts it;
+2. merges the two sensors onto the gyroscope's stamps, the accelerometer interpolated
+   (:class:`~imu_planar_odom.io.stream_merge.StreamingMerger`, the rule ``csv2bag`` uses);
+3. maps each merged stamp to ROS time and hands it to ``emit`` in stamp order.
+
+**Latency** (documented in the README): a gyroscope sample waits for the next accelerometer
+sample (one accelerometer period, plus the phone's batching delay). In mode ``offset`` the
+first :data:`~imu_planar_odom.bridge.clock.SETTLE_S` of a session are held back until the
+clock has settled, then published at once, so that the published stamps never step and stay
+in order; in mode ``phone_raw`` nothing is held.
+
+**Order.** A merged sample whose ROS stamp is not after the last published one (a new
+session on a phone whose clock is behind) is dropped and counted (``not_after_last``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from imu_planar_odom.bridge.clock import ClockMapper
+from imu_planar_odom.io.stream_merge import MergedSample, StreamingMerger
+
+#: One sample: (stamp ns, x, y, z), phone clock; m/s² or rad/s, phone frame.
+Sample = tuple[int, float, float, float]
+
+#: ``emit(ros_stamp_ns, (ax, ay, az), (wx, wy, wz))``: one merged sample, ROS clock.
+Emit = Callable[[int, tuple[float, float, float], tuple[float, float, float]], None]
+
+
+@dataclass
+class PipelineCounters:
+    """What the pipeline did (mutable; the merger's own counters are beside them)."""
+
+    bursts: int = 0
+    published: int = 0
+    not_after_last: int = 0
+    dropped_at_restart: int = 0
+    restarts: int = 0
+    clock_steps: int = 0
+
+    def as_dict(self) -> dict[str, int]:
+        """Return the counts by name."""
+        return dict(vars(self))
+
+
+class BridgePipeline:
+    """
+    Clock, merge, publish in stamp order; see the module docstring.
+
+    :param clock: the phone-to-ROS clock mapper (its mode decides ``offset`` or ``phone_raw``).
+    :param emit: called once per published sample, in stamp order.
+    :param log: ``log(level, message)``, level ``'info'`` or ``'warn'``.
+    """
+
+    def __init__(self, clock: ClockMapper, emit: Emit,
+                 log: Callable[[str, str], None] = lambda level, message: None) -> None:
+        self.clock = clock
+        self.merger = StreamingMerger()
+        self.counters = PipelineCounters()
+        self._emit = emit
+        self._log = log
+        self._held: list[MergedSample] = []
+        self._last_ros_ns: int | None = None
+
+    @property
+    def held(self) -> int:
+        """Return the merged samples held back while the clock settles."""
+        return len(self._held)
+
+    def add(self, accel: Sequence[Sample], gyro: Sequence[Sample], arrival_ns: int) -> int:
+        """
+        Take one burst of both sensors; publish what can be published.
+
+        :param accel: new accelerometer samples, stream order (m/s² with gravity).
+        :param gyro: new gyroscope samples, stream order (rad/s).
+        :param arrival_ns: when the burst arrived, ROS clock, ns.
+        :returns: the number of samples published by this call.
+        """
+        self.counters.bursts += 1
+        stamps = [s[0] for s in accel] + [s[0] for s in gyro]
+        if stamps:
+            newest = max(stamps)
+            if self.clock.observe(newest, arrival_ns):
+                self.counters.clock_steps += 1
+                self.restart('the phone clock stepped (NTP sync, or a new session on another '
+                             'phone)')
+                self.clock.observe(newest, arrival_ns)
+        merger = self.merger
+        for t, x, y, z in accel:
+            merger.add_accel(t, x, y, z)
+        for t, x, y, z in gyro:
+            merger.add_gyro(t, x, y, z)
+        return self._publish(merger.pop_ready())
+
+    def _publish(self, ready: list[MergedSample]) -> int:
+        """Map and emit ``ready`` (or hold it while the clock settles)."""
+        clock = self.clock
+        if clock.mode == 'offset' and not clock.settled:
+            self._held += ready
+            return 0
+        if self._held:
+            ready = self._held + ready
+            self._held = []
+        n = 0
+        last = self._last_ros_ns
+        to_ros, emit = clock.to_ros, self._emit
+        for m in ready:
+            ros = to_ros(m.stamp_ns)
+            if last is not None and ros <= last:
+                self.counters.not_after_last += 1
+                continue
+            emit(ros, m.accel, m.gyro)
+            last = ros
+            n += 1
+        self._last_ros_ns = last
+        self.counters.published += n
+        return n
+
+    def restart(self, reason: str) -> None:
+        """
+        Start the merge and the clock over (new session, measurement restarted, clock step).
+
+        Samples held back or waiting in the merge are dropped and counted; the order of
+        published stamps is kept across the restart.
+        """
+        waiting = len(self._held) + self.merger.waiting
+        self.counters.dropped_at_restart += waiting
+        self.counters.restarts += 1
+        self._held = []
+        self.merger.reset()
+        self.clock.reset()
+        self._log('info', f'merge restarted: {reason}; {waiting} samples not yet published '
+                          'were dropped')

@@ -1,0 +1,56 @@
+"""
+The ``main`` of the node executables (``tracker``, ``phone_bridge``), once.
+
+It follows the Jazzy examples of ros2/examples: ``--help`` answered before ROS starts,
+``rclpy.init``, spin, and on KeyboardInterrupt or ExternalShutdownException (SIGINT, SIGTERM)
+a quiet exit through ``rclpy.try_shutdown``. A node that cannot start raises
+:class:`~imu_planar_odom.ros.errors.StartupError`: one ``error:`` line and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+import sys
+from typing import Any
+
+
+def run_node(argv: list[str] | None, prog: str, description: str, epilog: str,
+             make_node: Callable[[], Any]) -> int:
+    """
+    Parse the arguments, run the node ``make_node()`` builds until shutdown; return the code.
+
+    :param argv: the full argument vector (``sys.argv`` when None), ROS arguments included.
+    :param make_node: imports and builds the node (after ``rclpy.init``).
+    :returns: 0 after a clean shutdown, 2 on bad arguments or a node that cannot start.
+    """
+    args = sys.argv if argv is None else argv
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.utilities import remove_ros_args
+
+    parser = argparse.ArgumentParser(prog=prog, description=description, epilog=epilog,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    try:
+        parser.parse_args(remove_ros_args(args)[1:])
+    except RuntimeError as err:  # rclpy's RCLInvalidROSArgsError
+        print(f'error: bad --ros-args: {" ".join(str(err).split())}', file=sys.stderr)
+        return 2
+
+    from imu_planar_odom.ros.errors import StartupError
+
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = make_node()
+        rclpy.spin(node)
+    except StartupError as err:
+        print(f'error: {err}', file=sys.stderr)
+        return 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

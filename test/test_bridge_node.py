@@ -1,0 +1,284 @@
+"""
+The phone bridge node in-process: real Sensor Logger recordings pushed over HTTP in real time.
+
+Each recording of ``$IMU_PLANAR_ODOM_REAL_DATA`` is cut into 200 ms batches (the documented
+schema, foreign sensors mixed in), POSTed in real time to a bridge listening on loopback, some
+batches late (after the next one) and some twice. The Imu messages must equal ``csv2bag``'s
+on the same export (count, values, covariances, sample spacing to the ns; stamps up to the
+clock offset), and a tracker fed by the bridge must end on the pose ``track`` gives for the
+export, within 1e-6 m. Start-up refusals run without the recordings.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import base64
+from collections.abc import Callable
+import math
+import os
+from pathlib import Path
+import threading
+from typing import Any
+
+from imu_planar_odom.cli.csv2bag import main as csv2bag_main
+from imu_planar_odom.cli.track import main as track_main
+from imu_planar_odom.io.trajectory_csv import read_trajectory_csv
+from imu_planar_odom.ros.bridge_node import PhoneBridgeNode
+from imu_planar_odom.ros.conversions import imu_values, quaternion_to_yaw, stamp_to_ns
+from imu_planar_odom.ros.errors import StartupError
+from imu_planar_odom.ros.loopback import Loopback, RELIABLE_ALL
+from imu_planar_odom.ros.node import TrackerNode
+from mcap_decode import read_ros2_messages
+import numpy as np
+from push_client import body, read_sensorlogger, recording_batches
+import pytest
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import Imu
+
+REAL = os.environ.get('IMU_PLANAR_ODOM_REAL_DATA')
+needs_real = pytest.mark.skipif(not REAL, reason='IMU_PLANAR_ODOM_REAL_DATA is not set')
+
+ACCEL_VAR, GYRO_VAR = 1.5e-4, 4e-6
+
+
+def bridge(ctx: object, **params: object) -> PhoneBridgeNode:
+    """Return a bridge on a free loopback port, reliable, with the test's covariances."""
+    values = {'port': 0, 'qos': 'reliable', 'accel_cov': [ACCEL_VAR] * 3,
+              'gyro_cov': [GYRO_VAR] * 3, **params}
+    return PhoneBridgeNode(context=ctx, parameter_overrides=[Parameter(k, value=v)
+                                                             for k, v in values.items()])
+
+
+def foreign_entries(t: int) -> list[dict[str, Any]]:
+    """Return what else the app sends beside the IMU: location, battery, a camera frame."""
+    frame = base64.b64encode(os.urandom(3000)).decode()
+    return [{'name': 'location', 'time': t, 'values': {'latitude': 48.3, 'longitude': 14.3,
+                                                       'altitude': 260.0}},
+            {'name': 'battery', 'time': t, 'values': {'batteryLevel': 0.8}},
+            {'name': 'camera', 'time': t, 'values': {'image': frame}}]
+
+
+def push_in_real_time(port: int, batches: list[tuple[int, list[dict[str, Any]]]],
+                      session: str = 'replay') -> list[int]:
+    """
+    POST ``batches`` as the app would, in real time; return the HTTP statuses.
+
+    A batch leaves when its newest sample is taken plus a delay: none for every 10th (so the
+    clock sees the network's floor in every window), 5-30 ms for most, 350 ms (after the next
+    one) for every 17th; every 13th is sent twice.
+    """
+    import aiohttp
+
+    rng = np.random.default_rng(8)
+    newest = [max(e['time'] for e in entries) for _, entries in batches]
+
+    async def run() -> list[int]:
+        loop = asyncio.get_running_loop()
+        start = loop.time() + 0.2
+        statuses: list[int] = []
+        async with aiohttp.ClientSession() as client:
+            async def post(k: int, delay: float) -> None:
+                await asyncio.sleep(max(start + (newest[k] - newest[0]) / 1e9 + delay
+                                        - loop.time(), 0.0))
+                entries = batches[k][1] + foreign_entries(newest[k])
+                async with client.post(f'http://127.0.0.1:{port}/push',
+                                       data=body(entries, message_id=k, session=session),
+                                       headers={'Content-Type': 'application/json'}) as r:
+                    statuses.append(r.status)
+
+            tasks = []
+            for k in range(len(batches)):
+                delay = (0.0 if k % 10 == 0 else 0.35 if k % 17 == 5
+                         else float(rng.uniform(0.005, 0.03)))
+                tasks.append(post(k, delay))
+                if k % 13 == 7:
+                    tasks.append(post(k, delay + 0.05))
+            await asyncio.gather(*tasks)
+        return statuses
+
+    return asyncio.run(run())
+
+
+def csv2bag_messages(tmp_path: Path, inputs: list[Path]) -> list[Imu]:
+    """Return the Imu messages csv2bag writes for ``inputs``, read back with mcap."""
+    out = tmp_path / 'bag'
+    assert csv2bag_main([*map(str, inputs), '-o', str(out), '--quiet', '--accel-cov',
+                         str(ACCEL_VAR), '--gyro-cov', str(GYRO_VAR)]) == 0
+    return [m.ros_msg for m in read_ros2_messages(next(out.glob('*.mcap')))]
+
+
+def run_bridge(ctx: object, expected: int, feed: Callable[[PhoneBridgeNode], Callable[[], bool]],
+               **params: object) -> tuple[list[Imu], Any, PhoneBridgeNode]:
+    """
+    Run a bridge feeding a tracker; return the Imu messages, the last Odometry, the bridge.
+
+    :param feed: starts the phone once DDS has matched; returns "the phone is done".
+    """
+    node = bridge(ctx, **params)
+    tracker = TrackerNode(context=ctx, parameter_overrides=[
+        Parameter('imu_qos', value='reliable')])
+    h = Loopback(ctx, [node, tracker])
+    got: list[Imu] = []
+    h.node.create_subscription(Imu, 'imu', got.append, RELIABLE_ALL)
+    try:
+        h.spin_until(lambda: node._pub.get_subscription_count() >= 2, 'DDS discovery')
+        done = feed(node)
+        h.spin_until(lambda: done() and len(got) >= expected,
+                     f'{expected} Imu messages (got {len(got)})')
+        last = stamp_to_ns(got[-1].header.stamp)
+        h.spin_until(lambda: h.odom and stamp_to_ns(h.odom[-1].header.stamp) == last,
+                     'the Odometry of the last sample')
+        return got, h.odom[-1], node
+    finally:
+        h.close()
+        tracker.destroy_node()
+        node.destroy_node()
+
+
+def run_replay(ctx: object, batches: list, expected: int, **params: object) -> tuple[
+        list[Imu], Any, PhoneBridgeNode]:
+    """Push ``batches`` into a bridge feeding a tracker, all answered 200."""
+    statuses: list[int] = []
+
+    def feed(node: PhoneBridgeNode) -> Callable[[], bool]:
+        sender = threading.Thread(target=lambda: statuses.extend(
+            push_in_real_time(node.server.port, batches)))
+        sender.start()
+        return lambda: not sender.is_alive()
+
+    out = run_bridge(ctx, expected, feed, **params)
+    assert set(statuses) == {200}
+    return out
+
+
+def check_equal_to_csv2bag(got: list[Imu], ref: list[Imu]) -> None:
+    """Check count, values, covariances and spacing; stamps shifted by one offset."""
+    assert len(got) == len(ref)
+    a = np.array([imu_values(m) for m in got], dtype=object)
+    b = np.array([imu_values(m) for m in ref], dtype=object)
+    ta, tb = a[:, 0].astype(np.int64), b[:, 0].astype(np.int64)
+    assert np.array_equal(np.diff(ta), np.diff(tb))  # spacing exactly the phone's
+    assert np.allclose(a[:, 1:4].astype(float), b[:, 1:4].astype(float), rtol=0, atol=1e-12)
+    assert np.array_equal(a[:, 4:].astype(float), b[:, 4:].astype(float))
+    for m, r in ((got[0], ref[0]), (got[-1], ref[-1])):
+        assert list(m.linear_acceleration_covariance) == list(r.linear_acceleration_covariance)
+        assert list(m.angular_velocity_covariance) == list(r.angular_velocity_covariance)
+        assert list(m.orientation_covariance) == list(r.orientation_covariance)
+        assert m.header.frame_id == r.header.frame_id == 'imu_link'
+
+
+def check_pose_equals_track(tmp_path: Path, inputs: list[Path], odom: Any) -> None:
+    """Check that the tracker fed by the bridge ends where ``track`` ends on the export."""
+    out = tmp_path / 'traj.csv'
+    assert track_main([*map(str, inputs), '-o', str(out), '--quiet']) == 0
+    traj = read_trajectory_csv(out)
+    p = odom.pose.pose
+    assert math.hypot(p.position.x - traj['x'][-1], p.position.y - traj['y'][-1]) < 1e-6
+    assert abs(math.remainder(quaternion_to_yaw(p.orientation) - traj['yaw'][-1],
+                              2 * math.pi)) < 1e-6
+
+
+@needs_real
+@pytest.mark.parametrize('name', ['sensorlogger_fullyaw', 'sensorlogger_table_igor/rec_bom'])
+def test_pushed_recording_equals_csv2bag_and_track(ros_context: object, tmp_path: Path,
+                                                   name: str) -> None:
+    folder = Path(REAL) / name
+    streams = read_sensorlogger(folder, ['totalacceleration', 'gyroscope'])
+    inputs = [folder / 'TotalAcceleration.csv', folder / 'Gyroscope.csv',
+              folder / 'Metadata.csv']
+    ref = csv2bag_messages(tmp_path, inputs)
+    got, odom, node = run_replay(ros_context, recording_batches(streams), len(ref))
+    check_equal_to_csv2bag(got, ref)
+    check_pose_equals_track(tmp_path, inputs, odom)
+    counts = node.server.counts()
+    assert counts['duplicate'] > 0 and counts['reordered'] > 0 and counts['missing'] == 0
+    assert counts['foreign'] == {'location': counts['accepted'], 'battery': counts['accepted'],
+                                 'camera': counts['accepted']}
+    assert node.pipeline.counters.not_after_last == 0
+    assert node.clock_mapper.settled and node.clock_mapper.resets == 0
+    line = node.describe()  # what the bridge logs every log_period
+    assert 'ROS - phone' in line and 'drift' in line and 'batches accepted' in line
+    assert '\n' not in line
+
+
+@needs_real
+@pytest.mark.parametrize('platform', ['auto', 'ios'])
+def test_ios_signed_push_is_flipped_back(ros_context: object, tmp_path: Path,
+                                         platform: str) -> None:
+    # Un-standardised iOS sends accelerations with the opposite sign; the push carries no
+    # platform, so `auto` tells it from the sign of gravity and `ios` is told.
+    folder = Path(REAL) / 'sensorlogger_table_igor/rec_bom'
+    streams = read_sensorlogger(folder, ['totalacceleration', 'gyroscope'])
+    inputs = [folder / 'TotalAcceleration.csv', folder / 'Gyroscope.csv',
+              folder / 'Metadata.csv']
+    ref = csv2bag_messages(tmp_path, inputs)
+    got, odom, node = run_replay(ros_context, recording_batches(streams, flip=True), len(ref),
+                                 platform=platform)
+    check_equal_to_csv2bag(got, ref)
+    check_pose_equals_track(tmp_path, inputs, odom)
+    assert node.server.parser.platform_decision == 'ios'
+
+
+@pytest.mark.parametrize('params, message', [
+    ({'bind_address': '0.0.0.0'}, "bind_address '0.0.0.0' is not loopback: set token_file"),
+    ({'tls_cert': '/nonexistent.pem'}, 'tls_cert and tls_key go together'),
+    ({'tls_cert': '/nonexistent.pem', 'tls_key': '/nonexistent.key'}, 'cannot be loaded'),
+    ({'token_file': '/nonexistent/token'}, "token_file '/nonexistent/token' cannot be read"),
+    ({'source': 'phyphox'}, 'source phyphox needs phyphox_url'),
+    ({'path': 'push'}, 'path must start with /'),
+    ({'accel_cov': [1.0, -1.0, 1.0]}, 'accel_cov must be 3 variances >= 0'),
+    ({'max_batch_bytes': 10}, 'max_batch_bytes must be in [1024'),
+    ({'stamps': 'utc'}, 'stamps must be one of offset, phone_raw'),
+    ({'bind_address': 'no-such-host.invalid'}, "bind_address 'no-such-host.invalid' does not "
+                                               'resolve'),
+])
+def test_bad_start_up_is_one_line(ros_context: object, params: dict, message: str) -> None:
+    with pytest.raises(StartupError) as err:
+        bridge(ros_context, **params).destroy_node()
+    assert message in str(err.value) and '\n' not in str(err.value)
+
+
+def test_token_file_allows_any_address_and_a_busy_port_is_refused(
+        ros_context: object, tmp_path: Path) -> None:
+    token = tmp_path / 'token'
+    token.write_text('s3cret-token\n')
+    node = bridge(ros_context, bind_address='0.0.0.0', token_file=str(token))
+    try:
+        assert node.server.config.token == 's3cret-token'
+        with pytest.raises(StartupError, match=r'cannot listen on 0\.0\.0\.0:\d+'):
+            bridge(ros_context, bind_address='0.0.0.0', token_file=str(token),
+                   port=node.server.port)
+    finally:
+        node.destroy_node()
+
+
+@needs_real
+@pytest.mark.parametrize('name', ['phyphox_table_line_auschev', 'trobb20_L_path'])
+@pytest.mark.parametrize('stamps', ['offset', 'phone_raw'])
+def test_phyphox_standin_equals_csv2bag_and_track(ros_context: object, tmp_path: Path,
+                                                  name: str, stamps: str) -> None:
+    from phyphox_standin import PhyphoxStandin
+
+    folder = Path(REAL) / name
+    start_s = 1_765_800_000.125  # the phone's UTC at the START event
+    inputs = [folder / 'Accelerometer.csv', folder / 'Gyroscope.csv']
+    out = tmp_path / 'bag'
+    assert csv2bag_main([*map(str, inputs), '-o', str(out), '--quiet', '--accel-cov',
+                         str(ACCEL_VAR), '--gyro-cov', str(GYRO_VAR), '--start-time',
+                         repr(start_s)]) == 0
+    ref = [m.ros_msg for m in read_ros2_messages(next(out.glob('*.mcap')))]
+    # The tracker must see the whole recording, rest first: hold the app until DDS matched.
+    standin = PhyphoxStandin.from_export(folder, start_system_time=start_s, autostart=False)
+    with standin.running() as url:
+        got, odom, node = run_bridge(ros_context, len(ref),
+                                     lambda node: standin.start() or (lambda: True),
+                                     source='phyphox', phyphox_url=url, stamps=stamps)
+    check_equal_to_csv2bag(got, ref)
+    if stamps == 'phone_raw':
+        # The phone's own UTC: the START event's systemTime is a float of epoch seconds
+        # (float64 resolves 0.24 us there), csv2bag's --start-time is parsed exactly.
+        shift = {stamp_to_ns(m.header.stamp) - stamp_to_ns(r.header.stamp)
+                 for m, r in zip(got, ref)}
+        assert len(shift) == 1 and abs(shift.pop()) < 1000
+    check_pose_equals_track(tmp_path, inputs, odom)
+    assert node.pipeline.counters.not_after_last == 0 and node.clock_mapper.resets == 0
