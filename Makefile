@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 OUT    ?= out
 
-.PHONY: help venv test lint demo docs benchmark colcon-check clean
+.PHONY: help venv test lint demo docs benchmark colcon-check aiohttp39-check clean
 
 help:
 	@echo "make demo       track and score the paper's experiments (simulated); figures, table"
@@ -14,6 +14,7 @@ help:
 	@echo "make docs       refresh the README's figures and accuracy table from a demo run"
 	@echo "make benchmark  print per-sample cost ratios (benchmarks/)"
 	@echo "make colcon-check  colcon build into a temp dir; check the ros2-run executables"
+	@echo "make aiohttp39-check  the bridge tests against aiohttp 3.9.1 (Ubuntu 24.04)"
 
 venv: $(STAMP)
 
@@ -47,6 +48,9 @@ benchmark: $(STAMP)
 
 colcon-check: $(STAMP)
 	bash .ci/colcon_check
+
+aiohttp39-check: $(STAMP)
+	bash .ci/aiohttp39_check
 
 clean:
 	rm -rf build install log $(OUT) .pytest_cache

@@ -81,11 +81,19 @@ def recording_batches(streams: Streams, batch_s: float = 0.2,
 
 def raw_request(port: int, head: str, payload: bytes = b'', timeout: float = 10.0,
                 host: str = '127.0.0.1') -> tuple[int, bytes]:
-    """Send raw bytes (``head`` without the blank line, then ``payload``); return (status, all)."""
+    """Send ``head`` (no blank line) and ``payload``; return (status, response with its body)."""
     with socket.create_connection((host, port), timeout=timeout) as s:
         s.sendall(head.replace('\n', '\r\n').encode() + b'\r\n\r\n' + payload)
         data = b''
         while b'\r\n\r\n' not in data:
+            chunk = s.recv(65536)
+            if not chunk:
+                break
+            data += chunk
+        head_end = data.find(b'\r\n\r\n') + 4
+        length = next((int(line.split(b':', 1)[1]) for line in data[:head_end].split(b'\r\n')
+                       if line.lower().startswith(b'content-length:')), 0)
+        while head_end >= 4 and len(data) < head_end + length:
             chunk = s.recv(65536)
             if not chunk:
                 break
