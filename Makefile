@@ -12,7 +12,7 @@ help:
 	@echo "make test       run the test suite: unit, node, lint (sets up .venv)"
 	@echo "make venv       create .venv with the pinned ROS 2 Jazzy wheels, install the package"
 	@echo "make docs       refresh the README's figures and accuracy table from a demo run"
-	@echo "make benchmark  print per-sample cost ratios (benchmarks/)"
+	@echo "make benchmark  per-sample cost ratios, Path publish cost, the hour-long soak (benchmarks/)"
 	@echo "make colcon-check  colcon build into a temp dir; check the ros2-run executables"
 	@echo "make aiohttp39-check  the bridge tests against aiohttp 3.9.1 (Ubuntu 24.04)"
 
@@ -45,6 +45,8 @@ docs: demo
 benchmark: $(STAMP)
 	$(PY) benchmarks/bench_step.py
 	$(PY) benchmarks/bench_node.py
+	$(PY) benchmarks/bench_path.py
+	$(PY) benchmarks/bench_soak.py
 
 colcon-check: $(STAMP)
 	bash .ci/colcon_check

@@ -69,3 +69,5 @@
     # Period of the clock-offset and counters log line [s]. Range 0.5..3600. Read-only. Default:
     # 10.0.
     log_period: 10.0
+    # Period of the /diagnostics status [s]. Range 0.1..60. Read-only. Default: 1.0.
+    diagnostic_period: 1.0

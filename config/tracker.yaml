@@ -75,3 +75,5 @@
     # Start from the biases in bias_file instead of a rest window (a phone that cannot be held
     # still at start). Read-only. Default: false.
     use_bias_file: false
+    # Period of the /diagnostics status [s]. Range 0.1..60. Read-only. Default: 1.0.
+    diagnostic_period: 1.0

@@ -20,11 +20,12 @@ from typing import TextIO
 from imu_planar_odom.cli.arguments import (
     ACCEL_UNITS, argtype, FORMAT_CHOICES, GYRO_UNITS, parse_columns, parse_start_time,
     TIME_UNITS)
+from imu_planar_odom.cli.interrupt import exits_on_signals, INTERRUPTS, outputs_text, report
 from imu_planar_odom.cli.progress import Progress
 from imu_planar_odom.io.atomic import check_output
 from imu_planar_odom.io.bag_writer import (
     BagSummary, OFFERED_QOS, validate_frame_id, validate_topic, write_imu_bag)
-from imu_planar_odom.io.errors import IoError, TerminatedError
+from imu_planar_odom.io.errors import IoError
 from imu_planar_odom.io.noise import REST_WINDOW_S
 from imu_planar_odom.io.phone_csv import read_recording
 from imu_planar_odom.io.recording import find_gaps, GAP_FACTOR, ImuRecording
@@ -192,8 +193,10 @@ def command(inputs: Sequence[Path | str], out: Path, *, fmt: str = 'auto',
     :param stderr: where errors and progress go (default sys.stderr).
     :param reader: the CSV reader (default :func:`imu_planar_odom.io.phone_csv.read_recording`).
     :returns: 0 on success; 2 for bad input, bad options or an existing output; 1 for other
-        failures; 130 on SIGINT; 128 + signal number on SIGTERM. Nothing is left at ``out``
-        unless 0 is returned.
+        failures; 130 on SIGINT; 128 + signal number on SIGTERM (143), with one ``error:``
+        line naming what was not written. Nothing is left at ``out`` (and an existing one is
+        kept) unless the write finished; only an interrupt while the summary is printed
+        returns 130 or 143 after that.
     """
     stdout = stdout if stdout is not None else sys.stdout
     stderr = stderr if stderr is not None else sys.stderr
@@ -223,16 +226,17 @@ def command(inputs: Sequence[Path | str], out: Path, *, fmt: str = 'auto',
         return fail(str(err))
     except OSError as err:
         return fail(f'{err}', EXIT_FAILURE)
-    except KeyboardInterrupt:
-        return fail(f'interrupted; nothing was written to {out}', EXIT_SIGINT)
-    except TerminatedError as err:
-        return fail(f'{err}; nothing was written to {out}', 128 + err.signum)
+    except INTERRUPTS as exc:
+        return report(exc, outputs_text([out]), stderr)
     if not quiet:
-        print(format_summary(rec, summary,
-                             fmt if fmt != 'auto' else f'{rec.source_format} (detected)',
-                             _units_text(rec, accel_unit, gyro_unit, time_unit),
-                             frame_id, _covariance_text(summary, accel_cov, gyro_cov)),
-              file=stdout)
+        try:
+            print(format_summary(rec, summary,
+                                 fmt if fmt != 'auto' else f'{rec.source_format} (detected)',
+                                 _units_text(rec, accel_unit, gyro_unit, time_unit),
+                                 frame_id, _covariance_text(summary, accel_cov, gyro_cov)),
+                  file=stdout)
+        except INTERRUPTS as exc:
+            return report(exc, outputs_text((), [out]), stderr)
     return EXIT_OK
 
 
@@ -301,8 +305,9 @@ QoS:
 output:
   OUT_BAG is written atomically: into a hidden .OUT_BAG.partial-* directory beside it, renamed
   into place only on success. An existing OUT_BAG is refused unless --force.
-  Exit codes: 0 ok, 2 bad input/options/existing output, 1 other failure, 130 on Ctrl-C,
-  143 on SIGTERM.
+  Exit codes: 0 ok, 2 bad input/options/existing output, 1 other failure, 130 on Ctrl-C
+  (SIGINT), 143 on SIGTERM; an interrupted run removes its staging directory, keeps an
+  existing OUT_BAG and says so in one error: line.
 
 example:
   csv2bag ~/Downloads/matlab_export -o walk_bag --format matlab --topic /imu
@@ -350,12 +355,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@exits_on_signals
 def main(argv: list[str] | None = None) -> int:
     """
     Run ``csv2bag`` with ``argv`` (default ``sys.argv[1:]``) and return the exit code.
 
+    SIGTERM raises while it runs, so it ends like Ctrl-C: staging removed, exit code 143.
+
     :param argv: command-line arguments without the program name.
-    :returns: the exit code (0 ok, 2 usage or input errors; see ``--help``).
+    :returns: the exit code (0 ok, 2 usage or input errors, 130/143 interrupted; see
+        ``--help``).
     """
     parser = build_parser()
     try:

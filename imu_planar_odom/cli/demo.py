@@ -20,6 +20,8 @@ import sys
 import time
 from typing import TYPE_CHECKING
 
+from imu_planar_odom.cli.interrupt import (
+    exits_on_signals, INTERRUPTS, outputs_text, report, StagedFiles)
 from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.sim.experiments import Experiment, EXPERIMENTS
 
@@ -218,13 +220,29 @@ def run(root: Path, out: Path, plot: bool = True, node: bool = True,
     """
     Run the demo; return an exit code.
 
+    ``accuracy.md`` and the figures are drawn into a hidden staging folder in ``out`` and moved
+    into ``out`` together at the end, so an interrupted or failed demo leaves none of them (and
+    no ``out`` it created).
+
     :param required: every carried bag must be in ``root``; otherwise a missing one is
         simulated in memory (an installed package has no ``bags/``).
+    :returns: 0 on success; 2 for a missing or unusable carried bag or truth, or an ``out``
+        that cannot be written; 130 on SIGINT, 143 on SIGTERM (one ``error:`` line).
     """
+    staging = StagedFiles(out)
+    try:
+        return _run(root, staging, plot, node, required)
+    except INTERRUPTS as exc:
+        return report(exc, outputs_text((), [out]) if staging.done else outputs_text([out]))
+
+
+def _run(root: Path, staging: StagedFiles, plot: bool, node: bool, required: bool) -> int:
+    """Track, score and print, then write through ``staging``; return the exit code."""
     from imu_planar_odom.io.errors import IoError
     from imu_planar_odom.sim.experiments import heading_drift_at_rest, PAPER_ZERO_DRIFT_OFFSET_G
     from imu_planar_odom.sim.motion import G
     from imu_planar_odom.viz.accuracy import render_markdown
+    out = staging.folder
     started = time.monotonic()
     try:
         results = [_track(exp, root, node, required) for exp in EXPERIMENTS]
@@ -245,25 +263,30 @@ def run(root: Path, out: Path, plot: bool = True, node: bool = True,
     print()
     print(table)
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / 'accuracy.md').write_text(table, encoding='utf-8')
-        print(f'wrote {out / "accuracy.md"}')
-        if plot:
-            by_key = {r.experiment.key: r for r in results}
-            score_by_key = {r.experiment.key: s for r, s in zip(results, scores)}
-            for f in _figures(by_key, score_by_key, out):
-                print(f'wrote {f}')
+        with staging as stage:
+            (stage / 'accuracy.md').write_text(table, encoding='utf-8')
+            files = [stage / 'accuracy.md']
+            if plot:
+                by_key = {r.experiment.key: r for r in results}
+                score_by_key = {r.experiment.key: s for r, s in zip(results, scores)}
+                files += _figures(by_key, score_by_key, stage)
     except OSError as err:
         print(f'error: {out}: cannot write: {err}', file=sys.stderr)
         return 2
+    for f in files:
+        print(f'wrote {out / f.name}')
     print(f'demo: done in {time.monotonic() - started:.1f} s')
     return 0
 
 
+@exits_on_signals
 def main(argv: list[str] | None = None) -> int:
-    """Parse arguments and run the demo."""
+    """Parse arguments and run the demo; return the exit code (see :func:`run`)."""
     parser = argparse.ArgumentParser(
         prog='demo', description=__doc__.split('\n\n')[1].replace('\n', ' '),
+        epilog='exit codes: 0 ok; 2 a missing or unusable carried bag or truth, or an --out '
+               'that cannot be written; 130 on Ctrl-C (SIGINT), 143 on SIGTERM: accuracy.md '
+               'and the figures are written together at the end or not at all.',
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     parser.add_argument('--bags', type=Path, default=None,
                         help='folder of the carried bags (default: bags/ here, or simulate '

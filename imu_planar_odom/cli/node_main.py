@@ -12,16 +12,20 @@ from __future__ import annotations
 import argparse
 from collections.abc import Callable
 import sys
-from typing import Any
+from typing import Any, TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from imu_planar_odom.ros.param_guard import ParamSources
 
 
 def run_node(argv: list[str] | None, prog: str, description: str, epilog: str,
-             make_node: Callable[[], Any]) -> int:
+             make_node: Callable[[ParamSources], Any]) -> int:
     """
     Parse the arguments, run the node ``make_node()`` builds until shutdown; return the code.
 
     :param argv: the full argument vector (``sys.argv`` when None), ROS arguments included.
-    :param make_node: imports and builds the node (after ``rclpy.init``).
+    :param make_node: imports and builds the node (after ``rclpy.init``), given where its
+        parameter overrides came from (so that it can refuse unknown ones).
     :returns: 0 after a clean shutdown, 2 on bad arguments or a node that cannot start.
     """
     args = sys.argv if argv is None else argv
@@ -38,11 +42,12 @@ def run_node(argv: list[str] | None, prog: str, description: str, epilog: str,
         return 2
 
     from imu_planar_odom.ros.errors import StartupError
+    from imu_planar_odom.ros.param_guard import ParamSources
 
     rclpy.init(args=args)
     node = None
     try:
-        node = make_node()
+        node = make_node(ParamSources.from_argv(args))
         rclpy.spin(node)
     except StartupError as err:
         print(f'error: {err}', file=sys.stderr)

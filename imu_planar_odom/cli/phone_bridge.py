@@ -49,9 +49,9 @@ for a non-loopback address, unreadable token or TLS files (one error: line).
 
 def main(argv: list[str] | None = None) -> int:
     """Run the node until Ctrl-C; return 0, or 2 with one ``error:`` line on bad parameters."""
-    def make_node() -> object:
+    def make_node(sources: object) -> object:
         from imu_planar_odom.ros.bridge_node import PhoneBridgeNode
-        return PhoneBridgeNode()
+        return PhoneBridgeNode(param_sources=sources)
 
     return run_node(argv, 'phone_bridge', DESCRIPTION,
                     EPILOG.format(table=bridge_help_table()), make_node)

@@ -6,19 +6,29 @@
 is what the tracker integrates. ``--rate 0`` is lossless and as fast as the subscriber takes
 the messages: reliable, keep all, started once a subscription has matched, in windows that
 wait for every message to be acknowledged.
+
+Like a node, it ends cleanly on Ctrl-C (SIGINT) or SIGTERM: playback stops, rclpy shuts down,
+one line says how many messages were published, and the exit code is 0. rclpy's own signal
+handlers are left out (they would invalidate the context under a running ``publish``); the
+signals arrive as KeyboardInterrupt and :class:`~imu_planar_odom.io.errors.TerminatedError`
+instead (:func:`~imu_planar_odom.cli.interrupt.sigterm_raises`).
 """
 
 from __future__ import annotations
 
 import argparse
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 import sys
 import time
 
+from imu_planar_odom.cli.interrupt import (
+    forget_unhandled_interrupt, ignore_signals, INTERRUPTS, signal_name, signals_deferred,
+    sigterm_raises)
 from imu_planar_odom.cli.progress import Progress
 
-EXIT_OK, EXIT_FAILURE, EXIT_USAGE, EXIT_SIGINT = 0, 1, 2, 130
+EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
 
 _DESCRIPTION = """\
 Publish the sensor_msgs/Imu messages of a rosbag2 bag (directory or .mcap) on the topic
@@ -36,9 +46,31 @@ examples:
   replay walk_bag --rate 1
   replay walk_bag --rate 0 --ros-args -r imu:=/phone/imu
   ros2 run imu_planar_odom tracker --ros-args -p imu_qos:=reliable   # in another shell
+
+exit codes: 0 replayed, or stopped by Ctrl-C (SIGINT) or SIGTERM (one line says how many
+messages were published); 1 the replay failed (--rate 0 without a subscriber or into a
+best-effort one, messages not acknowledged); 2 bad arguments, --ros-args or bag.
 """
 
 ACK_WINDOW = 5000
+
+#: Longest single wait for acknowledgements, s: a signal is handled between two waits.
+ACK_SLICE_S = 0.1
+
+
+@dataclass
+class Played:
+    """
+    How far a replay got, for the line printed when it is stopped.
+
+    :param sent: messages published so far.
+    :param total: messages in the bag (None until it has been read).
+    :param quiet: ``--quiet`` was given (known once the arguments are parsed).
+    """
+
+    sent: int = 0
+    total: int | None = None
+    quiet: bool = False
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -97,9 +129,27 @@ def _wait_for_subscriber(pub: object, wait_s: float) -> bool:
     return True
 
 
-def play(node: object, bag: object, rate: float, wait_s: float, quiet: bool) -> int:
-    """Publish every message of ``bag`` from ``node``; return the exit code."""
+def _all_acked(pub: object, timeout_s: float) -> bool:
+    """Return True once every message ``pub`` sent is acknowledged, False after ``timeout_s``."""
     from rclpy.duration import Duration
+
+    deadline = time.monotonic() + timeout_s
+    while True:
+        left = deadline - time.monotonic()
+        # Short waits: a wait blocks in C, where Python cannot run the signal handlers.
+        if pub.wait_for_all_acked(Duration(seconds=max(0.0, min(ACK_SLICE_S, left)))):
+            return True
+        if left <= ACK_SLICE_S:
+            return False
+
+
+def play(node: object, bag: object, rate: float, wait_s: float, quiet: bool,
+         played: Played | None = None) -> int:
+    """
+    Publish every message of ``bag`` from ``node``; return the exit code.
+
+    :param played: counts the messages published as they go (for an interrupted replay).
+    """
     from rclpy.qos import QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
     from sensor_msgs.msg import Imu
 
@@ -133,7 +183,9 @@ def play(node: object, bag: object, rate: float, wait_s: float, quiet: bool) -> 
             print(f'warning: {", ".join(lossy)} on {topic} may drop messages it does not take '
                   'in time', file=sys.stderr)
     log = bag.log_time_ns
-    ack = Duration(seconds=60)
+    ack_s = 60.0
+    played = played if played is not None else Played()
+    played.total = n
     sent = 0
     t_wall0 = time.monotonic()
     with Progress(f'replaying {bag.topic} -> {topic}', quiet=quiet) as progress:
@@ -145,14 +197,15 @@ def play(node: object, bag: object, rate: float, wait_s: float, quiet: bool) -> 
                     time.sleep(delay)
             pub.publish(m)
             sent += 1
-            if lossless and sent % ACK_WINDOW == 0 and not pub.wait_for_all_acked(ack):
+            played.sent = sent
+            if lossless and sent % ACK_WINDOW == 0 and not _all_acked(pub, ack_s):
                 print(f'error: the subscriber stopped acknowledging after {sent} of {n} '
                       'messages', file=sys.stderr)
                 return EXIT_FAILURE
             progress(sent, n)
     # Reliable subscribers acknowledge; without this wait the tail of the replay would die
     # with the process. Best-effort subscribers owe no acknowledgement.
-    if not pub.wait_for_all_acked(ack if lossless else Duration(seconds=5)):
+    if not _all_acked(pub, ack_s if lossless else 5.0):
         print(f'error: not every message was acknowledged ({n} sent)', file=sys.stderr)
         return EXIT_FAILURE
     if not quiet:
@@ -163,7 +216,31 @@ def play(node: object, bag: object, rate: float, wait_s: float, quiet: bool) -> 
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run ``replay``; return 0, 1 on a failed replay, 2 on bad arguments or input."""
+    """
+    Run ``replay``; return 0, 1 on a failed replay, 2 on bad arguments or input.
+
+    SIGINT and SIGTERM stop it: one ``replay: stopped by …`` line (unless ``--quiet``), rclpy
+    shut down, and 0, as for a node.
+    """
+    played = Played()
+    with sigterm_raises():
+        try:
+            return _main(argv, played)
+        except INTERRUPTS as exc:
+            ignore_signals()  # a second Ctrl-C changes nothing now
+            forget_unhandled_interrupt()  # exit 0, not death by SIGINT (see there)
+            if 'rclpy' in sys.modules:  # interrupted right after rclpy.init
+                import rclpy
+                rclpy.try_shutdown()
+            if not played.quiet:
+                total = f' of {played.total}' if played.total is not None else ''
+                print(f'replay: stopped by {signal_name(exc)} after publishing {played.sent}'
+                      f'{total} messages', flush=True)
+            return EXIT_OK
+
+
+def _main(argv: list[str] | None, played: Played) -> int:
+    """Parse, read the bag and publish it; return the exit code. Interrupts propagate."""
     args_all = sys.argv if argv is None else ['replay', *argv]
     from rclpy.utilities import remove_ros_args
 
@@ -175,6 +252,7 @@ def main(argv: list[str] | None = None) -> int:
     except RuntimeError as err:  # rclpy's RCLInvalidROSArgsError
         print(f'error: bad --ros-args: {" ".join(str(err).split())}', file=sys.stderr)
         return EXIT_USAGE
+    played.quiet = args.quiet
     if args.rate < 0 or args.rate != args.rate:
         print(f'error: --rate must be >= 0, got {args.rate:g}', file=sys.stderr)
         return EXIT_USAGE
@@ -187,20 +265,19 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
 
     import rclpy
-    from rclpy.executors import ExternalShutdownException
+    from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=args_all)
+    played.total = len(bag.recording)
+    rclpy.init(args=args_all, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
         node = rclpy.create_node('replay')
-        return play(node, bag, args.rate, args.wait, args.quiet)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        print('replay: interrupted', file=sys.stderr)
-        return EXIT_SIGINT
+        return play(node, bag, args.rate, args.wait, args.quiet, played)
     finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        with signals_deferred():  # raised once rclpy is down
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
 
 
 if __name__ == '__main__':

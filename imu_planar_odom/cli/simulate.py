@@ -18,6 +18,8 @@ from pathlib import Path
 import shutil
 import sys
 
+from imu_planar_odom.cli.interrupt import (
+    exits_on_signals, INTERRUPTS, outputs_text, report, signals_deferred)
 from imu_planar_odom.sim.phone import PhoneModel, Sampling
 from imu_planar_odom.sim.scenarios import SCENARIOS
 
@@ -56,20 +58,33 @@ def _epilog() -> str:
         '  simulate wheel --format phyphox -o wheel_export --truth wheel_truth.csv && '
         'csv2bag wheel_export -o wheel_bag',
         "  simulate lego-inner --tilt-shift-g 0.002 -o tilted_bag   # the paper's >30 % offset",
+        '',
+        'exit codes: 0 ok; 2 bad options, an existing output without --force or a failed write; '
+        '130 on Ctrl-C',
+        '(SIGINT), 143 on SIGTERM: nothing of the run is left (the recording is removed when '
+        'its truth is not written).',
     ]
     return '\n'.join(lines)
 
 
 def command(name: str, out: Path, sampling: Sampling, fmt: str = 'bag',
             truth_csv: Path | None = None, force: bool = False) -> int:
-    """Write the recording (and the truth); print ``error: …`` and return 2 on failure."""
+    """
+    Write the recording (and the truth); print ``error: …`` and return 2 on failure.
+
+    On SIGINT (KeyboardInterrupt) or SIGTERM (TerminatedError) it prints one ``error:`` line
+    naming what was not written and returns 130 or 143; a recording whose truth was not
+    written is removed, so either both outputs are new or neither is.
+    """
     from imu_planar_odom.io.atomic import check_output
     from imu_planar_odom.io.errors import IoError
     from imu_planar_odom.io.trajectory_csv import write_pose_csv
     from imu_planar_odom.sim.scenarios import simulate_scenario
 
-    run = simulate_scenario(name, sampling)
+    outputs = [out] + ([truth_csv] if truth_csv is not None else [])
+    written: list[Path] = []
     try:
+        run = simulate_scenario(name, sampling)
         if truth_csv is not None:
             check_output(truth_csv, force, [out])
         check_output(out, force)
@@ -77,6 +92,7 @@ def command(name: str, out: Path, sampling: Sampling, fmt: str = 'bag',
         if fmt == 'bag':
             from imu_planar_odom.io.bag_writer import write_imu_bag
             wrote = str(write_imu_bag(out, run.recording, force=force).path)
+            written.append(out)
             samples = len(run.recording)
         else:
             from imu_planar_odom.io.phone_export import write_phone_export
@@ -84,30 +100,40 @@ def command(name: str, out: Path, sampling: Sampling, fmt: str = 'bag',
             s = run.streams
             export = write_phone_export(fmt, out, sampling.start_ns, s.accel_ns, s.accel,
                                         s.gyro_ns, s.gyro, force=force)
+            written.append(out)
             # The truth at the stamps the export's readers compute from its text.
             truth = truth_at(SCENARIOS[name].motion(), export.gyro_stamp_ns,
                              sampling.motion_start_ns)
             wrote = f'{fmt} export {export.folder} ({", ".join(export.files)})'
             samples = int(export.gyro_stamp_ns.shape[0])
         if truth_csv is not None:
-            try:
-                write_pose_csv(truth_csv, truth.stamp_ns, truth.x, truth.y, truth.yaw, truth.v,
-                               truth.d, force=force)
-            except IoError:
-                shutil.rmtree(out, ignore_errors=True)  # no recording without its truth
-                raise
+            write_pose_csv(truth_csv, truth.stamp_ns, truth.x, truth.y, truth.yaw, truth.v,
+                           truth.d, force=force)
+            written.append(truth_csv)
+        print(f'{name}: {SCENARIOS[name].description}')
+        print(f'  {samples} gyroscope samples at {sampling.rate_hz:g} Hz, {sampling.rest_s:g} s '
+              f'rest before and {sampling.rest_after_s:g} s after, true path '
+              f'{truth.d[-1]:.3f} m, seed {sampling.seed}'
+              + (f', tilt shift {sampling.tilt_shift_g:g} g' if sampling.tilt_shift_g else '')
+              + (f', jitter {sampling.jitter:g}' if sampling.jitter else '')
+              + (f', drop {sampling.drop:g}' if sampling.drop else ''))
+        print(f'wrote {wrote}' + (f' and {truth_csv}' if truth_csv is not None else ''))
     except IoError as err:
+        _drop_without_truth(out, truth_csv, written)
         print(f'error: {err}', file=sys.stderr)
         return EXIT_USAGE
-    print(f'{name}: {SCENARIOS[name].description}')
-    print(f'  {samples} gyroscope samples at {sampling.rate_hz:g} Hz, {sampling.rest_s:g} s rest '
-          f'before and {sampling.rest_after_s:g} s after, true path {truth.d[-1]:.3f} m, seed '
-          f'{sampling.seed}' + (f', tilt shift {sampling.tilt_shift_g:g} g'
-                                if sampling.tilt_shift_g else '')
-          + (f', jitter {sampling.jitter:g}' if sampling.jitter else '')
-          + (f', drop {sampling.drop:g}' if sampling.drop else ''))
-    print(f'wrote {wrote}' + (f' and {truth_csv}' if truth_csv is not None else ''))
+    except INTERRUPTS as exc:
+        _drop_without_truth(out, truth_csv, written)
+        return report(exc, outputs_text([p for p in outputs if p not in written], written))
     return EXIT_OK
+
+
+def _drop_without_truth(out: Path, truth_csv: Path | None, written: list[Path]) -> None:
+    """Remove the recording from ``written`` and the disk when its truth was not written."""
+    if truth_csv is not None and out in written and truth_csv not in written:
+        with signals_deferred():  # a second Ctrl-C must not cut the removal short
+            shutil.rmtree(out, ignore_errors=True)  # no recording without its truth
+        written.remove(out)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -148,8 +174,9 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@exits_on_signals
 def main(argv: list[str] | None = None) -> int:
-    """Parse arguments and write the recording; return the exit code."""
+    """Parse arguments and write the recording; return the exit code (130/143 interrupted)."""
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

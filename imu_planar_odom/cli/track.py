@@ -17,6 +17,8 @@ from typing import Callable, Sequence, TYPE_CHECKING
 from imu_planar_odom.cli.arguments import (
     ACCEL_UNITS, argtype, FORMAT_CHOICES, GYRO_UNITS, parse_columns, parse_start_time,
     TIME_UNITS)
+from imu_planar_odom.cli.interrupt import (
+    exits_on_signals, INTERRUPTS, outputs_text, report, StagedFiles)
 from imu_planar_odom.cli.progress import Progress
 from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.errors import ConfigError
@@ -60,6 +62,10 @@ examples:
   track lego_bag -o traj.csv --truth lego_truth.csv   # score against simulate --truth
   track ~/Downloads/phyphox_export.zip --algorithm 2 --rest-duration 0.4 -o traj.csv \\
       --bag-out traj_bag        # /odom and /path for Foxglove
+
+exit codes: 0 ok; 1 no still window to calibrate on; 2 bad input, options or outputs (one
+error: line); 130 on Ctrl-C (SIGINT), 143 on SIGTERM: every output is written whole or not
+at all (an existing one is kept), and the error: line names those not written.
 """
 
 _CORE_FLAGS = {f.name: '--' + f.name.replace('_', '-') for f in fields(TrackerConfig)}
@@ -81,7 +87,9 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
         ``'zero-drift'`` (offsets fitted so the velocity is zero at every stop; offline only).
     :param bias_file: write the final biases there (the node's ``bias_file`` format).
     :param use_bias_file: start from the biases in ``bias_file`` instead of a rest window.
-    :returns: 0 on success, 1 if no rest window was found, 2 on bad input or output.
+    :returns: 0 on success, 1 if no rest window was found, 2 on bad input or output; 130 on
+        SIGINT (KeyboardInterrupt), 143 on SIGTERM (TerminatedError), with one ``error:`` line
+        naming the outputs not written (each output is written whole or not at all).
     """
     from imu_planar_odom.core.offline import track_arrays, track_zero_drift
     from imu_planar_odom.io.atomic import check_output
@@ -89,6 +97,11 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
     from imu_planar_odom.io.trajectory_csv import write_trajectory_csv
 
     say = (lambda *_: None) if quiet else (lambda text: print(text))
+    planned = [p for p in (out, bias_file if not use_bias_file else None, bag_out, plot_dir)
+               if p is not None]
+    written: list[Path] = []
+    new_plot_dir = plot_dir is not None and not (plot_dir.exists() or plot_dir.is_symlink())
+    plots = StagedFiles(plot_dir) if plot_dir is not None else None
     try:
         protected = [*inputs] + ([truth_csv] if truth_csv is not None else [])
         check_output(out, force, protected)
@@ -173,14 +186,17 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
         tr = result.trajectory
         score_lines = _score(truth, truth_csv, tr) if truth is not None else []
         write_trajectory_csv(out, tr, force=force)
+        written.append(out)
         if bias_file is not None and not use_bias_file and result.final_bias is not None:
             from imu_planar_odom.io.bias_file import write_bias_file
             write_bias_file(bias_file, result.final_bias, cfg.forward_axis,
                             int(tr.stamp_ns[-1]))
+            written.append(bias_file)
             say(f'wrote the biases to {bias_file}')
         c = result.counters
         dropped = {k: v for k, v in c.as_dict().items()
-                   if k in ('non_finite', 'not_after', 'gaps', 'time_jumps', 'face_down') and v}
+                   if k in ('non_finite', 'zero_stamp', 'not_after', 'gaps', 'time_jumps',
+                            'face_down') and v}
         mode = 'zero-drift' if fit is not None else ('zupt' if cfg.zupt else 'rest')
         say(f'algorithm {cfg.algorithm}, biases {mode}: {len(tr)} poses '
             f'({int(tr.stationary.sum())} stationary); final x={tr.x[-1]:+.3f} m, '
@@ -199,6 +215,7 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
                                          twist_cov_diag=twist_cov, force=force,
                                          path_period_s=1.0, path_min_distance_m=0.01,
                                          path_max_poses=1000, v_left=tr.v_left)
+            written.append(bag_out)
             say(f'wrote {bag_out} ({summary.message_count} messages: /odom, /path)')
         if plot_dir is not None:
             from imu_planar_odom.viz.plots import plot_recording, Track
@@ -208,11 +225,22 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
                 tracks.insert(0, Track('ground truth', truth['t'], truth['x'], truth['y'],
                                        yaw=truth['yaw'], v=truth['v'], d=truth['d'],
                                        style='k:'))
-            files = plot_recording(tracks, plot_dir, f'{label}: {Path(inputs[0]).name}')
-            say('wrote ' + ', '.join(str(f) for f in files))
+            with plots as stage:
+                files = plot_recording(tracks, stage, f'{label}: {Path(inputs[0]).name}')
+            written.append(plot_dir)
+            say('wrote ' + ', '.join(str(plot_dir / f.name) for f in files))
     except IoError as err:
         print(f'error: {err}', file=sys.stderr)
         return EXIT_USAGE
+    except INTERRUPTS as exc:
+        if plots is not None and plots.done and plot_dir not in written:
+            written.append(plot_dir)
+        elif new_plot_dir and plot_dir not in written:
+            try:
+                plot_dir.rmdir()  # made by the check before any work, and still empty
+            except OSError:
+                pass
+        return report(exc, outputs_text([p for p in planned if p not in written], written))
     return EXIT_OK
 
 
@@ -324,6 +352,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@exits_on_signals
 def main(argv: list[str] | None = None) -> int:
     """Run ``track`` with ``argv`` (default ``sys.argv[1:]``); return the exit code."""
     parser = build_parser()

@@ -38,9 +38,9 @@ example:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the node until Ctrl-C; return 0, or 2 with one ``error:`` line on bad parameters."""
-    def make_node() -> object:
+    def make_node(sources: object) -> object:
         from imu_planar_odom.ros.node import TrackerNode
-        return TrackerNode()
+        return TrackerNode(param_sources=sources)
 
     return run_node(argv, 'tracker', DESCRIPTION, EPILOG.format(table=help_table()), make_node)
 

@@ -20,11 +20,13 @@ from dataclasses import dataclass
 import math
 
 from imu_planar_odom.core.config import TrackerConfig
-from imu_planar_odom.core.errors import FaceDownError
+from imu_planar_odom.core.errors import FaceDownError, NoGravityError
 from imu_planar_odom.core.frames import axis_map
 from imu_planar_odom.core.noise import DEFAULT_LAGS, long_run_std, predictive_factor
 import numpy as np
 
+#: A rest window whose mean specific force is below this, m/s² (half of g), has no gravity.
+MIN_GRAVITY = 4.9
 #: A rest window holds at least this many samples, however short ``rest_duration`` is.
 MIN_REST_SAMPLES = 10
 
@@ -102,7 +104,8 @@ def bias_from_window(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
     :param stamp_ns: (n,) int64 stamps, ns.
     :param accel: (n, 3) specific force, m/s², phone frame.
     :param gyro: (n, 3) rate, rad/s, phone frame.
-    :raises FaceDownError: the mean a_z is negative (screen down).
+    :raises FaceDownError: the mean a_z is negative (screen down); :class:`NoGravityError`
+        (a kind of it) when the mean is far below g (all-zero messages).
     """
     n = accel.shape[0]
     a_mean = accel.mean(axis=0)
@@ -110,6 +113,12 @@ def bias_from_window(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
     a_std = accel.std(axis=0, ddof=1)
     g_std = gyro.std(axis=0, ddof=1)
     tilt = math.degrees(math.atan2(math.hypot(a_mean[0], a_mean[1]), a_mean[2]))
+    norm = float(np.linalg.norm(a_mean))
+    if norm < MIN_GRAVITY:
+        raise NoGravityError(
+            f'no gravity in the accelerometer: |mean a| = {norm:.2f} m/s² over the rest '
+            'window (all-zero messages, or linear acceleration without g?); the tracker needs '
+            'specific force with gravity, +9.81 m/s² on z face-up')
     if a_mean[2] < 0.0:
         raise FaceDownError(
             f'phone is face-down: mean a_z = {a_mean[2]:+.2f} m/s² over the rest window '

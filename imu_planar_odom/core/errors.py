@@ -16,3 +16,7 @@ class FaceDownError(CoreError):
     The equations assume the screen faces up (+z up): integrating a face-down phone would mirror
     every turn. The estimator discards the window and waits for a face-up rest.
     """
+
+
+class NoGravityError(FaceDownError):
+    """A rest window without gravity (all-zero messages, or linear acceleration): refused."""

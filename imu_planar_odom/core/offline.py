@@ -119,6 +119,8 @@ def track_arrays(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
     counters = Counters(received=int(stamp_ns.shape[0]))
     finite = np.isfinite(accel).all(axis=1) & np.isfinite(gyro).all(axis=1)
     counters.non_finite = int((~finite).sum())
+    counters.zero_stamp = int((finite & (stamp_ns <= 0)).sum())
+    finite &= stamp_ns > 0
     t_all, a_all, g_all = stamp_ns[finite], accel[finite], gyro[finite]
     parts: list[dict[str, np.ndarray]] = []
     biases: list[RestBias] = []
@@ -327,7 +329,7 @@ def track_zero_drift(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
     stamp_ns = np.asarray(stamp_ns, dtype=np.int64)
     accel = np.asarray(accel, dtype=np.float64)
     gyro = np.asarray(gyro, dtype=np.float64)
-    finite = np.isfinite(accel).all(axis=1) & np.isfinite(gyro).all(axis=1)
+    finite = np.isfinite(accel).all(axis=1) & np.isfinite(gyro).all(axis=1) & (stamp_ns > 0)
     t, a, g = stamp_ns[finite], accel[finite], gyro[finite]
     keep = np.ones(t.shape[0], dtype=bool)
     keep[1:] = t[1:] > np.maximum.accumulate(t)[:-1]

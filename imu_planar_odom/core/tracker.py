@@ -3,7 +3,8 @@ The streaming pipeline the node runs: validate a sample, calibrate, then integra
 
 Per sample (stamps in integer ns, phone-frame m/s² and rad/s):
 
-1. Any NaN or inf: dropped (``non_finite``).
+1. Any NaN or inf: dropped (``non_finite``). A stamp of 0 (or before 1970: an unset
+   ``header.stamp``): dropped (``zero_stamp``).
 2. A stamp earlier than the previous accepted one by more than ``time_jump_reset``: a looping
    bag or a restarted phone; calibration restarts from scratch, pose back to the origin
    (``time_jumps``). Any other stamp not after the previous one: dropped (``not_after``).
@@ -54,6 +55,7 @@ class Status(enum.Enum):
     NOT_AFTER = 'not_after'
     TIME_JUMP = 'time_jump'
     FACE_DOWN = 'face_down'
+    ZERO_STAMP = 'zero_stamp'
 
 
 @dataclass
@@ -67,6 +69,7 @@ class Counters:
     gaps: int = 0
     time_jumps: int = 0
     face_down: int = 0
+    zero_stamp: int = 0
     calibrations: int = 0
     stationary: int = 0
     stops: int = 0
@@ -92,6 +95,7 @@ class Update:
     :param message: a sentence for the log on refusals, resets and stops, else empty.
     :param stop: ``'begin'`` or ``'end'`` when a stop begins or ends at this sample, else
         empty.
+    :param gap_s: for GAP, the step not integrated across, s.
     """
 
     status: Status
@@ -103,6 +107,7 @@ class Update:
     message: str = ''
     stop: str = ''
     cov: OdometryCovariance | None = None
+    gap_s: float = 0.0
 
     @property
     def stationary(self) -> bool:
@@ -194,6 +199,9 @@ class PlanarTracker:
                 and math.isfinite(wx) and math.isfinite(wy) and math.isfinite(wz)):
             c.non_finite += 1
             return Update(Status.NON_FINITE, stamp_ns)
+        if stamp_ns <= 0:  # an unset header.stamp: dropped, never taken for a jump back
+            c.zero_stamp += 1
+            return Update(Status.ZERO_STAMP, stamp_ns)
         jumped = False
         last = self._last_ns
         if last is not None:
@@ -221,7 +229,7 @@ class PlanarTracker:
                 self._detector.reset()
             return Update(Status.GAP, stamp_ns, message=(
                 f'gap of {dt_ns * 1e-9:.3f} s > max_dt {self.cfg.max_dt:g} s: '
-                f'not integrated across'))
+                f'not integrated across'), gap_s=dt_ns * 1e-9)
         dt = dt_ns * 1e-9
         b = self.bias
         m = self._map

@@ -4,6 +4,10 @@ Read ``sensor_msgs/msg/Imu`` messages from a rosbag2 bag into an :class:`ImuReco
 Reads rosbag2 directories (``metadata.yaml`` plus MCAP or SQLite3 storage) and bare ``.mcap``
 (or ``.db3``) storage files with ``rosbags``, so no ROS install is needed. Message definitions
 come from the bag when it embeds them, else from the Jazzy typestore.
+
+A damaged bag (truncated or corrupted MCAP, unreadable metadata.yaml, unknown storage) raises
+:class:`BagError` with one line naming the bag: whatever rosbags' parsers raise on bytes they
+cannot make sense of (struct errors, absurd record sizes, bad message definitions) is caught.
 """
 
 from __future__ import annotations
@@ -25,6 +29,9 @@ IMU_TYPE = 'sensor_msgs/msg/Imu'
 
 #: Storage files rosbags reads without a metadata.yaml, by suffix.
 STORAGE_SUFFIXES = ('.mcap', '.db3')
+
+#: Characters of a rosbags error message kept in a BagError.
+REASON_CHARS = 300
 
 _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
@@ -85,15 +92,23 @@ def _check_path(path: Path) -> None:
                    f'a {" or ".join(STORAGE_SUFFIXES)} storage file)')
 
 
+def _reason(err: BaseException) -> str:
+    """Return an exception's message on one line, cut to :data:`REASON_CHARS` characters."""
+    text = ' '.join(str(err).split()) or type(err).__name__
+    if not isinstance(err, (AnyReaderError, ReaderError, OSError)):
+        text = f'{type(err).__name__}: {text}'
+    return text if len(text) <= REASON_CHARS else text[:REASON_CHARS - 4] + ' ...'
+
+
 @contextmanager
 def _open(path: Path) -> Iterator[AnyReader]:
-    """Open ``path`` with rosbags' AnyReader, turning its errors into BagError."""
+    """Open ``path`` with rosbags' AnyReader, turning any error of it into BagError."""
     _check_path(path)
     try:
         reader = AnyReader([path], default_typestore=_TYPESTORE)
         reader.open()
-    except (AnyReaderError, ReaderError, OSError, KeyError, ValueError) as err:
-        raise BagError(f'{path}: cannot open as a rosbag2 bag: {err}') from err
+    except Exception as err:  # rosbags' parsers raise anything on damaged bytes
+        raise BagError(f'{path}: cannot open as a rosbag2 bag: {_reason(err)}') from err
     try:
         yield reader
     finally:
@@ -162,53 +177,73 @@ def read_imu_bag(path: Path, topic: str | None = None) -> ImuBag:
         topics = _topics(reader)
         name = _pick_topic(path, topics, topic)
         conns: list[Connection] = [c for c in reader.connections if c.topic == name]
-        log_times: list[int] = []
-        stamps: list[int] = []
-        accel: list[tuple[float, float, float]] = []
-        gyro: list[tuple[float, float, float]] = []
-        frames: set[str] = set()
-        first = None
         try:
-            for conn, log_time, raw in reader.messages(connections=conns):
-                msg = reader.deserialize(raw, conn.msgtype)
-                if first is None:
-                    first = msg
-                log_times.append(log_time)
-                st = msg.header.stamp
-                stamps.append(st.sec * 1_000_000_000 + st.nanosec)
-                a, g = msg.linear_acceleration, msg.angular_velocity
-                accel.append((a.x, a.y, a.z))
-                gyro.append((g.x, g.y, g.z))
-                frames.add(msg.header.frame_id)
-        except (AnyReaderError, ReaderError, OSError) as err:
-            raise BagError(f'{path}: cannot read topic {name}: {err}') from err
-    if first is None:
+            raw = _decode(reader, conns)
+        except Exception as err:  # as in _open: damaged bytes raise anything
+            raise BagError(f'{path}: cannot read topic {name} (truncated or corrupted?): '
+                           f'{_reason(err)}') from err
+    if raw is None:
         raise BagError(f'{path}: topic {name} has no messages')
-
-    log_arr = np.asarray(log_times, dtype=np.int64)
+    log_arr, stamp_arr, accel, gyro, frames, cov = raw
     order = np.argsort(log_arr, kind='stable')
-    stamp_arr = np.asarray(stamps, dtype=np.int64)[order]
+    stamp_arr = stamp_arr[order]
     notes: list[str] = []
     if stamp_arr.size > 1 and not (np.diff(stamp_arr) > 0).all():
         bad = int((np.diff(stamp_arr) <= 0).sum())
         notes.append(f'{bad} header stamps do not increase in log-time order')
-    if len(frames) > 1:
-        notes.append(f'several frame_ids on {name}: {", ".join(sorted(frames))}; using the '
-                     f'first, {first.header.frame_id}')
+    if len(set(frames)) > 1:
+        notes.append(f'several frame_ids on {name}: {", ".join(sorted(set(frames)))}; using '
+                     f'the first, {frames[0]}')
     rec = ImuRecording(
         stamp_ns=stamp_arr,
-        accel=np.asarray(accel, dtype=np.float64).reshape(-1, 3)[order],
-        gyro=np.asarray(gyro, dtype=np.float64).reshape(-1, 3)[order],
+        accel=accel[order],
+        gyro=gyro[order],
         source_format='bag',
         time_base=f'header.stamp of each {IMU_TYPE} message on {name} (UTC epoch ns as '
                   'recorded)',
         sources=(str(path),),
         notes=tuple(notes),
     )
-    cov = ImuCovariances(
-        accel=np.asarray(first.linear_acceleration_covariance, dtype=np.float64).reshape(3, 3),
-        gyro=np.asarray(first.angular_velocity_covariance, dtype=np.float64).reshape(3, 3),
-        orientation=np.asarray(first.orientation_covariance, dtype=np.float64).reshape(3, 3),
-    )
-    return ImuBag(recording=rec, log_time_ns=log_arr[order], frame_id=first.header.frame_id,
+    return ImuBag(recording=rec, log_time_ns=log_arr[order], frame_id=frames[0],
                   topic=name, covariances=cov)
+
+
+_Decoded = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[str], ImuCovariances]
+
+
+def _decode(reader: AnyReader, conns: list[Connection]) -> _Decoded | None:
+    """
+    Return the messages of ``conns`` as arrays, or None when there are none.
+
+    :returns: log times and header stamps (int64 ns), accel and gyro ((N, 3) float64), the
+        frame id of each message and the covariances of the first, in the bag's order.
+    :raises Exception: whatever rosbags or numpy raise on damaged messages (e.g. a corrupted
+        message definition without the fields of an Imu); the caller turns it into BagError.
+    """
+    log_times: list[int] = []
+    stamps: list[int] = []
+    accel: list[tuple[float, float, float]] = []
+    gyro: list[tuple[float, float, float]] = []
+    frames: list[str] = []
+    cov = None
+    for conn, log_time, raw in reader.messages(connections=conns):
+        msg = reader.deserialize(raw, conn.msgtype)
+        if cov is None:
+            cov = ImuCovariances(
+                accel=np.asarray(msg.linear_acceleration_covariance,
+                                 dtype=np.float64).reshape(3, 3),
+                gyro=np.asarray(msg.angular_velocity_covariance, dtype=np.float64).reshape(3, 3),
+                orientation=np.asarray(msg.orientation_covariance,
+                                       dtype=np.float64).reshape(3, 3))
+        log_times.append(log_time)
+        st = msg.header.stamp
+        stamps.append(st.sec * 1_000_000_000 + st.nanosec)
+        a, g = msg.linear_acceleration, msg.angular_velocity
+        accel.append((a.x, a.y, a.z))
+        gyro.append((g.x, g.y, g.z))
+        frames.append(str(msg.header.frame_id))
+    if cov is None:
+        return None
+    return (np.asarray(log_times, dtype=np.int64), np.asarray(stamps, dtype=np.int64),
+            np.asarray(accel, dtype=np.float64).reshape(-1, 3),
+            np.asarray(gyro, dtype=np.float64).reshape(-1, 3), frames, cov)

@@ -27,7 +27,7 @@ import re
 from imu_planar_odom.io.atomic import atomic_output_dir
 from imu_planar_odom.io.errors import OptionError, OutputError
 from imu_planar_odom.io.noise import estimate_rest_covariance
-from imu_planar_odom.io.recording import ImuRecording
+from imu_planar_odom.io.recording import ImuRecording, MAX_STAMP_NS
 import numpy as np
 from rosbags.interfaces import (
     Qos,
@@ -69,8 +69,6 @@ OFFERED_QOS = Qos(
     avoid_ros_namespace_conventions=False,
 )
 
-#: Largest stamp a ``builtin_interfaces/Time`` (int32 seconds) holds, ns.
-MAX_STAMP_NS = (2**31 - 1) * 1_000_000_000 + 999_999_999
 
 _TOPIC_RE = re.compile(r'^(/[A-Za-z_][A-Za-z0-9_]*)+$')
 _FRAME_RE = re.compile(r'^[A-Za-z0-9_][A-Za-z0-9_./-]*$')

@@ -16,6 +16,11 @@ import numpy as np
 #: A sample interval longer than this many median intervals is a gap (readers, summaries).
 GAP_FACTOR = 5.0
 
+#: Largest stamp a ``builtin_interfaces/Time`` (int32 seconds) holds, ns: 2038-01-19T03:14:07Z.
+#: Readers refuse stamps outside ``0 .. MAX_STAMP_NS`` (before 1970 or after it), so every
+#: recording they return can be written as a bag.
+MAX_STAMP_NS = (2**31 - 1) * 1_000_000_000 + 999_999_999
+
 
 def find_gaps(stamp_ns: np.ndarray, factor: float = GAP_FACTOR) -> tuple[np.ndarray, float]:
     """

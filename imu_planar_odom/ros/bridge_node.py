@@ -22,15 +22,20 @@ from pathlib import Path
 import socket
 import ssl
 import threading
+import time
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray
 from imu_planar_odom.bridge.clock import ClockMapper
 from imu_planar_odom.bridge.pipeline import BridgePipeline
 from imu_planar_odom.bridge.push_server import PushServer, PushServerConfig
 from imu_planar_odom.bridge.sensorlogger_push import PushParser
+from imu_planar_odom.core.health import ERROR, OK, SILENCE_S, WARN
 from imu_planar_odom.ros.bridge_params import check_param, PARAMS
 from imu_planar_odom.ros.conversions import fill_imu, new_imu
+from imu_planar_odom.ros.diagnostics import diagnostic_array, LevelLog, TOPIC as DIAGNOSTICS
 from imu_planar_odom.ros.errors import StartupError
+from imu_planar_odom.ros.param_guard import check_overrides
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data, QoSHistoryPolicy, QoSProfile
@@ -100,8 +105,22 @@ class PhoneBridgeNode(Node):
     """Serve (or poll) the phone, publish ``sensor_msgs/Imu``; see the module docstring."""
 
     def __init__(self, **kwargs: Any) -> None:
+        """
+        Declare and check the parameters, start the source; see the module docstring.
+
+        :param kwargs: passed to :class:`rclpy.node.Node`, but ``param_sources`` (where the
+            overrides came from: :class:`~imu_planar_odom.ros.param_guard.ParamSources`).
+        :raises StartupError: a parameter is invalid or unknown, or the source cannot start.
+        """
+        sources = kwargs.pop('param_sources', None)
         super().__init__('phone_bridge', **kwargs)
         self.p = self._declare()
+        refused, warnings = check_overrides(self._parameter_overrides, self.p, self.get_name(),
+                                            sources)
+        if refused:
+            raise StartupError(refused)
+        for line in warnings:
+            self.get_logger().warning(line)
         qos = (qos_profile_sensor_data if self.p['qos'] == 'sensor_data' else
                QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=1000,
                           reliability=QoSReliabilityPolicy.RELIABLE))
@@ -110,6 +129,13 @@ class PhoneBridgeNode(Node):
                             [a[0], 0.0, 0.0, 0.0, a[1], 0.0, 0.0, 0.0, a[2]],
                             [g[0], 0.0, 0.0, 0.0, g[1], 0.0, 0.0, 0.0, g[2]])
         self._pub = self.create_publisher(Imu, 'imu', qos)
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, 10)
+        self._level_log = LevelLog(self.get_logger(), 'phone_bridge')
+        self._last_pub_ns: int | None = None
+        self._latency_ns: int | None = None
+        self._latency_max_ns: int | None = None
+        self._period_refused = 0
+        self._period_resets = 0
         self.clock_mapper = ClockMapper(self.p['stamps'])
         self.pipeline = BridgePipeline(self.clock_mapper, self._emit, self._log)
         self.server: PushServer | None = None
@@ -135,6 +161,8 @@ class PhoneBridgeNode(Node):
             self._halt()
             raise StartupError(f'the {self.p["source"]} source cannot start: {err}') from err
         self.get_logger().info(where)
+        self._diag_timer = self.create_timer(self.p['diagnostic_period'],
+                                             self._publish_diagnostics)
 
     # -- parameters ----------------------------------------------------------------------
 
@@ -240,6 +268,81 @@ class PhoneBridgeNode(Node):
             self.poller.describe() if self.poller is not None else '')
         return f'{self.clock_mapper.describe()}; {source}'
 
+    def diagnostics(self) -> tuple[int, str, dict[str, Any]]:
+        """Return the level, message and key-values of ``/diagnostics`` now."""
+        clock, pipe = self.clock_mapper, self.pipeline
+        merge = pipe.merger.counters
+        server = self.server
+        counts = server.counts() if server is not None else {}
+        refused = sum(server.refused.values()) if server is not None else 0
+        resets = pipe.counters.restarts
+        new_refused, self._period_refused = refused - self._period_refused, refused
+        new_resets, self._period_resets = resets - self._period_resets, resets
+        silent = (None if self._last_pub_ns is None
+                  else (time.time_ns() - self._last_pub_ns) * 1e-9)
+        active = (server.session_id is not None if server is not None
+                  else bool(self.poller is not None and self.poller.measuring))
+        errors, warnings = [], []
+        if silent is None:
+            state = 'settling the clock' if pipe.held else 'waiting for the phone'
+            if not pipe.held:
+                warnings.append('waiting for the phone: no sample published yet')
+        elif silent >= SILENCE_S:
+            state = 'silent'
+            (errors if active else warnings).append(
+                f'no sample for {silent:.1f} s' + ('' if active else ' (no active session)'))
+        else:
+            state = 'publishing'
+        if new_refused:
+            warnings.append(f'{new_refused} requests refused in the last period')
+        if new_resets:
+            warnings.append(f'the merge restarted {new_resets} times in the last period')
+        level = ERROR if errors else WARN if warnings else OK
+        message = '; '.join(errors + warnings) or state
+        offset = clock.offset_ns
+        estimate = clock.estimate_ns
+        lat_max, self._latency_max_ns = self._latency_max_ns, None
+
+        def seconds(ns: int | None) -> float | None:
+            return None if ns is None else ns * 1e-9
+
+        values: dict[str, Any] = {
+            'source': self.p['source'], 'state': state, 'stamps': self.p['stamps'],
+            'clock offset ROS - phone [s]': seconds(offset),
+            'clock estimate [s]': seconds(estimate), 'clock drift [ppm]': clock.drift_ppm,
+            'clock settled': clock.settled, 'clock resets': clock.resets,
+            'published': pipe.counters.published, 'latency [s]': seconds(self._latency_ns),
+            'latency max, last period [s]': seconds(lat_max),
+            'time since last sample [s]': silent, 'held for the clock': pipe.held,
+            'not after last': pipe.counters.not_after_last,
+            'dropped at restart': pipe.counters.dropped_at_restart, 'merge late': merge.late,
+            'merge out of order': merge.out_of_order, 'merge in holes': merge.in_holes,
+            'merge before accel': merge.before_accel,
+            'batches accepted': counts.get('accepted'),
+        }
+        for reason in ('too_many_connections', 'unauthorized', 'unsupported_media',
+                       'too_large', 'timeout', 'bad_request', 'session_conflict'):
+            values[f'refused {reason}'] = counts.get(f'refused_{reason}')
+        for key, name in (('duplicate', 'duplicate'), ('too late', 'too_late'),
+                          ('missing', 'missing'), ('nonfinite', 'nonfinite')):
+            values[key] = counts.get(name)
+        foreign = counts.get('foreign')
+        values['foreign'] = (', '.join(f'{k} {v}' for k, v in sorted(foreign.items()))
+                             if foreign else '')
+        if self.poller is not None:
+            pc = self.poller.counts()
+            values['batches accepted'] = pc.get('polls')
+            values['nonfinite'] = pc.get('nonfinite')
+        return level, message, values
+
+    def _publish_diagnostics(self) -> None:
+        """Publish ``/diagnostics``; log a change of level once."""
+        level, message, values = self.diagnostics()
+        self._level_log.update(level, message)
+        self._diag_pub.publish(diagnostic_array(
+            self.get_clock().now().nanoseconds, f'{self.get_name()}: phone IMU bridge',
+            self.p['frame_id'], level, message, values))
+
     def _halt(self) -> None:
         """Stop the loop thread (idempotent)."""
         if self._thread.is_alive():
@@ -261,6 +364,11 @@ class PhoneBridgeNode(Node):
               gyro: tuple[float, float, float]) -> None:
         """Publish one merged sample (ROS stamp, m/s², rad/s, phone frame)."""
         self._pub.publish(fill_imu(self._msg, stamp_ns, accel, gyro))
+        now = time.time_ns()
+        latency = now - stamp_ns
+        self._last_pub_ns, self._latency_ns = now, latency
+        if self._latency_max_ns is None or latency > self._latency_max_ns:
+            self._latency_max_ns = latency
 
     def _log(self, level: str, message: str) -> None:
         """Log through the node's logger (one call site per severity, as rclpy requires)."""

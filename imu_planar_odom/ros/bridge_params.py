@@ -68,6 +68,8 @@ PARAMS: tuple[ParamSpec, ...] = tuple(ParamSpec(*a, read_only=True, **k) for *a,
     ('tls_key', '', '', 'PEM private key of tls_cert', {'path': True}),
     ('log_period', 10.0, 's', 'period of the clock-offset and counters log line',
      {'low': 0.5, 'high': 3600.0}),
+    ('diagnostic_period', 1.0, 's', 'period of the /diagnostics status',
+     {'low': 0.1, 'high': 60.0}),
 ))
 
 BY_NAME = {p.name: p for p in PARAMS}

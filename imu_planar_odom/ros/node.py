@@ -19,20 +19,26 @@ translates messages and parameters.
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TransformStamped
 from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.covariance import NoiseModel, yaw_rate_variance
 from imu_planar_odom.core.errors import ConfigError
+from imu_planar_odom.core.health import assess, InputMonitor, Situation
 from imu_planar_odom.core.tracker import PlanarTracker, Status, Update
-from imu_planar_odom.ros.conversions import (fill_odometry, imu_values, new_odometry,
-                                             pose_stamped, stamp_to_ns)
+from imu_planar_odom.ros.conversions import fill_odometry, imu_values, new_odometry
+from imu_planar_odom.ros.diagnostics import diagnostic_array, LevelLog, TOPIC as DIAGNOSTICS
 from imu_planar_odom.ros.errors import StartupError
+from imu_planar_odom.ros.param_guard import check_overrides
 from imu_planar_odom.ros.params import BY_NAME, check_param, PARAMS, ParamSpec
+from imu_planar_odom.ros.path_buffer import PathBuffer
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterException)
 from rclpy.node import Node
@@ -70,9 +76,13 @@ class TrackerNode(Node):
         Declare parameters, validate them, and create the interfaces.
 
         :param kwargs: passed to :class:`rclpy.node.Node` (``context``,
-            ``parameter_overrides``, ...).
-        :raises StartupError: a parameter is invalid, or ``publish_tf`` without tf2_ros.
+            ``parameter_overrides``, ...), but ``param_sources``
+            (:class:`~imu_planar_odom.ros.param_guard.ParamSources`: where the overrides
+            came from, to tell a shared ``/**`` params file from a typo).
+        :raises StartupError: a parameter is invalid or unknown, or ``publish_tf`` without
+            tf2_ros.
         """
+        sources = kwargs.pop('param_sources', None)
         super().__init__('tracker', **kwargs)
         self._values: dict[str, Any] = {}
         for spec in PARAMS:
@@ -88,6 +98,12 @@ class TrackerNode(Node):
             if problem:
                 raise StartupError(f'parameter {problem}')
             self._values[spec.name] = value
+        refused, warnings = check_overrides(self._parameter_overrides, self._values,
+                                            self.get_name(), sources)
+        if refused:
+            raise StartupError(refused)
+        for line in warnings:
+            self.get_logger().warning(line)
         self._start_bias = self._read_bias_file()
         try:
             self._tracker = PlanarTracker(self._core_config(self._values), self._start_bias)
@@ -102,7 +118,23 @@ class TrackerNode(Node):
                              reliability=QoSReliabilityPolicy.RELIABLE)
         self._stationary_pub = self.create_publisher(Bool, '~/stationary', latched)
         self._stationary: bool | None = None
-        self._sub = self.create_subscription(Imu, 'imu', self._on_imu, self._imu_qos())
+        self._monitor = InputMonitor()
+        self._counts = dict.fromkeys(Status, 0)
+        self._frame_id: str | None = None
+        self._incompatible_qos = 0
+        self._last_gap_s: float | None = None
+        self._calibration_rate: float | None = None
+        self._calibrating_since: int | None = None
+        self._refusal = ''
+        self._last_stamp_ns = 0
+        self._period_snapshot = (0, 0)
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, 10)
+        self._level_log = LevelLog(self.get_logger(), 'tracker')
+        self._sub = self.create_subscription(
+            Imu, 'imu', self._on_imu, self._imu_qos(),
+            event_callbacks=SubscriptionEventCallbacks(incompatible_qos=self._on_incompatible))
+        self._diag_timer = self.create_timer(self._values['diagnostic_period'],
+                                             self._publish_diagnostics)
         self._reset_srv = self.create_service(Trigger, '~/reset', self._on_reset)
         self._clear_path()
         self._path_timer = self.create_timer(self._values['path_period'], self._publish_path)
@@ -188,6 +220,7 @@ class TrackerNode(Node):
             return SetParametersResult(successful=False, reason=str(err))
         if tracker is not None:
             self._tracker = tracker
+            self._calibrating_since = None
             self._clear_path()
             self.get_logger().info('core parameters changed: calibrating again')
         if values['path_period'] != self._values['path_period']:
@@ -195,12 +228,13 @@ class TrackerNode(Node):
             self.destroy_timer(self._path_timer)
             self._path_timer = self.create_timer(values['path_period'], self._publish_path)
         frames = ('odom_frame', 'base_frame')
-        if any(values[k] != self._values[k] for k in frames):
+        new_frames = any(values[k] != self._values[k] for k in frames)
+        self._values = values
+        if new_frames:
             self._odom_msg = new_odometry(values['odom_frame'], values['base_frame'])
             self._clear_path()
-        self._values = values
-        if self._path_poses and len(self._path_poses) >= values['path_max_poses']:
-            self._path_poses = capped(self._path_poses, values['path_max_poses'])
+        if len(self._path) >= values['path_max_poses']:
+            self._path.cap(values['path_max_poses'])
             self._path_dirty = True  # republish the coarser path
         return SetParametersResult(successful=True)
 
@@ -208,7 +242,15 @@ class TrackerNode(Node):
 
     def _on_imu(self, msg: Imu) -> None:
         """Translate one Imu message, step the tracker, publish what it produced."""
-        u = self._tracker.step(*imu_values(msg))
+        values = imu_values(msg)
+        self._last_stamp_ns = values[0]
+        self._monitor.add(values[0], time.monotonic_ns())
+        if msg.header.frame_id != self._frame_id:
+            self._on_frame_id(msg.header.frame_id)
+        u = self._tracker.step(*values)
+        self._counts[u.status] += 1
+        if self._calibrating_since is None and u.status is Status.CALIBRATING:
+            self._calibrating_since = u.stamp_ns
         if u.state is not None:
             self._publish_state(u)
             if u.status is Status.CALIBRATED:
@@ -238,9 +280,9 @@ class TrackerNode(Node):
         last = self._path_last
         min_d = self._values['path_min_distance']
         if last is None or (s.x - last[0]) ** 2 + (s.y - last[1]) ** 2 >= min_d * min_d:
-            self._path_poses.append(pose_stamped(self._values['odom_frame'], u.stamp_ns, s))
+            self._path.append(u.stamp_ns, s.x, s.y, s.yaw)
             self._path_last = (s.x, s.y)
-            self._path_poses = capped(self._path_poses, self._values['path_max_poses'])
+            self._path.cap(self._values['path_max_poses'])
 
     def _send_tf(self, odom: Odometry) -> None:
         """Broadcast odom -> base_link from an Odometry message."""
@@ -256,6 +298,9 @@ class TrackerNode(Node):
         """Log the calibration result; warn when the phone is not level."""
         log = self.get_logger()
         bias = self._tracker.bias
+        self._calibrating_since = None
+        if bias is not None and bias.samples > 1 and bias.end_ns > bias.start_ns:
+            self._calibration_rate = (bias.samples - 1) / ((bias.end_ns - bias.start_ns) * 1e-9)
         log.info(f'calibrated: {u.message}')
         self._write_bias_file(u.stamp_ns)
         cfg = self._tracker.cfg
@@ -266,6 +311,98 @@ class TrackerNode(Node):
                         f'{self._values["max_tilt_deg"]:g} deg: gravity leaks into a_x, a_y '
                         f'and the planar pose will drift')
 
+    def _on_frame_id(self, frame_id: str) -> None:
+        """Take the first frame_id as the IMU's; warn once when another one comes."""
+        if self._frame_id is None:
+            self._frame_id = frame_id
+            return
+        if not getattr(self, '_frame_warned', False):
+            self._frame_warned = True
+            self.get_logger().warning(
+                f'Imu frame_id {frame_id!r} differs from the first one, {self._frame_id!r}: '
+                'two IMUs on one topic? The samples are used as they come (warned once)')
+
+    def _on_incompatible(self, info: Any) -> None:
+        """Count publishers offering an incompatible QoS (and say so, as rclpy would)."""
+        self._incompatible_qos = info.total_count
+        self.get_logger().warning(
+            f'a publisher on {self._sub.topic_name} offers a QoS incompatible with imu_qos '
+            f'{self._values["imu_qos"]!r} (last policy: {info.last_policy_kind.name}): none of '
+            f'its messages arrive ({info.total_count} so far)')
+
+    def _state_name(self) -> str:
+        """Return the diagnostic state: waiting for data, calibrating, stationary, tracking."""
+        if self._monitor.last_ns is None:
+            return 'waiting for data'
+        if self._tracker.bias is None:
+            return 'calibrating'
+        return 'stationary' if self._stationary else 'tracking'
+
+    def diagnostics(self) -> tuple[int, str, dict[str, object]]:
+        """Return the level, message and key-values of ``/diagnostics`` now."""
+        stats = self._monitor.stats(time.monotonic_ns())
+        c = self._counts
+        bias = self._tracker.bias
+        dropped = (c[Status.NON_FINITE] + c[Status.ZERO_STAMP] + c[Status.NOT_AFTER]
+                   + c[Status.GAP])
+        face_down = c[Status.FACE_DOWN]
+        last_dropped, last_face_down = self._period_snapshot
+        self._period_snapshot = (dropped, face_down)
+        state = self._state_name()
+        since = self._calibrating_since if bias is None else None
+        situation = Situation(state, stats, self._calibration_rate,
+                              bool(bias is not None and bias.tilt_exceeded),
+                              bias.tilt_deg if bias is not None else 0.0,
+                              face_down > last_face_down, dropped - last_dropped,
+                              (self._last_stamp_ns - since) * 1e-9 if since is not None else 0.0,
+                              self._refusal)
+        level, message = assess(situation)
+        cov = self._odom_msg.pose.covariance
+        if bias is None:
+            check = 'face-down' if face_down > last_face_down else 'not calibrated yet'
+        else:
+            check = (f'tilted {bias.tilt_deg:.1f} deg > max_tilt_deg' if bias.tilt_exceeded
+                     else f'level ({bias.tilt_deg:.1f} deg)')
+        values: dict[str, object] = {
+            'state': state,
+            'algorithm': self._values['algorithm'],
+            'bias a_fwd [m/s^2]': bias.a_fwd if bias else None,
+            'bias a_left [m/s^2]': bias.a_left if bias else None,
+            'bias w_z [rad/s]': bias.w_z if bias else None,
+            'bias a_fwd se [m/s^2]': bias.a_fwd_se if bias else None,
+            'bias a_left se [m/s^2]': bias.a_left_se if bias else None,
+            'bias w_z se [rad/s]': bias.w_z_se if bias else None,
+            'level check': check,
+            'input rate, last 5 s [Hz]': stats.rate_hz,
+            'calibration rate [Hz]': self._calibration_rate,
+            'stamp jitter [% of period]': (100 * stats.jitter if stats.jitter is not None
+                                           else None),
+            'received': sum(c.values()),
+            'integrated': c[Status.INTEGRATED],
+            'stationary': c[Status.STATIONARY],
+            'calibration': c[Status.CALIBRATING] + c[Status.CALIBRATED],
+            'time jumps': c[Status.TIME_JUMP],
+            'dropped non_finite': c[Status.NON_FINITE],
+            'dropped zero_stamp': c[Status.ZERO_STAMP],
+            'dropped not_after': c[Status.NOT_AFTER],
+            'dropped gap': c[Status.GAP],
+            'dropped face_down': face_down,
+            'last gap [s]': self._last_gap_s,
+            'time since last message [s]': stats.silent_s,
+            'incompatible QoS publishers': self._incompatible_qos,
+            'pose covariance trace x+y+yaw': (cov[0] + cov[7] + cov[35]
+                                              if bias is not None else None),
+        }
+        return level, message, values
+
+    def _publish_diagnostics(self) -> None:
+        """Publish ``/diagnostics``; log a change of level once."""
+        level, message, values = self.diagnostics()
+        self._level_log.update(level, message)
+        name = f'{self.get_name()}: IMU planar odometry'
+        self._diag_pub.publish(diagnostic_array(self.get_clock().now().nanoseconds, name,
+                                                self._frame_id or '', level, message, values))
+
     def _warn(self, u: Update) -> None:
         """Log refused or skipped samples, throttled per kind."""
         c = self._tracker.counters
@@ -273,8 +410,15 @@ class TrackerNode(Node):
             Status.NON_FINITE: f'dropped a sample with NaN/inf ({c.non_finite} so far)',
             Status.NOT_AFTER: f'dropped a sample whose stamp is not after the previous one '
                               f'({c.not_after} so far)',
+            Status.ZERO_STAMP: f'dropped a sample stamped 0 (header.stamp not set by the '
+                               f'driver?) ({c.zero_stamp} so far)',
         }.get(u.status, u.message)
+        if u.status is Status.GAP:
+            self._last_gap_s = u.gap_s
+        elif u.status is Status.FACE_DOWN:
+            self._refusal = u.message
         if u.status is Status.TIME_JUMP:
+            self._calibrating_since = u.stamp_ns
             self._clear_path()
             self.get_logger().warning(text)
             return
@@ -287,21 +431,18 @@ class TrackerNode(Node):
         if not self._path_dirty:
             return
         stamp_ns, state = self._path_latest
-        poses = self._path_poses
-        if stamp_to_ns(poses[-1].header.stamp) != stamp_ns:
-            # The path always ends at the current pose, even when it moved less than
-            # path_min_distance since the last kept one.
-            poses = poses + [pose_stamped(self._values['odom_frame'], stamp_ns, state)]
-        msg = Path()
-        msg.header.frame_id = self._values['odom_frame']
-        msg.header.stamp = poses[-1].header.stamp
-        msg.poses = poses
-        self._path_pub.publish(msg)
+        path = self._path
+        # The path always ends at the current pose, even when it moved less than
+        # path_min_distance since the last kept one.
+        extra = (b'' if path.last_stamp_ns == stamp_ns
+                 else path.record(stamp_ns, state.x, state.y, state.yaw))
+        # Kept serialised (path_buffer): a copy per publish, not a conversion per pose.
+        self._path_pub.publish(path.serialize(stamp_ns, extra))
         self._path_dirty = False
 
     def _clear_path(self) -> None:
-        """Forget the path (after a reset or a recalibration)."""
-        self._path_poses = []
+        """Forget the path (after a reset or a recalibration, or new frames)."""
+        self._path = PathBuffer(self._values['odom_frame'])
         self._path_last = None
         self._path_latest = None
         self._path_dirty = False
@@ -310,6 +451,7 @@ class TrackerNode(Node):
                   ) -> Trigger.Response:
         """Handle ``~/reset``: calibrate again, pose back to the origin."""
         self._tracker.reset()
+        self._calibrating_since = None
         self._clear_path()
         response.success = True
         response.message = ('restarted from the biases in bias_file' if self._start_bias
@@ -317,6 +459,25 @@ class TrackerNode(Node):
                             f'{self._values["rest_duration"]:g} s')
         self.get_logger().info('reset: ' + response.message)
         return response
+
+    def status_counts(self) -> dict[str, int]:
+        """Return the Imu messages taken since start by status name (across rebuilds)."""
+        return {s.value: n for s, n in self._counts.items()}
+
+    @property
+    def path_poses(self) -> int:
+        """Return the poses kept for the Path now."""
+        return len(self._path)
+
+    @property
+    def path_capped(self) -> bool:
+        """Return True once the Path has reached ``path_max_poses`` (and been thinned)."""
+        return self._path.caps > 0
+
+    @property
+    def received(self) -> int:
+        """Return the Imu messages taken since start (every status, across rebuilds)."""
+        return sum(self._counts.values())
 
     @property
     def tracker(self) -> PlanarTracker:

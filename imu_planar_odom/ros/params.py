@@ -105,6 +105,8 @@ PARAMS: tuple[ParamSpec, ...] = tuple(_core_specs()) + (
               'and each stop (empty: none)', read_only=True, path=True),
     ParamSpec('use_bias_file', False, '', 'start from the biases in bias_file instead of a '
               'rest window (a phone that cannot be held still at start)', read_only=True),
+    ParamSpec('diagnostic_period', 1.0, 's', 'period of the /diagnostics status', 0.1, 60.0,
+              read_only=True),
 )
 
 BY_NAME = {p.name: p for p in PARAMS}

@@ -17,11 +17,12 @@ from collections.abc import Callable, Mapping, Sequence
 import dataclasses
 from pathlib import Path
 
+from imu_planar_odom.io.errors import MissingSensorError
 from imu_planar_odom.io.phone_csv import generic, matlab, phyphox, sensorlog, sensorlogger
 from imu_planar_odom.io.phone_csv.detect import detect_format, select_recording
 from imu_planar_odom.io.phone_csv.inputs import expand_inputs
 from imu_planar_odom.io.phone_csv.options import FORMATS, ReadOptions
-from imu_planar_odom.io.phone_csv.table import Probe, probe, ProgressMeter
+from imu_planar_odom.io.phone_csv.table import header_summary, Probe, probe, ProgressMeter
 from imu_planar_odom.io.recording import ImuRecording
 
 __all__ = ['FORMATS', 'detect_format', 'read_recording']
@@ -74,7 +75,15 @@ def read_recording(
         selection = select_recording(probes, fmt)
         fmt, chosen, ignored = selection.fmt, selection.probes, selection.ignored
     meter = ProgressMeter(sum(p.source.size for p in chosen), progress)
-    rec = READERS[fmt](chosen, opts, meter)
+    try:
+        rec = READERS[fmt](chosen, opts, meter)
+    except MissingSensorError as err:
+        if not ignored:
+            raise
+        # The sensor may be in a file whose header no app's reader recognised: show it.
+        unread = [p for p in probes if p.label in ignored]
+        raise MissingSensorError(err.path, f'{err.message}; files not recognised (ignored): '
+                                 f'{header_summary(unread)}', err.line) from err
     meter.finish()
     if ignored:
         shown = ', '.join(ignored[:5]) + (f', ... ({len(ignored)} files)'

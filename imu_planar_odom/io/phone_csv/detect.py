@@ -18,7 +18,7 @@ from pathlib import Path
 from imu_planar_odom.io.errors import MultipleRecordingsError, UnknownFormatError
 from imu_planar_odom.io.phone_csv import matlab, phyphox, sensorlog, sensorlogger
 from imu_planar_odom.io.phone_csv.inputs import expand_inputs
-from imu_planar_odom.io.phone_csv.table import header_summary, Probe, probe
+from imu_planar_odom.io.phone_csv.table import header_summary, Probe, probe, shown
 
 #: App -> classifier returning ``'data'``, ``'meta'`` or ``None`` for a probed file.
 #: The order matters only for headers two apps could share (none known).
@@ -92,7 +92,8 @@ def select_recording(probes: Sequence[Probe], fmt: str = 'auto') -> Selection:
                     f'{fmt} headers'
                 raise UnknownFormatError(p.label, f'unknown format: expected {expected} '
                                          f'(formats: {", ".join(CLASSIFIERS)}, or generic with '
-                                         f'a column mapping); headers seen: {list(p.header)}',
+                                         f'a column mapping); headers seen: '
+                                         f'{shown(list(p.header))}',
                                          p.header_line)
             ignored.append(p.label)
         elif kind[1] == 'data':

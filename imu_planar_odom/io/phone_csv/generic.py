@@ -13,11 +13,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from imu_planar_odom.io.errors import InputError, MultipleRecordingsError
-from imu_planar_odom.io.phone_csv.merge import build_recording, make_stream
+from imu_planar_odom.io.phone_csv.merge import build_recording, make_stream, to_stamps
 from imu_planar_odom.io.phone_csv.options import (
     ACCEL_UNITS, GENERIC_KEYS, GYRO_UNITS, ReadOptions, TIME_UNITS)
 from imu_planar_odom.io.phone_csv.table import (
-    header_summary, Probe, ProgressMeter, read_columns, to_float, to_int)
+    header_summary, Probe, ProgressMeter, read_columns, to_float, to_int, to_reading)
 from imu_planar_odom.io.phone_csv.timebase import fallback_anchor
 from imu_planar_odom.io.recording import ImuRecording
 import numpy as np
@@ -57,21 +57,21 @@ def read(probes: Sequence[Probe], opts: ReadOptions, meter: ProgressMeter) -> Im
                          f'seen: {header_summary(probes)}')
     p = fits[0]
     idx = {k: p.index(opts.columns[k], f'mapped to {k!r}') for k in GENERIC_KEYS}
-    wanted = {i: to_float for k, i in idx.items() if k != 't'}
+    wanted = {i: to_reading for k, i in idx.items() if k != 't'}
     wanted[idx['t']] = to_int if opts.time_unit == 'ns' else to_float
     cols = read_columns(p, wanted, meter)
     t = cols.values[idx['t']]
     per = TIME_UNITS[opts.time_unit]
-    rel = t * per if t.dtype == np.int64 else np.round(t * float(per)).astype(np.int64)
     notes: list[str] = []
-    if rel.shape[0] and int(rel[0]) >= EPOCH_MIN_NS:
+    if t.shape[0] and float(t[0]) * per >= EPOCH_MIN_NS:
         anchor_ns, anchor = 0, (f'absolute UTC stamps from column {p.header[idx["t"]]!r} '
                                 f'({opts.time_unit} since the epoch)')
     else:
         a = fallback_anchor(opts.start_time_ns, p.source,
                             f'relative time in column {p.header[idx["t"]]!r} ({opts.time_unit})')
         anchor_ns, anchor = a.ns, a.description
-    stamp = anchor_ns + rel
+    column = p.header[idx['t']]
+    stamp = to_stamps(anchor_ns, t, per, cols.lines, p.label, column, opts.time_unit)
     acc = np.column_stack([cols.values[idx[k]] for k in ('ax', 'ay', 'az')])
     gyr = np.column_stack([cols.values[idx[k]] for k in ('gx', 'gy', 'gz')])
     acc = acc * ACCEL_UNITS[opts.accel_unit]
@@ -79,8 +79,8 @@ def read(probes: Sequence[Probe], opts: ReadOptions, meter: ProgressMeter) -> Im
     notes.append(f'generic mapping {dict(opts.columns)}; accel in {opts.accel_unit}, gyro in '
                  f'{opts.gyro_unit}, time in {opts.time_unit}; values taken in the ROS '
                  'convention as written')
-    column = p.header[idx['t']]
     accel = make_stream('accelerometer', p.label, t, stamp, acc, cols.lines, column,
-                        opts.time_unit)
-    gyro = make_stream('gyroscope', p.label, t, stamp, gyr, cols.lines, column, opts.time_unit)
+                        opts.time_unit, cols.notes)
+    gyro = make_stream('gyroscope', p.label, t, stamp, gyr, cols.lines, column, opts.time_unit,
+                       cols.notes)
     return build_recording('generic', accel, gyro, anchor, [p.label], notes)

@@ -3,7 +3,10 @@ Expand what the caller passed (an export folder, a zip of it, or CSV files) into
 
 Each :class:`Source` knows how to open itself as text, how to name itself in error messages
 (``export.zip/Accelerometer.csv`` for a zip member) and which recording folder it sits in
-(:attr:`Source.group`), so a folder holding several recordings can be refused.
+(:attr:`Source.group`), so a folder holding several recordings can be refused. A file the OS
+cannot read (permissions, I/O error), a ``.zip`` that is not a readable zip, a zip member whose
+data is corrupted, and a rosbag2 bag given where a phone export is expected are refused with an
+:class:`InputError` naming the file.
 """
 
 from __future__ import annotations
@@ -13,8 +16,9 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 import io
 from pathlib import Path, PurePosixPath
-from typing import TextIO
+from typing import BinaryIO, TextIO
 import zipfile
+import zlib
 
 from imu_planar_odom.io.errors import InputError
 
@@ -23,6 +27,18 @@ META_DIR = 'meta'
 
 #: Text encoding of every phone export; ``-sig`` drops a UTF-8 byte-order mark.
 ENCODING = 'utf-8-sig'
+
+#: Suffixes of rosbag2 storage files, which are bags, not phone exports.
+BAG_SUFFIXES = ('.mcap', '.db3')
+
+#: What reading a damaged zip member raises (bad CRC, bad deflate data, cut short).
+_ZIP_ERRORS = (zipfile.BadZipFile, zlib.error, EOFError)
+
+
+def _unreadable(label: Path | str, err: OSError) -> InputError:
+    """Return the InputError for a file or folder the OS cannot read."""
+    return InputError(label, f'cannot read it ({err.strerror or err}): expected a readable '
+                      'export folder, zip or CSV file')
 
 
 @dataclass(frozen=True)
@@ -52,13 +68,42 @@ class Source:
 
     @contextmanager
     def open_text(self) -> Iterator[TextIO]:
-        """Open the file as text with universal newlines kept for the csv module."""
+        """
+        Open the file as text with universal newlines kept for the csv module.
+
+        :raises InputError: the OS cannot read the file, or a zip member's data is corrupted
+            (bad CRC, bad compressed data).
+        """
         if self.member is None:
-            with open(self.path, encoding=ENCODING, newline='') as f:
-                yield f
+            try:
+                with open(self.path, encoding=ENCODING, newline='') as f:
+                    yield f
+            except OSError as err:
+                raise _unreadable(self.label, err) from err
             return
-        with zipfile.ZipFile(self.path) as zf, zf.open(self.member) as raw:
+        with self.open_bytes() as raw:
             yield io.TextIOWrapper(raw, encoding=ENCODING, newline='')
+
+    @contextmanager
+    def open_bytes(self) -> Iterator[BinaryIO]:
+        """
+        Open the file as bytes.
+
+        :raises InputError: the OS cannot read the file, or a zip member's data is corrupted
+            (bad CRC, bad compressed data).
+        """
+        try:
+            if self.member is None:
+                with open(self.path, 'rb') as f:
+                    yield f
+                return
+            with zipfile.ZipFile(self.path) as zf, zf.open(self.member) as raw:
+                yield raw
+        except _ZIP_ERRORS as err:
+            raise InputError(self.label, f'corrupted zip member ({err}): expected the zip of '
+                             'a phone export, as the app wrote it') from err
+        except OSError as err:
+            raise _unreadable(self.label, err) from err
 
 
 def _hidden(parts: Sequence[str]) -> bool:
@@ -82,8 +127,9 @@ def _zip_sources(path: Path) -> list[Source]:
     """Return the CSV members of the zip ``path``."""
     try:
         zf = zipfile.ZipFile(path)
-    except (zipfile.BadZipFile, OSError) as err:
-        raise InputError(path, f'not a readable zip file ({err})') from err
+    except (zipfile.BadZipFile, OSError, ValueError) as err:
+        raise InputError(path, f'not a readable zip file ({err}): truncated or corrupted? '
+                         'expected the zip of a phone export') from err
     mtime_ns = path.stat().st_mtime_ns
     out = []
     with zf:
@@ -118,7 +164,8 @@ def expand_inputs(inputs: Sequence[Path | str]) -> list[Source]:
 
     :param inputs: export folders, zips of them, or CSV files (any name ending).
     :returns: the sources, folders/zips in sorted member order.
-    :raises InputError: a path does not exist, a zip is unreadable, or no CSV file was found.
+    :raises InputError: a path does not exist or cannot be read, a zip is unreadable, a path
+        is a rosbag2 bag, or no CSV file was found.
     """
     if isinstance(inputs, (str, Path)):
         inputs = [inputs]
@@ -127,19 +174,33 @@ def expand_inputs(inputs: Sequence[Path | str]) -> list[Source]:
     out: list[Source] = []
     for item in inputs:
         path = Path(item)
-        if path.is_dir():
-            found = _folder_sources(path)
-        elif path.is_file() and zipfile.is_zipfile(path) and not _is_csv(path.name):
-            found = _zip_sources(path)
-        elif path.is_file():
-            st = path.stat()
-            found = [Source(label=str(path), name=path.name, group='', size=st.st_size,
-                            mtime_ns=st.st_mtime_ns, explicit=True, path=path)]
-        else:
-            raise InputError(path, 'no such file or folder: expected an export folder, a zip '
-                             'of it, or CSV files')
-        if not found:
-            raise InputError(path, 'no CSV file found: expected an export folder or a zip '
-                             'holding the CSV files of one recording')
+        try:
+            found = _expand(path)
+        except OSError as err:
+            raise _unreadable(path, err) from err
         out.extend(found)
     return out
+
+
+def _expand(path: Path) -> list[Source]:
+    """Return the CSV sources of one input path (see :func:`expand_inputs`)."""
+    if (path.is_file() and path.suffix.lower() in BAG_SUFFIXES) or (
+            path.is_dir() and (path / 'metadata.yaml').is_file()):
+        raise InputError(path, 'a rosbag2 bag, not a phone-app export: expected an export '
+                         'folder, a zip of it, or CSV files (track reads bags)')
+    if path.is_dir():
+        found = _folder_sources(path)
+    elif path.is_file() and not _is_csv(path.name) and (
+            path.suffix.lower() == '.zip' or zipfile.is_zipfile(path)):
+        found = _zip_sources(path)
+    elif path.is_file():
+        st = path.stat()
+        found = [Source(label=str(path), name=path.name, group='', size=st.st_size,
+                        mtime_ns=st.st_mtime_ns, explicit=True, path=path)]
+    else:
+        raise InputError(path, 'no such file or folder: expected an export folder, a zip '
+                         'of it, or CSV files')
+    if not found:
+        raise InputError(path, 'no CSV file found: expected an export folder or a zip '
+                         'holding the CSV files of one recording')
+    return found

@@ -20,10 +20,12 @@ from pathlib import Path
 import re
 
 from imu_planar_odom.io.errors import InputError, MissingSensorError, MultipleRecordingsError
-from imu_planar_odom.io.phone_csv.merge import build_recording, make_stream, Stream, WITH_G_MIN
+from imu_planar_odom.io.phone_csv.merge import (build_recording, make_stream, Stream, to_stamps,
+                                                WITH_G_MIN)
 from imu_planar_odom.io.phone_csv.options import ReadOptions
 from imu_planar_odom.io.phone_csv.table import (
-    Cell, Converter, header_summary, Probe, ProgressMeter, read_columns, to_float, to_int)
+    Cell, Converter, header_summary, Probe, ProgressMeter, read_columns, shown, to_int,
+    to_reading)
 from imu_planar_odom.io.recording import ImuRecording
 import numpy as np
 
@@ -81,9 +83,10 @@ def to_datetime_ns(cells: list[str], lines: list[int], cell: Cell) -> np.ndarray
             h, m, s = clock.split(':') if clock else ('0', '0', '0')
             out[k] = day + (int(h) * 3600 + int(m) * 60) * 1_000_000_000 + \
                 round(float(s) * 1e9)
-        except ValueError as err:
-            raise InputError(cell.path, f'unreadable time {text!r} in column {cell.column!r}: '
-                             f'expected a date and time like {_EXAMPLE}', line) from err
+        except (ValueError, OverflowError) as err:
+            raise InputError(cell.path, f'unreadable time {shown(text)} in column '
+                             f'{cell.column!r}: expected a date and time like {_EXAMPLE}',
+                             line) from err
     return out
 
 
@@ -103,14 +106,15 @@ def _read(p: Probe, sensor: str, meter: ProgressMeter) -> _Read:
     first = p.first_row[it].strip() if it < len(p.first_row) else ''
     strings = bool(first) and not re.fullmatch(r'[-+0-9.eE]+', first)
     conv: Converter = to_datetime_ns if strings else to_int
-    cols = read_columns(p, {it: conv, ix: to_float, iy: to_float, iz: to_float}, meter)
+    cols = read_columns(p, {it: conv, ix: to_reading, iy: to_reading, iz: to_reading}, meter,
+                        final_break=True)
     t = cols.values[it]
-    stamp = t if strings else t * 1_000_000
     unit = 'ns (from date-time strings)' if strings else 'ms since the epoch'
+    stamp = t if strings else to_stamps(0, t, 1_000_000, cols.lines, p.label, p.header[it], unit)
     values = np.column_stack([cols.values[ix], cols.values[iy], cols.values[iz]])
     norm = float(np.mean(np.linalg.norm(values, axis=1)))
-    return _Read(make_stream(sensor, p.label, t, stamp, values, cols.lines, p.header[it], unit),
-                 norm, strings)
+    return _Read(make_stream(sensor, p.label, t, stamp, values, cols.lines, p.header[it], unit,
+                             cols.notes), norm, strings)
 
 
 def _pairs(accels: Sequence[Probe], gyros: Sequence[Probe]) -> str:

@@ -12,9 +12,11 @@ extrapolating either sensor.
 Gyroscope stamps inside a hole of the accelerometer (a step longer than :data:`GAP_FACTOR`
 median periods) are dropped instead of interpolated across, so the hole stays a gap.
 
-Before merging each stream is checked: time must not go backwards (an :class:`InputError` at
-the file and line, with both values and their unit) and exact duplicate stamps are dropped
-(keeping the first) and counted in the notes.
+Before merging each stream is checked: every stamp must lie between 1970 and 2038
+(:data:`~imu_planar_odom.io.recording.MAX_STAMP_NS`, what a bag's ``builtin_interfaces/Time``
+holds), time must not go backwards (an :class:`InputError` at the file and line, with the values
+and their unit), and exact duplicate stamps are dropped (keeping the first) and counted in the
+notes.
 """
 
 from __future__ import annotations
@@ -23,7 +25,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from imu_planar_odom.io.errors import InputError
-from imu_planar_odom.io.recording import find_gaps, GAP_FACTOR, ImuRecording
+from imu_planar_odom.io.phone_csv.timebase import format_utc
+from imu_planar_odom.io.recording import find_gaps, GAP_FACTOR, ImuRecording, MAX_STAMP_NS
 import numpy as np
 
 #: The ``time_base`` clause that states the merge choice.
@@ -52,6 +55,7 @@ class Stream:
     :param stamp_ns: int64, shape (N,), strictly increasing UTC epoch ns.
     :param values: float64, shape (N, 3): m/s² or rad/s, phone frame, ROS convention.
     :param duplicates: number of rows dropped because their stamp repeated the previous one.
+    :param notes: what reading the file dropped (a last line cut short), for the recording.
     """
 
     sensor: str
@@ -59,10 +63,12 @@ class Stream:
     stamp_ns: np.ndarray
     values: np.ndarray
     duplicates: int = 0
+    notes: tuple[str, ...] = ()
 
     def with_values(self, values: np.ndarray) -> Stream:
         """Return the same stream with other values (e.g. a unit or sign change)."""
-        return Stream(self.sensor, self.label, self.stamp_ns, values, self.duplicates)
+        return Stream(self.sensor, self.label, self.stamp_ns, values, self.duplicates,
+                      self.notes)
 
 
 def _fmt(v: float | int) -> str:
@@ -93,8 +99,64 @@ def check_increasing(t: np.ndarray, lines: np.ndarray, label: str, column: str,
                          'non-decreasing times', int(lines[i]))
 
 
+def _when(ns: float | int) -> str:
+    """Return a stamp for messages: its UTC date, or its ns when no date holds it."""
+    if np.isfinite(ns):
+        date = format_utc(int(ns))
+        if date != 'out of range':
+            return date
+    return f'{float(ns):.4g} ns since the epoch'
+
+
+def check_stamp_range(stamp_ns: np.ndarray, t: np.ndarray, lines: np.ndarray, label: str,
+                      column: str, unit: str) -> None:
+    """
+    Raise InputError at the first row whose stamp lies before 1970 or after 2038.
+
+    :param stamp_ns: the UTC epoch stamps, ns (int64, or float64 before the conversion).
+    :param t: the times as written, for the message.
+    :param lines: 1-based line of each row.
+    :param label: the file, for the message.
+    :param column: the time column's header.
+    :param unit: the unit of ``t``.
+    """
+    with np.errstate(invalid='ignore'):
+        bad = ~((stamp_ns >= 0) & (stamp_ns <= MAX_STAMP_NS))
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise InputError(label, f'time {_fmt(t[i])} {unit} in column {column!r} lies at '
+                         f'{_when(stamp_ns[i])}: expected a UTC time from 1970 to 2038-01-19 '
+                         '(what a bag stamp holds)', int(lines[i]))
+
+
+def to_stamps(anchor_ns: int, t: np.ndarray, ns_per_unit: int, lines: np.ndarray, label: str,
+              column: str, unit: str) -> np.ndarray:
+    """
+    Return ``anchor_ns + t * ns_per_unit`` as int64 UTC epoch ns, rounded to the ns.
+
+    The range is checked before converting (:func:`check_stamp_range`), so a garbage time
+    cannot overflow int64 and wrap round to a plausible stamp.
+
+    :param anchor_ns: UTC epoch ns of ``t = 0``.
+    :param t: the times as written: int64 counts or float64 values of ``unit``.
+    :param ns_per_unit: ns per unit of ``t`` (10**9 for s, 10**6 for ms, ...).
+    :param lines: 1-based line of each row, for messages.
+    :param label: the file, for messages.
+    :param column: the time column's header, for messages.
+    :param unit: the unit of ``t``, for messages.
+    :raises InputError: a stamp before 1970 or after 2038, at its line.
+    """
+    with np.errstate(over='ignore', invalid='ignore'):
+        approx = float(anchor_ns) + t.astype(np.float64) * float(ns_per_unit)
+    check_stamp_range(approx, t, lines, label, column, unit)
+    if t.dtype == np.int64:
+        return np.int64(anchor_ns) + t * np.int64(ns_per_unit)
+    return np.int64(anchor_ns) + np.round(t * float(ns_per_unit)).astype(np.int64)
+
+
 def make_stream(sensor: str, label: str, t: np.ndarray, stamp_ns: np.ndarray,
-                values: np.ndarray, lines: np.ndarray, column: str, unit: str) -> Stream:
+                values: np.ndarray, lines: np.ndarray, column: str, unit: str,
+                notes: Sequence[str] = ()) -> Stream:
     """
     Check one sensor's times and drop repeated stamps.
 
@@ -106,14 +168,17 @@ def make_stream(sensor: str, label: str, t: np.ndarray, stamp_ns: np.ndarray,
     :param lines: 1-based line of each row.
     :param column: the time column's header.
     :param unit: the unit of ``t``.
-    :raises InputError: time goes backwards.
+    :param notes: what reading the file dropped
+        (:attr:`~imu_planar_odom.io.phone_csv.table.Columns.notes`).
+    :raises InputError: a stamp outside 1970..2038, or time goes backwards.
     """
+    check_stamp_range(stamp_ns, t, lines, label, column, unit)
     check_increasing(t, lines, label, column, unit)
     keep = np.ones(stamp_ns.shape[0], dtype=bool)
     keep[1:] = stamp_ns[1:] != stamp_ns[:-1]
     dup = int(keep.size - np.count_nonzero(keep))
     return Stream(sensor, label, np.ascontiguousarray(stamp_ns[keep], dtype=np.int64),
-                  np.ascontiguousarray(values[keep], dtype=np.float64), dup)
+                  np.ascontiguousarray(values[keep], dtype=np.float64), dup, tuple(notes))
 
 
 def interpolate(stream: Stream, stamp_ns: np.ndarray) -> np.ndarray:
@@ -163,7 +228,8 @@ def add_streams(base: Stream, other: Stream, sensor: str) -> tuple[Stream, str]:
     values = base.values[mask] + interpolate(other, stamp)
     note = (f"{sensor} = {base.label} + {other.label} (interpolated onto the first file's "
             f'stamps; {int(mask.size - mask.sum())} samples outside the overlap dropped)')
-    return Stream(sensor, base.label, stamp, values, base.duplicates), note
+    return Stream(sensor, base.label, stamp, values, base.duplicates,
+                  base.notes + other.notes), note
 
 
 def _gap_note(stamp_ns: np.ndarray) -> str | None:
@@ -244,7 +310,7 @@ def build_recording(fmt: str, accel: Stream, gyro: Stream, anchor: str,
     holes = span & ~mask
     stamp = np.ascontiguousarray(gyro.stamp_ns[mask])
     gyr = np.ascontiguousarray(gyro.values[mask], dtype=np.float64)
-    out = list(notes)
+    out = list(dict.fromkeys([*notes, *accel.notes, *gyro.notes]))
     for s in (accel, gyro):
         if s.duplicates:
             out.append(f'dropped {s.duplicates} {s.sensor} rows repeating the previous stamp '

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 import math
 
 from imu_planar_odom.io.errors import OptionError
+from imu_planar_odom.io.recording import MAX_STAMP_NS
 
 #: The apps (and the generic mapping) :func:`read_recording` understands; ``'auto'`` detects.
 FORMATS: tuple[str, ...] = ('sensorlogger', 'phyphox', 'sensorlog', 'matlab', 'generic')
@@ -65,6 +66,6 @@ class ReadOptions:
         unknown = sorted(set(self.columns) - set(GENERIC_KEYS))
         if unknown:
             raise OptionError(f'unknown column keys {unknown}: expected {list(GENERIC_KEYS)}')
-        if self.start_time_ns is not None and self.start_time_ns < 0:
-            raise OptionError(f'start_time_ns must be >= 0 (UTC epoch ns), got '
-                              f'{self.start_time_ns}')
+        if self.start_time_ns is not None and not 0 <= self.start_time_ns <= MAX_STAMP_NS:
+            raise OptionError(f'start_time_ns must be a UTC time from 1970 to 2038-01-19 '
+                              f'(0 .. {MAX_STAMP_NS} epoch ns), got {self.start_time_ns}')

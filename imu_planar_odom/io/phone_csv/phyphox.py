@@ -25,13 +25,13 @@ import re
 
 from imu_planar_odom.io.errors import InputError, MissingSensorError, MultipleRecordingsError
 from imu_planar_odom.io.phone_csv.merge import (build_recording, make_stream, median_norm,
-                                                Stream, WITH_G_MIN)
+                                                Stream, to_stamps, WITH_G_MIN)
 from imu_planar_odom.io.phone_csv.options import ReadOptions
 from imu_planar_odom.io.phone_csv.table import (
     Converter, header_summary, parse_number, Probe, ProgressMeter, read_columns, read_small,
-    to_float)
+    shown, to_float, to_reading)
 from imu_planar_odom.io.phone_csv.timebase import Anchor, fallback_anchor, format_utc
-from imu_planar_odom.io.recording import ImuRecording
+from imu_planar_odom.io.recording import ImuRecording, MAX_STAMP_NS
 import numpy as np
 
 _TIME = re.compile(r'^time\s*\(s\)$', re.IGNORECASE)
@@ -90,14 +90,21 @@ def _blocks(p: Probe) -> list[Block]:
             continue
         before = [t for t in times if t < i]
         key = (kind, before[-1] if before else times[0])
-        found.setdefault(key, {})[m['axis'].lower()] = i
+        block = found.setdefault(key, {})
+        axis = m['axis'].lower()
+        if axis in block:
+            j = block[axis]
+            raise InputError(p.label, f'two {kind} columns for axis {axis} ({p.header[j]!r} and '
+                             f'{h!r}, columns {j + 1} and {i + 1}): expected one; headers seen: '
+                             f'{shown(list(p.header))}', p.header_line)
+        block[axis] = i
         factors[key] = factor
     out = []
     for (kind, t), axes in found.items():
         missing = [a for a in 'xyz' if a not in axes]
         if missing:
             raise InputError(p.label, f'missing {kind} column(s) for axis {missing}: expected '
-                             f'x, y and z; headers seen: {list(p.header)}', p.header_line)
+                             f'x, y and z; headers seen: {shown(list(p.header))}', p.header_line)
         out.append(Block(p, kind, t, (axes['x'], axes['y'], axes['z']), factors[(kind, t)]))
     return out
 
@@ -137,13 +144,19 @@ def _anchor(metas: Sequence[Probe], opts: ReadOptions, fallback: Probe,
         exp_s = parse_number(row[i_exp], p.dialect.decimal_comma)
         sys_s = parse_number(row[i_sys], p.dialect.decimal_comma)
     except ValueError as err:
-        raise InputError(p.label, f'non-numeric START time {row[i_exp]!r} / {row[i_sys]!r} in '
-                         "columns 'experiment time' / 'system time': expected numbers (s)",
-                         line) from err
+        raise InputError(p.label, f'non-numeric START time {shown(row[i_exp])} / '
+                         f"{shown(row[i_sys])} in columns 'experiment time' / 'system time': "
+                         'expected numbers (s)', line) from err
+    ns = None
+    if math.isfinite(exp_s * 1e9) and math.isfinite(sys_s * 1e9):
+        ns = int(round(sys_s * 1e9)) - int(round(exp_s * 1e9))
+    if ns is None or not 0 <= ns <= MAX_STAMP_NS:
+        raise InputError(p.label, f'START system time {shown(row[i_sys])} s minus experiment '
+                         f'time {shown(row[i_exp])} s is not a UTC time from 1970 to 2038-01-19: '
+                         'expected the epoch time of the experiment start', line)
     if len(starts) > 1:
         notes.append(f'the experiment was paused and resumed {len(starts) - 1} times; times are '
                      'anchored at the first START only')
-    ns = int(round(sys_s * 1e9)) - int(round(exp_s * 1e9))
     return Anchor(ns, f"{what} anchored at the first START event's system time in {p.label} "
                       f'({format_utc(ns)})')
 
@@ -153,17 +166,18 @@ def _read_file(p: Probe, blocks: Sequence[Block], anchor: Anchor,
     """Read all blocks of one file in one pass."""
     wanted: dict[int, Converter] = {}
     for b in blocks:
-        for i in (b.time, *b.xyz):
-            wanted[i] = to_float
+        wanted[b.time] = to_float
+        for i in b.xyz:
+            wanted[i] = to_reading
     cols = read_columns(p, wanted, meter)
     out = []
     for b in blocks:
         t = cols.values[b.time]
-        stamp = anchor.ns + np.round(t * 1e9).astype(np.int64)
+        stamp = to_stamps(anchor.ns, t, 1_000_000_000, cols.lines, p.label, p.header[b.time], 's')
         values = np.column_stack([cols.values[i] for i in b.xyz]) * b.factor
         sensor = 'gyroscope' if b.kind == 'gyro' else 'accelerometer'
         out.append((b, make_stream(sensor, p.label, t, stamp, values, cols.lines,
-                                   p.header[b.time], 's')))
+                                   p.header[b.time], 's', cols.notes)))
     return out
 
 

@@ -19,12 +19,13 @@ import math
 import re
 
 from imu_planar_odom.io.errors import InputError, MissingSensorError, MultipleRecordingsError
-from imu_planar_odom.io.phone_csv.merge import build_recording, make_stream, Stream
+from imu_planar_odom.io.phone_csv.merge import build_recording, make_stream, Stream, to_stamps
 from imu_planar_odom.io.phone_csv.options import ReadOptions, STANDARD_GRAVITY
 from imu_planar_odom.io.phone_csv.table import (
-    Columns, Probe, ProgressMeter, read_columns, to_float_or_nan)
+    Columns, parse_number, Probe, ProgressMeter, read_columns, shown, to_float_or_nan,
+    to_reading_or_nan)
 from imu_planar_odom.io.phone_csv.timebase import Anchor, fallback_anchor, format_utc
-from imu_planar_odom.io.recording import ImuRecording
+from imu_planar_odom.io.recording import ImuRecording, MAX_STAMP_NS
 import numpy as np
 
 _NAME_UNIT = re.compile(r'^(?P<name>[^()]+?)\s*\((?P<unit>[^()]*)\)$')
@@ -44,13 +45,13 @@ _TIME_FORMATS = ('%Y-%m-%d %H:%M:%S.%f %z', '%Y-%m-%d %H:%M:%S %z', '%Y-%m-%d %H
                  '%Y-%m-%d %H:%M:%S%z')
 
 
-def _columns(p: Probe) -> dict[str, tuple[int, str]]:
-    """Return lower-case column name -> (index, unit) for ``name(unit)`` headers."""
-    out: dict[str, tuple[int, str]] = {}
+def _columns(p: Probe) -> dict[str, list[tuple[int, str]]]:
+    """Return lower-case column name -> [(index, unit), ...] for ``name(unit)`` headers."""
+    out: dict[str, list[tuple[int, str]]] = {}
     for i, h in enumerate(p.header):
         m = _NAME_UNIT.match(h)
         name, unit = (m['name'], m['unit']) if m else (h, '')
-        out.setdefault(name.strip().lower(), (i, unit.strip()))
+        out.setdefault(name.strip().lower(), []).append((i, unit.strip()))
     return out
 
 
@@ -83,14 +84,19 @@ def parse_logging_time(text: str) -> tuple[int, bool]:
     return whole * 1_000_000_000 + dt.microsecond * 1000, has_tz
 
 
-def _sensor_indices(p: Probe, names: dict[str, tuple[int, str]], wanted: Sequence[str],
+def _sensor_indices(p: Probe, names: dict[str, list[tuple[int, str]]], wanted: Sequence[str],
                     sensor: str) -> list[tuple[int, str]]:
     """Return (index, unit) of a sensor's four columns; MissingSensorError when absent."""
     missing = [w for w in wanted if w.lower() not in names]
     if missing:
         raise MissingSensorError(p.label, f'no {sensor}: missing columns {missing}; headers '
-                                 f'seen: {list(p.header)}', p.header_line)
-    return [names[w.lower()] for w in wanted]
+                                 f'seen: {shown(list(p.header))}', p.header_line)
+    for w in wanted:
+        if len(names[w.lower()]) > 1:
+            raise InputError(p.label, f'column {w!r} appears {len(names[w.lower()])} times in the '
+                             f'header (columns {[i + 1 for i, _ in names[w.lower()]]}): expected '
+                             'it once', p.header_line)
+    return [names[w.lower()][0] for w in wanted]
 
 
 def _factor(p: Probe, unit: str, table: dict[str, float], column: str) -> float:
@@ -113,36 +119,44 @@ def _stream(p: Probe, cols: Columns, idx: list[tuple[int, str]], factor: float, 
         raise MissingSensorError(p.label, f'no {sensor} samples: every row has empty {sensor} '
                                  'cells')
     t, values, lines = t[ok], values[ok], cols.lines[ok]
-    stamp = boot_ns + np.round(t * 1e9).astype(np.int64)
+    stamp = to_stamps(boot_ns, t, 1_000_000_000, lines, p.label, p.header[idx[0][0]],
+                      's since reboot')
     return make_stream(sensor, p.label, t, stamp, values, lines, p.header[idx[0][0]],
-                       's since reboot')
+                       's since reboot', cols.notes)
 
 
-def _anchor(p: Probe, names: dict[str, tuple[int, str]], acc_time: int, opts: ReadOptions,
-            notes: list[str]) -> Anchor:
+def _anchor(p: Probe, names: dict[str, list[tuple[int, str]]], acc_time: int,
+            opts: ReadOptions, notes: list[str]) -> Anchor:
     """Return the boot time from the first row's loggingTime and accelerometer stamp."""
     what = 'SensorLog since-reboot time'
     if LOGGING_TIME.lower() not in names:
         return fallback_anchor(opts.start_time_ns, p.source, what)
-    i_log = names[LOGGING_TIME.lower()][0]
+    i_log = names[LOGGING_TIME.lower()][0][0]
     row = p.first_row
     text = row[i_log] if i_log < len(row) else ''
     acc = row[acc_time] if acc_time < len(row) else ''
     try:
         logged_ns, has_tz = parse_logging_time(text)
     except ValueError as err:
-        raise InputError(p.label, f'unreadable cell {text!r} in column {p.header[i_log]!r}: '
-                         'expected a date and time like 2019-03-20 14:57:43.123 +0100',
-                         p.first_line) from err
+        raise InputError(p.label, f'unreadable cell {shown(text)} in column '
+                         f'{p.header[i_log]!r}: expected a date and time like 2019-03-20 '
+                         '14:57:43.123 +0100', p.first_line) from err
     try:
-        acc_s = float(acc)
+        acc_s = parse_number(acc, p.dialect.decimal_comma)
+        if not math.isfinite(acc_s * 1e9):
+            raise ValueError(acc)
     except ValueError as err:
-        raise InputError(p.label, f'non-numeric cell {acc!r} in column {p.header[acc_time]!r}: '
-                         'expected the first row to carry an accelerometer stamp (s) to anchor '
-                         'the since-reboot clock', p.first_line) from err
+        raise InputError(p.label, f'unusable cell {shown(acc)} in column '
+                         f'{p.header[acc_time]!r}: expected the first row to carry a finite '
+                         'accelerometer stamp (s) to anchor the since-reboot clock',
+                         p.first_line) from err
     if not has_tz:
         notes.append('loggingTime has no time zone: taken as UTC')
     boot = logged_ns - int(round(acc_s * 1e9))
+    if not 0 <= boot <= MAX_STAMP_NS:
+        raise InputError(p.label, f'loggingTime {shown(text)} minus the accelerometer stamp '
+                         f'{shown(acc)} s is not a UTC time from 1970 to 2038-01-19: expected '
+                         'the boot time of the phone', p.first_line)
     return Anchor(boot, f"{what} anchored by the first row's loggingTime {text!r} minus its "
                         f'accelerometer stamp {acc_s:.6f} s (boot at {format_utc(boot)})')
 
@@ -169,7 +183,9 @@ def read(probes: Sequence[Probe], opts: ReadOptions, meter: ProgressMeter) -> Im
     gyro_factor = _factor(p, gyr[1][1], GYRO_FACTORS, p.header[gyr[1][0]])
     notes = [f'iOS accelerations in g with the opposite sign: multiplied by {acc_factor}']
     anchor = _anchor(p, names, acc[0][0], opts, notes)
-    cols = read_columns(p, {i: to_float_or_nan for i, _ in acc + gyr}, meter)
+    wanted = {i: to_reading_or_nan for i, _ in acc[1:] + gyr[1:]}
+    wanted.update({acc[0][0]: to_float_or_nan, gyr[0][0]: to_float_or_nan})
+    cols = read_columns(p, wanted, meter)
     accel = _stream(p, cols, acc, acc_factor, 'accelerometer', anchor.ns, notes)
     gyro = _stream(p, cols, gyr, gyro_factor, 'gyroscope', anchor.ns, notes)
     return build_recording('sensorlog', accel, gyro, anchor.description, [p.label], notes)

@@ -20,7 +20,7 @@ from imu_planar_odom.io.phone_csv.merge import (add_streams, build_recording, ma
                                                 median_norm, Stream, WITH_G_MIN)
 from imu_planar_odom.io.phone_csv.options import ReadOptions, STANDARD_GRAVITY
 from imu_planar_odom.io.phone_csv.table import (
-    header_summary, Probe, ProgressMeter, read_columns, to_float, to_int)
+    header_summary, Probe, ProgressMeter, read_columns, to_int, to_reading)
 from imu_planar_odom.io.phone_csv.timebase import absolute
 from imu_planar_odom.io.recording import ImuRecording
 import numpy as np
@@ -59,11 +59,12 @@ def _read_xyz(p: Probe, sensor: str, meter: ProgressMeter) -> Stream:
     """Read one ``time,seconds_elapsed,z,y,x`` file into a stream (values as written)."""
     it = p.index('time', 'UTC epoch ns')
     ix, iy, iz = (p.index(a, f'{sensor} {a}') for a in ('x', 'y', 'z'))
-    cols = read_columns(p, {it: to_int, ix: to_float, iy: to_float, iz: to_float}, meter)
+    cols = read_columns(p, {it: to_int, ix: to_reading, iy: to_reading, iz: to_reading}, meter,
+                        final_break=True)
     t = cols.values[it]
     values = np.column_stack([cols.values[ix], cols.values[iy], cols.values[iz]])
     return make_stream(sensor, p.label, t, t, values, cols.lines, p.header[it],
-                       'ns since the epoch')
+                       'ns since the epoch', cols.notes)
 
 
 def read(probes: Sequence[Probe], opts: ReadOptions, meter: ProgressMeter) -> ImuRecording:

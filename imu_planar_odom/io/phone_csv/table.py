@@ -7,6 +7,12 @@ first data row are kept. :func:`read_columns` then streams the file through :mod
 of :data:`CHUNK_ROWS` rows and converts only the wanted columns with numpy, so a 10^6-row file
 holds no per-cell Python objects beyond one chunk. Every row keeps the physical line it starts
 on, so messages stay right through quoted fields, blank lines and CR/LF endings.
+
+Cells are numbers as Python writes them, with the file's decimal mark; a Unicode minus sign
+(U+2212, as some locales write it) is read as ``-``. A row with fewer cells than the wanted
+columns, or with more non-empty cells than the header has columns (a decimal comma in a
+comma-separated file, or a separator inside an unquoted cell), is refused at its line, as is a
+header that names a wanted column twice.
 """
 
 from __future__ import annotations
@@ -27,6 +33,23 @@ PROGRESS_STEP = 1 << 20
 
 #: Separators a phone export may use, in order of preference on a tie.
 SEPARATORS = (',', ';', '\t')
+
+#: The Unicode minus sign, read as ``-`` in numbers.
+UNICODE_MINUS = '\u2212'
+
+#: Largest magnitude of a sensor reading the readers accept, in the file's unit: a phone
+#: measures up to about ±160 m/s² (16 g), ±35 rad/s or ±2000 °/s, so a larger cell is garbage
+#: (and would overflow the interpolation and the noise estimate downstream).
+MAX_READING = 1e6
+
+#: Characters of a cell, row or header shown in a message before it is cut short.
+SHOWN_CHARS = 200
+
+
+def shown(value: object, limit: int = SHOWN_CHARS) -> str:
+    """Return ``repr(value)`` for a message, cut to ``limit`` characters with `` ...``."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 4] + ' ...'
 
 
 class ProgressMeter:
@@ -103,13 +126,17 @@ class Probe:
         :param what: what the column holds, for the message, e.g. ``'time (epoch ns)'``.
         :raises InputError: at the header line, listing the headers seen.
         """
-        if name in self.header:
-            return self.header.index(name)
-        lowered = [h.lower() for h in self.header]
-        if name.lower() in lowered:
-            return lowered.index(name.lower())
+        found = [i for i, h in enumerate(self.header) if h == name]
+        if not found:
+            found = [i for i, h in enumerate(self.header) if h.lower() == name.lower()]
+        if len(found) == 1:
+            return found[0]
+        if found:
+            raise InputError(self.label, f'column {name!r} ({what}) appears {len(found)} times '
+                             f'in the header (columns {[i + 1 for i in found]}): expected it '
+                             f'once; headers seen: {shown(list(self.header))}', self.header_line)
         raise InputError(self.label, f'missing column {name!r} ({what}); headers seen: '
-                         f'{list(self.header)}', self.header_line)
+                         f'{shown(list(self.header))}', self.header_line)
 
 
 @dataclass(frozen=True)
@@ -119,10 +146,12 @@ class Columns:
 
     :param values: column index -> array of its converted cells, one per data row.
     :param lines: int64, 1-based line each data row starts on.
+    :param notes: what the reading dropped, e.g. a last line cut short, for the recording.
     """
 
     values: Mapping[int, np.ndarray]
     lines: np.ndarray
+    notes: tuple[str, ...] = ()
 
     def __len__(self) -> int:
         """Return the number of data rows."""
@@ -168,12 +197,29 @@ def sniff_separator(line: str) -> str:
     return SEPARATORS[counts.index(best)] if best > 0 else ','
 
 
-def _csv_rows(lines: Iterable[str], sep: str) -> Iterator[tuple[int, list[str]]]:
-    """Yield ``(start line, cells)`` for every non-blank record of ``lines``."""
+def _csv_rows(lines: Iterable[str], sep: str, label: str,
+              first_line: int = 1) -> Iterator[tuple[int, list[str]]]:
+    """
+    Yield ``(start line, cells)`` for every non-blank record of ``lines``.
+
+    :param lines: the text lines, the first being line ``first_line`` of the file.
+    :param sep: the separator.
+    :param label: the file, for messages.
+    :param first_line: the 1-based line number of the first of ``lines``.
+    :raises InputError: the csv module cannot read a record (e.g. a cell over its field size
+        limit), at the record's line.
+    """
     reader = csv.reader(lines, delimiter=sep, quotechar='"')
     prev = 0
-    for row in reader:
-        start = prev + 1
+    while True:
+        try:
+            row = next(reader)
+        except StopIteration:
+            return
+        except csv.Error as err:
+            raise InputError(label, f'unreadable CSV ({err}): expected the cells of a phone '
+                             'export', first_line + reader.line_num - 1) from err
+        start = prev + first_line
         prev = reader.line_num
         if not row or (len(row) == 1 and not row[0].strip()):
             continue
@@ -190,11 +236,32 @@ def _counted(f: Iterable[str], meter: ProgressMeter | None) -> Iterator[str]:
         yield line
 
 
+def _undecodable_line(source: Source) -> int | None:
+    """Return the 1-based line of ``source`` that is not UTF-8, or None if none is found."""
+    line = 0
+    with source.open_bytes() as f:
+        for chunk in f:
+            for part in chunk.splitlines() or [b'']:
+                line += 1
+                try:
+                    part.decode('utf-8')
+                except UnicodeDecodeError:
+                    return line
+    return None
+
+
+def _not_utf8(source: Source, err: UnicodeDecodeError) -> InputError:
+    """Return the InputError for a file that is not UTF-8 text, at its first bad line."""
+    byte = err.object[err.start] if err.start < len(err.object) else 0
+    return InputError(source.label, f'not UTF-8 text (byte 0x{byte:02x}: {err.reason}): '
+                      'expected a CSV export', _undecodable_line(source))
+
+
 def probe(source: Source) -> Probe:
     """
     Read the header and the first data row of ``source``.
 
-    :raises InputError: the file is empty, or is not UTF-8 text.
+    :raises InputError: the file is empty, is not UTF-8 text, or its CSV is unreadable.
     """
     try:
         with source.open_text() as f:
@@ -215,14 +282,11 @@ def probe(source: Source) -> Probe:
                 yield first
                 yield from f
 
-            rows = _csv_rows(rest(), sep)
+            rows = _csv_rows(rest(), sep, source.label, header_line)
             _, header = next(rows)
             first_line, first_row = next(rows, (0, []))
     except UnicodeDecodeError as err:
-        raise InputError(source.label, f'not UTF-8 text ({err}): expected a CSV export') from err
-    except csv.Error as err:
-        raise InputError(source.label, f'unreadable CSV ({err})') from err
-    first_line = first_line + header_line - 1 if first_line else 0
+        raise _not_utf8(source, err) from err
     header = tuple(h.strip().strip('"').strip() for h in header)
     decimal_comma = sep != ',' and any(',' in c for c in first_row)
     return Probe(source=source, header=header, header_line=header_line,
@@ -231,15 +295,22 @@ def probe(source: Source) -> Probe:
 
 
 def read_columns(p: Probe, wanted: Mapping[int, Converter],
-                 meter: ProgressMeter | None = None) -> Columns:
+                 meter: ProgressMeter | None = None, final_break: bool = False) -> Columns:
     """
     Read the data rows of a probed file and convert the ``wanted`` columns.
+
+    A file whose last line has no line break was cut short when that line lacks cells, or,
+    with ``final_break``, whatever it holds (the cut may fall inside its last number): that
+    row is dropped and :attr:`Columns.notes` says so.
 
     :param p: the file, probed.
     :param wanted: column index -> converter (e.g. :func:`to_float`, :func:`to_int`).
     :param meter: progress, or ``None``.
+    :param final_break: the app ends every line, the last too, with a line break (Sensor
+        Logger, MATLAB; phyphox does not).
     :returns: the converted columns and each row's 1-based line.
-    :raises InputError: a row is too short, a cell does not convert, or there is no data row.
+    :raises InputError: a row is too short (but for a cut last line) or longer than the
+        header, a cell does not convert, or there is no data row.
     """
     need = max(wanted) + 1 if wanted else 0
     chunks: dict[int, list[np.ndarray]] = {i: [] for i in wanted}
@@ -256,29 +327,79 @@ def read_columns(p: Probe, wanted: Mapping[int, Converter],
         rows.clear()
         lines.clear()
 
+    width = len(p.header)
+    last_text = ['']
+    notes: list[str] = []
+
+    def track_last(f: Iterable[str]) -> Iterator[str]:
+        for text in f:
+            last_text[0] = text
+            yield text
+
+    def cut_short() -> bool:
+        return not last_text[0].endswith(('\n', '\r'))
+
     try:
         with p.source.open_text() as f:
-            records = _csv_rows(_counted(f, meter), p.dialect.separator)
+            records = _csv_rows(track_last(_counted(f, meter)), p.dialect.separator, p.label)
             next(records, None)  # the header, already probed
             for line, row in records:
-                if len(row) < need:
-                    raise InputError(p.label, f'expected at least {need} cells '
-                                     f'({list(p.header[:need])}), got {len(row)}: {row!r}', line)
+                if len(row) < need or (len(row) > width and any(c.strip() for c in row[width:])):
+                    if len(row) < need and _cut_last(row, records) and cut_short():
+                        notes.append(f'dropped the last line ({line}) of {p.label}: it has '
+                                     f'{len(row)} of {need} cells and no line break, so the '
+                                     'file was cut short')
+                        break
+                    raise _bad_row(p, row, need, line)
                 rows.append(row)
                 lines.append(line)
-                if len(rows) >= CHUNK_ROWS:
+                if len(rows) > CHUNK_ROWS:
+                    # Keep the newest row back: it may be a last line cut short.
+                    kept = rows.pop(), lines.pop()
                     flush()
+                    rows.append(kept[0])
+                    lines.append(kept[1])
+            else:
+                if final_break and rows and cut_short():
+                    notes.append(f'dropped the last line ({lines[-1]}) of {p.label}: it has no '
+                                 'line break, so the file was cut short and its last number may '
+                                 'be too')
+                    rows.pop()
+                    lines.pop()
     except UnicodeDecodeError as err:
-        raise InputError(p.label, f'not UTF-8 text ({err}): expected a CSV export') from err
-    except csv.Error as err:
-        raise InputError(p.label, f'unreadable CSV ({err})') from err
+        raise _not_utf8(p.source, err) from err
     if rows or not line_chunks:
         flush()
     all_lines = np.concatenate(line_chunks)
     if all_lines.size == 0:
         raise InputError(p.label, 'no data rows after the header: expected at least one sample',
                          p.header_line + 1)
-    return Columns(values={i: np.concatenate(c) for i, c in chunks.items()}, lines=all_lines)
+    return Columns(values={i: np.concatenate(c) for i, c in chunks.items()}, lines=all_lines,
+                   notes=tuple(notes))
+
+
+def _cut_last(row: list[str], records: Iterator[tuple[int, list[str]]]) -> bool:
+    """Return True when ``row`` is one line and no record follows it (a cut last line)."""
+    if any('\n' in c or '\r' in c for c in row):
+        return False  # a quote left open: the rest of the file in one row, not a cut
+    try:
+        return next(records, None) is None
+    except InputError:
+        return False
+
+
+def _bad_row(p: Probe, row: list[str], need: int, line: int) -> InputError:
+    """Return the InputError for a row with too few cells, or more than the header has."""
+    sep = {'\t': 'tab', ',': 'comma', ';': 'semicolon'}[p.dialect.separator]
+    if len(row) < need:
+        hint = ''
+        if any('\n' in c or '\r' in c for c in row):
+            hint = ' (a quote opened on this line is not closed)'
+        return InputError(p.label, f'expected at least {need} cells ({list(p.header[:need])}), '
+                          f'got {len(row)}{hint}: {shown(row)}', line)
+    return InputError(p.label, f'{len(row)} cells, but the header has {len(p.header)} columns: '
+                      f'expected one cell per column ({sep} separated; a decimal comma or a '
+                      f'stray {sep}?): {shown(row)}', line)
 
 
 def _numeric_cells(cells: list[str], cell: Cell) -> list[str]:
@@ -295,11 +416,12 @@ def _bad_number(cells: list[str], lines: list[int], cell: Cell,
         if allow_empty and not text.strip():
             continue
         try:
-            ok = bool(np.isfinite(float(text)))
+            ok = bool(np.isfinite(float(text.replace(UNICODE_MINUS, '-'))))
         except ValueError:
             ok = False
         if not ok:
-            return InputError(cell.path, f'non-numeric cell {raw!r} in column {cell.column!r}: '
+            what = 'empty' if not raw.strip() else 'non-numeric'
+            return InputError(cell.path, f'{what} cell {shown(raw)} in column {cell.column!r}: '
                               'expected a finite number', line)
     return None
 
@@ -315,10 +437,13 @@ def _convert(cells: list[str], lines: list[int], cell: Cell, allow_empty: bool) 
     try:
         out = np.array(texts, dtype=np.float64)
     except ValueError as err:
-        bad = _bad_number(cells, lines, cell, allow_empty)
-        if bad is None:
-            raise
-        raise bad from err
+        try:
+            out = np.array([c.replace(UNICODE_MINUS, '-') for c in texts], dtype=np.float64)
+        except ValueError:
+            bad = _bad_number(cells, lines, cell, allow_empty)
+            if bad is None:
+                raise
+            raise bad from err
     finite = np.isfinite(out)
     if not finite.all() and (int((~finite).sum()) != n_empty or np.isinf(out).any()):
         bad = _bad_number(cells, lines, cell, allow_empty)
@@ -337,6 +462,29 @@ def to_float_or_nan(cells: list[str], lines: list[int], cell: Cell) -> np.ndarra
     return _convert(cells, lines, cell, True)
 
 
+def _check_readings(out: np.ndarray, cells: list[str], lines: list[int], cell: Cell) -> None:
+    """Raise InputError at the first reading beyond ±:data:`MAX_READING` (NaN passes)."""
+    big = np.flatnonzero(np.abs(out) > MAX_READING)
+    if big.size:
+        i = int(big[0])
+        raise InputError(cell.path, f'reading {shown(cells[i])} in column {cell.column!r} is '
+                         f'beyond ±{MAX_READING:g}: expected a phone sensor reading', lines[i])
+
+
+def to_reading(cells: list[str], lines: list[int], cell: Cell) -> np.ndarray:
+    """Convert sensor readings like :func:`to_float`; refuse any beyond ±:data:`MAX_READING`."""
+    out = to_float(cells, lines, cell)
+    _check_readings(out, cells, lines, cell)
+    return out
+
+
+def to_reading_or_nan(cells: list[str], lines: list[int], cell: Cell) -> np.ndarray:
+    """Convert sensor readings like :func:`to_float_or_nan`; refuse any beyond the limit."""
+    out = to_float_or_nan(cells, lines, cell)
+    _check_readings(out, cells, lines, cell)
+    return out
+
+
 def to_int(cells: list[str], lines: list[int], cell: Cell) -> np.ndarray:
     """
     Convert a chunk of cells to int64 exactly; cells written as floats are rounded.
@@ -346,7 +494,13 @@ def to_int(cells: list[str], lines: list[int], cell: Cell) -> np.ndarray:
     try:
         return np.array(cells, dtype=np.int64)
     except (ValueError, OverflowError):
-        return np.round(to_float(cells, lines, cell)).astype(np.int64)
+        values = np.round(to_float(cells, lines, cell))
+    big = np.flatnonzero(~(np.abs(values) < 2.0**63))
+    if big.size:
+        i = int(big[0])
+        raise InputError(cell.path, f'cell {shown(cells[i])} in column {cell.column!r} is out of '
+                         'range: expected an integer that fits 64 bits (below 9.2e18)', lines[i])
+    return values.astype(np.int64)
 
 
 def read_small(p: Probe, max_rows: int = 10000) -> list[tuple[int, tuple[str, ...]]]:
@@ -357,24 +511,28 @@ def read_small(p: Probe, max_rows: int = 10000) -> list[tuple[int, tuple[str, ..
     :param max_rows: stop after this many rows.
     """
     out: list[tuple[int, tuple[str, ...]]] = []
-    with p.source.open_text() as f:
-        records = _csv_rows(f, p.dialect.separator)
-        next(records, None)
-        for line, row in records:
-            out.append((line, tuple(c.strip() for c in row)))
-            if len(out) >= max_rows:
-                break
+    try:
+        with p.source.open_text() as f:
+            records = _csv_rows(f, p.dialect.separator, p.label)
+            next(records, None)
+            for line, row in records:
+                out.append((line, tuple(c.strip() for c in row)))
+                if len(out) >= max_rows:
+                    break
+    except UnicodeDecodeError as err:
+        raise _not_utf8(p.source, err) from err
     return out
 
 
 def parse_number(text: str, decimal_comma: bool) -> float:
     """Return ``text`` as a float, honouring a decimal comma; raise ValueError otherwise."""
+    text = text.replace(UNICODE_MINUS, '-')
     return float(text.replace(',', '.') if decimal_comma else text)
 
 
 def header_summary(probes: Sequence[Probe], limit: int = 8) -> str:
     """Return ``file: [headers]`` for a few probed files, for error messages."""
-    parts = [f'{p.label}: {list(p.header[:12])}' for p in probes[:limit]]
+    parts = [f'{p.label}: {shown(list(p.header[:12]))}' for p in probes[:limit]]
     if len(probes) > limit:
         parts.append(f'... and {len(probes) - limit} more files')
     return '; '.join(parts)

@@ -28,8 +28,15 @@ class Anchor:
 
 
 def format_utc(ns: int) -> str:
-    """Return UTC epoch nanoseconds as ISO 8601 with milliseconds, e.g. ``2025-06-29T18:54Z``."""
-    dt = datetime.fromtimestamp(ns // 1_000_000_000, tz=timezone.utc)
+    """
+    Return UTC epoch nanoseconds as ISO 8601 with milliseconds, e.g. ``2025-06-29T18:54Z``.
+
+    A time no ``datetime`` holds (before year 1 or after 9999) is written as ``out of range``.
+    """
+    try:
+        dt = datetime.fromtimestamp(ns // 1_000_000_000, tz=timezone.utc)
+    except (OverflowError, OSError, ValueError):
+        return 'out of range'
     ms = (ns % 1_000_000_000) // 1_000_000
     return dt.strftime('%Y-%m-%dT%H:%M:%S') + f'.{ms:03d}Z'
 

@@ -1,0 +1,121 @@
+"""
+The node's ``nav_msgs/Path``, kept serialised: publishing it costs a copy, not a conversion.
+
+rclpy converts every ``PoseStamped`` of a Path from Python to C at each publish: about 3.4 µs a
+pose, 34 ms for a 10 000-pose Path, 170 ms of CPU per second at the default 5 Hz. The poses of
+the node's Path never change once appended, so :class:`PathBuffer` keeps each one as its CDR
+record (packed once, when it is appended) and :meth:`PathBuffer.serialize` joins header and
+records into the bytes that ``Publisher.publish`` sends as they are (rclpy's ``publish_raw``).
+
+CDR (XCDR1, little endian, after the 4-byte encapsulation header): Path = header (stamp: int32
+sec, uint32 nanosec; frame_id: uint32 length with the NUL, the bytes), uint32 pose count, then
+per PoseStamped: int32 sec, uint32 nanosec, uint32 length, the frame bytes, padding to 8,
+7 float64 (position x y z, orientation x y z w). Every record after the first starts 8-aligned
+and has the same layout; the first one's padding depends on where the header ends. A test
+checks the bytes against rclpy's ``serialize_message`` for frame ids of every length mod 8.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+
+import numpy as np
+
+#: The encapsulation header: CDR, little endian.
+ENCAPSULATION = b'\x00\x01\x00\x00'
+
+
+def _align(offset: int, n: int) -> int:
+    """Return ``offset`` rounded up to a multiple of ``n``."""
+    return (offset + n - 1) // n * n
+
+
+class PathBuffer:
+    """
+    The poses of a Path in ``frame_id``, as CDR records; see the module docstring.
+
+    :param frame_id: the frame of the Path and of every pose (``odom_frame``).
+    """
+
+    def __init__(self, frame_id: str) -> None:
+        self.frame_id = frame_id
+        self._frame = frame_id.encode() + b'\x00'
+        size = len(self._frame)
+        self._pad = _align(12 + size, 8) - (12 + size)
+        self._fmt = struct.Struct(f'<iII{size}s{self._pad}x7d')
+        self.record_size = self._fmt.size
+        head_end = _align(12 + size, 4)
+        self._head = struct.Struct(f'<iII{size}s{head_end - 12 - size}xI')
+        first = head_end + 4  # offset of the first record
+        pad0 = _align(first + 12 + size, 8) - (first + 12 + size)
+        # The first record's padding differs by this many bytes from the others' (0 or 4).
+        self._first_shift = pad0 - self._pad
+        self._rows = np.zeros((16, self.record_size), dtype=np.uint8)
+        self._n = 0
+        self.last_stamp_ns: int | None = None
+        #: How many times the cap thinned the poses (0: never full yet).
+        self.caps = 0
+
+    def __len__(self) -> int:
+        """Return the number of poses."""
+        return self._n
+
+    def clear(self) -> None:
+        """Forget every pose."""
+        self._n = 0
+        self.last_stamp_ns = None
+
+    def record(self, stamp_ns: int, x: float, y: float, yaw: float) -> bytes:
+        """Return the CDR record of one pose (stamp ns; x, y m; yaw rad about +z)."""
+        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+        return self._fmt.pack(sec, nsec, len(self._frame), self._frame, x, y, 0.0, 0.0, 0.0,
+                              math.sin(0.5 * yaw), math.cos(0.5 * yaw))
+
+    def append(self, stamp_ns: int, x: float, y: float, yaw: float) -> None:
+        """Append one pose (stamp ns; x, y m in ``frame_id``; yaw rad about +z)."""
+        if self._n == self._rows.shape[0]:
+            self._rows = np.concatenate([self._rows, np.zeros_like(self._rows)])
+        self._rows[self._n] = np.frombuffer(self.record(stamp_ns, x, y, yaw), dtype=np.uint8)
+        self._n += 1
+        self.last_stamp_ns = int(stamp_ns)
+
+    def cap(self, max_poses: int) -> None:
+        """
+        Drop every second pose, keeping the first and the newest, while ``max_poses`` or more.
+
+        The rule of :func:`imu_planar_odom.ros.node.capped`: one place stays free for the
+        current pose, and the path still spans the whole run, coarser.
+        """
+        n = self._n
+        if n < max_poses or n <= 2:
+            return
+        keep = np.arange(n)
+        while keep.size >= max_poses and keep.size > 2:
+            keep = np.concatenate([keep[:-1:2], keep[-1:]])
+        self._rows[:keep.size] = self._rows[keep]
+        self._n = int(keep.size)
+        self.caps += 1
+
+    def serialize(self, stamp_ns: int, extra: bytes = b'') -> bytes:
+        """
+        Return the serialised Path: header stamped ``stamp_ns``, the poses, then ``extra``.
+
+        :param extra: one more record (:meth:`record`), e.g. the current pose, or nothing.
+        """
+        n = self._n + (1 if extra else 0)
+        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+        head = ENCAPSULATION + self._head.pack(sec, nsec, len(self._frame), self._frame, n)
+        body = self._rows[:self._n].tobytes() + extra
+        if n == 0 or self._first_shift == 0:
+            return head + body
+        cut = 12 + len(self._frame)
+        first = body[:cut] + b'\x00' * (self._pad + self._first_shift) + body[
+            cut + self._pad:self.record_size]
+        return head + first + body[self.record_size:]
+
+
+def pose_count(data: bytes) -> int:
+    """Return the number of poses in a serialised Path (CDR, little endian), unparsed."""
+    size = struct.unpack_from('<I', data, 4 + 8)[0]
+    return struct.unpack_from('<I', data, 4 + _align(12 + size, 4))[0]

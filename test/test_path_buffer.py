@@ -1,0 +1,85 @@
+"""
+The serialised Path: rosbags' CDR of the same Path byte for byte, and what rclpy decodes.
+
+rclpy's own ``serialize_message`` leaves its padding bytes uninitialised (they differ run to
+run), so the byte-for-byte reference is rosbags' serialiser, which zeroes them; rclpy must
+decode the bytes to the message the node used to build.
+"""
+
+from __future__ import annotations
+
+import math
+
+from imu_planar_odom.core.algorithms import PlanarState
+from imu_planar_odom.ros.conversions import ns_to_stamp, pose_stamped
+from imu_planar_odom.ros.node import capped
+from imu_planar_odom.ros.path_buffer import PathBuffer, pose_count
+from nav_msgs.msg import Path
+import numpy as np
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+
+
+def reference(frame: str, poses: list[tuple[int, float, float, float]], stamp_ns: int) -> Path:
+    msg = Path()
+    msg.header.frame_id = frame
+    ns_to_stamp(stamp_ns, msg.header.stamp)
+    msg.poses = [pose_stamped(frame, t, PlanarState(x=x, y=y, yaw=yaw)) for t, x, y, yaw in poses]
+    return msg
+
+
+def rosbags_cdr(msg: Path) -> bytes:
+    from rosbags.typesys import get_typestore, Stores
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    T = ts.types
+
+    def header(h: object) -> object:
+        return T['std_msgs/msg/Header'](
+            stamp=T['builtin_interfaces/msg/Time'](sec=h.stamp.sec, nanosec=h.stamp.nanosec),
+            frame_id=h.frame_id)
+
+    def pose(p: object) -> object:
+        q, o = p.pose.position, p.pose.orientation
+        return T['geometry_msgs/msg/PoseStamped'](header=header(p.header), pose=T[
+            'geometry_msgs/msg/Pose'](position=T['geometry_msgs/msg/Point'](x=q.x, y=q.y, z=q.z),
+                                      orientation=T['geometry_msgs/msg/Quaternion'](
+                                          x=o.x, y=o.y, z=o.z, w=o.w)))
+
+    out = T['nav_msgs/msg/Path'](header=header(msg.header), poses=[pose(p) for p in msg.poses])
+    return bytes(ts.serialize_cdr(out, 'nav_msgs/msg/Path'))
+
+
+def check(data: bytes, msg: Path) -> None:
+    assert data == rosbags_cdr(msg)
+    assert deserialize_message(data, Path) == msg
+    assert len(data) == len(serialize_message(msg))
+
+
+@pytest.mark.parametrize('frame', ['', 'o', 'od', 'odo', 'odom', 'map_1', 'world2', 'odom_ab',
+                                   'odometry', 'long/frame_name'])
+@pytest.mark.parametrize('n', [0, 1, 2, 7])
+def test_bytes_equal_rclpy(frame: str, n: int) -> None:
+    rng = np.random.default_rng(len(frame) * 10 + n)
+    poses = [(1_700_000_000_000_000_000 + k * 123_456_789, *rng.normal(0, 5, 2).tolist(),
+              float(rng.uniform(-math.pi, math.pi))) for k in range(n + 1)]
+    buf = PathBuffer(frame)
+    for p in poses[:n]:
+        buf.append(*p)
+    stamp = poses[-1][0]
+    check(buf.serialize(stamp), reference(frame, poses[:n], stamp))
+    check(buf.serialize(stamp, buf.record(*poses[-1])), reference(frame, poses, stamp))
+    back = deserialize_message(buf.serialize(stamp, buf.record(*poses[-1])), Path)
+    assert len(back.poses) == n + 1 and back.header.frame_id == frame
+    assert pose_count(serialize_message(back)) == n + 1
+
+
+def test_cap_is_the_node_rule() -> None:
+    buf = PathBuffer('odom')
+    poses = [(k * 10_000_000, float(k), 0.0, 0.0) for k in range(1000)]
+    kept = []
+    for p in poses:
+        buf.append(*p)
+        buf.cap(37)
+        kept = capped(kept + [p], 37)
+        assert len(buf) == len(kept)
+    check(buf.serialize(poses[-1][0]), reference('odom', kept, poses[-1][0]))

@@ -1,0 +1,22 @@
+"""
+The soak, short: 6 minutes of 100 Hz through the node in-process; counts and memory only.
+
+The hour-long soak and its flat-cost figure are a benchmark (``benchmarks/bench_soak.py``):
+times on shared machines are noise, so this test asserts what does not depend on them.
+"""
+
+from __future__ import annotations
+
+from imu_planar_odom.ros.soak import FLAT_MEMORY_MAX, run_soak
+
+
+def test_six_minutes_lose_nothing_and_memory_stays_flat_once_the_path_is_capped() -> None:
+    r = run_soak(6.0, params={'path_max_poses': 300})
+    assert r.sent == r.received == 36_300  # imu_qos reliable: nothing lost
+    c = r.counts
+    assert sum(c.values()) == r.received  # every message has exactly one fate
+    assert c['calibrating'] + c['calibrated'] == 101 and c['gap'] == c['non_finite'] == 0
+    assert r.odometry == r.odometry_expected
+    assert c['stationary'] > 0.2 * r.received  # it stopped once a minute
+    assert r.cap_block == 0 and 150 <= r.path_poses <= 300
+    assert r.memory_ratio <= FLAT_MEMORY_MAX
