@@ -243,7 +243,7 @@ def test_bridge_diagnostics_keys_and_levels(ros_context: object) -> None:
         level, message, values = node.diagnostics()
         assert list(values) == BRIDGE_KEYS
         assert level == WARN and 'waiting for the phone' in message
-        t0 = time.time_ns()
+        t0 = time.time_ns() - 10**9  # taken a second ago: the latency is about 0.8-1 s
         ents = [entry('totalacceleration', t0 + k * 10_000_000, 0.0, 0.1, 9.8)
                 for k in range(20)]
         ents += [entry('gyroscope', t0 + k * 10_000_000 + 3_000_000, 0.0, 0.0, 0.01)

@@ -173,18 +173,23 @@ def atomic_output_dir(out: Path, force: bool = False, create: bool = True) -> It
     if out.name in ('', '.', '..'):
         raise OutputError(f'{out}: not a usable output directory name')
     parent = out.parent
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-        holder = Path(tempfile.mkdtemp(prefix=f'.{out.name}.partial-{os.getpid()}-',
-                                       dir=parent))
-    except OSError as err:
-        raise OutputError(f'{out}: cannot create a staging directory in {parent}: {err}') from err
-    staged = holder / out.name
     guard = _SignalGuard()
+    guard.install()
+    guard.armed = False  # a signal while the staging directory is made waits: nothing leaks
+    holder: Path | None = None
     try:
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+            holder = Path(tempfile.mkdtemp(prefix=f'.{out.name}.partial-{os.getpid()}-',
+                                           dir=parent))
+        except OSError as err:
+            raise OutputError(f'{out}: cannot create a staging directory in {parent}: '
+                              f'{err}') from err
+        staged = holder / out.name
         if create:
             staged.mkdir()
-        guard.install()
+        guard.armed = True
+        guard.reraise_pending()
         yield staged
         guard.armed = False
         if not staged.is_dir():
@@ -194,6 +199,7 @@ def atomic_output_dir(out: Path, force: bool = False, create: bool = True) -> It
         # Keep the handlers installed but disarmed while cleaning up, so a second Ctrl-C cannot
         # interrupt the removal; a signal received meanwhile is raised afterwards.
         guard.armed = False
-        _remove(holder)
+        if holder is not None:
+            _remove(holder)
         guard.restore()
     guard.reraise_pending()
