@@ -173,6 +173,10 @@ def test_face_down_is_an_error(harness: Harness) -> None:
     harness.feed(samples(300, accel=(0.0, 0.0, -9.81)))
     level, message, values = harness.level()
     assert level == ERROR and 'face-down' in message and values['dropped face_down'] > 0
+    # Laid screen up, it calibrates, and the error clears.
+    harness.feed(samples(200, start_ns=T0 + 4 * 10**9))
+    level, message, values = harness.level()
+    assert harness.node.tracker.bias is not None and level != ERROR and 'face' not in message
 
 
 def test_silence_after_data_is_an_error(harness: Harness) -> None:

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from imu_planar_odom.io.errors import BagError
+from imu_planar_odom.io.imu_cdr import decode_imu_payloads
 from imu_planar_odom.io.recording import ImuRecording
 import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
@@ -215,35 +216,53 @@ def _decode(reader: AnyReader, conns: list[Connection]) -> _Decoded | None:
     """
     Return the messages of ``conns`` as arrays, or None when there are none.
 
+    The payloads are decoded with numpy where they share one layout
+    (:mod:`imu_planar_odom.io.imu_cdr`: one frame id, one length); any other is deserialised
+    by rosbags.
+
     :returns: log times and header stamps (int64 ns), accel and gyro ((N, 3) float64), the
         frame id of each message and the covariances of the first, in the bag's order.
     :raises Exception: whatever rosbags or numpy raise on damaged messages (e.g. a corrupted
         message definition without the fields of an Imu); the caller turns it into BagError.
     """
     log_times: list[int] = []
-    stamps: list[int] = []
-    accel: list[tuple[float, float, float]] = []
-    gyro: list[tuple[float, float, float]] = []
-    frames: list[str] = []
-    cov = None
+    raws: list[bytes] = []
+    types: list[str] = []
     for conn, log_time, raw in reader.messages(connections=conns):
-        msg = reader.deserialize(raw, conn.msgtype)
-        if cov is None:
+        log_times.append(log_time)
+        raws.append(raw)
+        types.append(conn.msgtype)
+    if not raws:
+        return None
+    n = len(raws)
+    fast = decode_imu_payloads(raws) if all(t == IMU_TYPE for t in types) else None
+    stamps = np.zeros(n, dtype=np.int64)
+    accel = np.zeros((n, 3), dtype=np.float64)
+    gyro = np.zeros((n, 3), dtype=np.float64)
+    frames = [''] * n
+    cov = None
+    rest = range(n)
+    if fast is not None and fast.index.size:
+        stamps[fast.index], accel[fast.index], gyro[fast.index] = (fast.stamp_ns, fast.accel,
+                                                                   fast.gyro)
+        for i in fast.index.tolist():
+            frames[i] = fast.frame_id
+        if fast.index[0] == 0:
+            cov = ImuCovariances(*fast.covariances)
+        rest = fast.rest.tolist()
+    for i in rest:
+        msg = reader.deserialize(raws[i], types[i])
+        if i == 0:
             cov = ImuCovariances(
                 accel=np.asarray(msg.linear_acceleration_covariance,
                                  dtype=np.float64).reshape(3, 3),
                 gyro=np.asarray(msg.angular_velocity_covariance, dtype=np.float64).reshape(3, 3),
                 orientation=np.asarray(msg.orientation_covariance,
                                        dtype=np.float64).reshape(3, 3))
-        log_times.append(log_time)
         st = msg.header.stamp
-        stamps.append(st.sec * 1_000_000_000 + st.nanosec)
+        stamps[i] = st.sec * 1_000_000_000 + st.nanosec
         a, g = msg.linear_acceleration, msg.angular_velocity
-        accel.append((a.x, a.y, a.z))
-        gyro.append((g.x, g.y, g.z))
-        frames.append(str(msg.header.frame_id))
-    if cov is None:
-        return None
-    return (np.asarray(log_times, dtype=np.int64), np.asarray(stamps, dtype=np.int64),
-            np.asarray(accel, dtype=np.float64).reshape(-1, 3),
-            np.asarray(gyro, dtype=np.float64).reshape(-1, 3), frames, cov)
+        accel[i] = (a.x, a.y, a.z)
+        gyro[i] = (g.x, g.y, g.z)
+        frames[i] = str(msg.header.frame_id)
+    return np.asarray(log_times, dtype=np.int64), stamps, accel, gyro, frames, cov
