@@ -63,9 +63,11 @@ def push_in_real_time(port: int, batches: list[tuple[int, list[dict[str, Any]]]]
     """
     POST ``batches`` as the app would, in real time; return the HTTP statuses.
 
-    A batch leaves when its newest sample is taken plus a delay: none for every 10th (so the
-    clock sees the network's floor in every window), 5-30 ms for most, 350 ms (after the next
-    one) for every 17th; every 13th is sent twice.
+    A batch leaves when its newest sample is taken plus a delay: none during the clock's
+    settling (the first 2.5 s) and for every 5th (so every window of the clock sees the
+    network's floor, as a LAN does), 5-30 ms for most, 350 ms (after the next one) for every
+    17th; every 13th is sent twice. A first request opens the connection before the replay,
+    so that the first batch does not pay for it.
     """
     import aiohttp
 
@@ -74,9 +76,12 @@ def push_in_real_time(port: int, batches: list[tuple[int, list[dict[str, Any]]]]
 
     async def run() -> list[int]:
         loop = asyncio.get_running_loop()
-        start = loop.time() + 0.2
         statuses: list[int] = []
         async with aiohttp.ClientSession() as client:
+            async with client.get(f'http://127.0.0.1:{port}/push') as r:
+                assert r.status == 405  # only opens the connection: counted nowhere
+            start = loop.time() + 0.2
+
             async def post(k: int, delay: float) -> None:
                 await asyncio.sleep(max(start + (newest[k] - newest[0]) / 1e9 + delay
                                         - loop.time(), 0.0))
@@ -88,7 +93,8 @@ def push_in_real_time(port: int, batches: list[tuple[int, list[dict[str, Any]]]]
 
             tasks = []
             for k in range(len(batches)):
-                delay = (0.0 if k % 10 == 0 else 0.35 if k % 17 == 5
+                settling = newest[k] - newest[0] < 2.5e9
+                delay = (0.0 if settling or k % 5 == 0 else 0.35 if k % 17 == 5
                          else float(rng.uniform(0.005, 0.03)))
                 tasks.append(post(k, delay))
                 if k % 13 == 7:
