@@ -37,6 +37,19 @@ def body(entries: Sequence[dict[str, Any]], message_id: int = 0, session: str = 
 Streams = dict[str, tuple[np.ndarray, np.ndarray]]
 
 
+def imu_batch(start_ns: int, n: int, message_id: int = 0, session: str = 's1') -> bytes:
+    """
+    Return a push of ``n`` samples of each sensor, 10 ms apart, from ``start_ns``.
+
+    A phone at rest: accelerations with gravity from ``start_ns``, rates 3 ms later each.
+    """
+    ents = [entry('totalacceleration', start_ns + i * 10_000_000, 0.0, 0.1, 9.8)
+            for i in range(n)]
+    ents += [entry('gyroscope', start_ns + i * 10_000_000 + 3_000_000, 0.0, 0.0, 0.01)
+             for i in range(n)]
+    return body(ents, message_id=message_id, session=session)
+
+
 def read_sensorlogger(folder: Path, names: Sequence[str]) -> Streams:
     """
     Return ``name -> (stamp ns, (N, 3) x y z)`` of a Sensor Logger export, values as written.
@@ -100,3 +113,16 @@ def raw_request(port: int, head: str, payload: bytes = b'', timeout: float = 10.
             data += chunk
     status = int(data.split(b' ', 2)[1]) if data.startswith(b'HTTP/') else 0
     return status, data
+
+
+def post(port: int, payload: bytes, *, token: str | None = None, query: str = '',
+         ctype: str = 'application/json', extra: str = '', length: int | None = None,
+         path: str = '/push') -> tuple[int, bytes]:
+    """POST ``payload`` (with Bearer ``token`` if given); return (status, response)."""
+    head = [f'POST {path}{query} HTTP/1.1', 'Host: phone', f'Content-Type: {ctype}',
+            f'Content-Length: {len(payload) if length is None else length}', 'Connection: close']
+    if token is not None:
+        head.append(f'Authorization: Bearer {token}')
+    if extra:
+        head.append(extra)
+    return raw_request(port, '\n'.join(head), payload)

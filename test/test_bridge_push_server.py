@@ -11,6 +11,7 @@ from __future__ import annotations
 import asyncio
 from collections.abc import Callable, Iterator
 import contextlib
+import functools
 import gzip
 import json
 import shutil
@@ -26,7 +27,8 @@ from imu_planar_odom.bridge.clock import ClockMapper
 from imu_planar_odom.bridge.pipeline import BridgePipeline
 from imu_planar_odom.bridge.push_server import PushServer, PushServerConfig, redact
 from imu_planar_odom.bridge.sensorlogger_push import PushParser
-from push_client import body, entry, raw_request
+import push_client
+from push_client import entry, imu_batch, raw_request
 import pytest
 
 TOKEN = 'correct-horse-battery'
@@ -98,24 +100,11 @@ def served(**config: Any) -> Iterator[Served]:
 
 def batch(k: int, session: str = 's1', n: int = 10) -> bytes:
     """Return push ``k`` of a session: ``n`` samples of each sensor, 10 ms apart."""
-    t = T0 + k * n * 10_000_000
-    ents = [entry('totalacceleration', t + i * 10_000_000, 0.0, 0.1, 9.8) for i in range(n)]
-    ents += [entry('gyroscope', t + i * 10_000_000 + 3_000_000, 0.0, 0.0, 0.01)
-             for i in range(n)]
-    return body(ents, message_id=k, session=session)
+    return imu_batch(T0 + k * n * 10_000_000, n, k, session)
 
 
-def post(port: int, payload: bytes, *, token: str | None = TOKEN, query: str = '',
-         ctype: str = 'application/json', extra: str = '', length: int | None = None,
-         path: str = '/push') -> tuple[int, bytes]:
-    """POST ``payload`` with Bearer ``token``; return (status, response)."""
-    head = [f'POST {path}{query} HTTP/1.1', 'Host: phone', f'Content-Type: {ctype}',
-            f'Content-Length: {len(payload) if length is None else length}', 'Connection: close']
-    if token is not None:
-        head.append(f'Authorization: Bearer {token}')
-    if extra:
-        head.append(extra)
-    return raw_request(port, '\n'.join(head), payload)
+#: POST with the right token unless told otherwise.
+post = functools.partial(push_client.post, token=TOKEN)
 
 
 def test_a_good_batch_is_published() -> None:

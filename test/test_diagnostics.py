@@ -231,34 +231,25 @@ def test_assess_orders_errors_first() -> None:
 def test_bridge_diagnostics_keys_and_levels(ros_context: object) -> None:
     import time
 
-    from push_client import body, entry, raw_request
+    from push_client import imu_batch, post
 
     node = PhoneBridgeNode(context=ros_context, parameter_overrides=[
         Parameter('port', value=0), Parameter('stamps', value='phone_raw'),
         Parameter('diagnostic_period', value=60.0)])
     h = Loopback(ros_context, [node])
 
-    def post(payload: bytes, ctype: str = 'application/json') -> int:
-        return raw_request(node.server.port, 'POST /push HTTP/1.1\nHost: p\nContent-Type: '
-                           f'{ctype}\nContent-Length: {len(payload)}\nConnection: close',
-                           payload)[0]
-
     try:
         level, message, values = node.diagnostics()
         assert list(values) == BRIDGE_KEYS
         assert level == WARN and 'waiting for the phone' in message
-        t0 = time.time_ns() - 10**9  # taken a second ago: the latency is about 0.8-1 s
-        ents = [entry('totalacceleration', t0 + k * 10_000_000, 0.0, 0.1, 9.8)
-                for k in range(20)]
-        ents += [entry('gyroscope', t0 + k * 10_000_000 + 3_000_000, 0.0, 0.0, 0.01)
-                 for k in range(20)]
-        assert post(body(ents)) == 200
+        # Taken a second ago: the latency is about 0.8-1 s.
+        assert post(node.server.port, imu_batch(time.time_ns() - 10**9, 20))[0] == 200
         h.spin_until(lambda: node.pipeline.counters.published == 19, 'the samples published')
         level, message, values = node.diagnostics()
         assert (level, message, values['state']) == (OK, 'publishing', 'publishing')
         assert values['published'] == 19 and values['batches accepted'] == 1
         assert 0.0 < values['latency max, last period [s]'] < 5.0
-        assert post(b'{}', 'text/plain') == 415
+        assert post(node.server.port, b'{}', ctype='text/plain')[0] == 415
         level, message, values = node.diagnostics()
         assert level == WARN and '1 requests refused' in message
         assert values['refused unsupported_media'] == 1

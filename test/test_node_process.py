@@ -74,7 +74,7 @@ def test_phone_bridge_process_publishes_a_push_and_exits_0_on_sigint(
     import time
 
     from imu_planar_odom.ros.loopback import RELIABLE_ALL
-    from push_client import body, entry, raw_request
+    from push_client import imu_batch, post
     from sensor_msgs.msg import Imu
 
     port = _free_port()
@@ -98,16 +98,8 @@ def test_phone_bridge_process_publishes_a_push_and_exits_0_on_sigint(
             if not sent or time.monotonic() - sent[-1] > 0.3:
                 k, t0 = len(sent), time.time_ns()
                 sent.append(time.monotonic())
-                ents = [entry('totalacceleration', t0 + i * 10_000_000, 0.0, 0.1, 9.8)
-                        for i in range(20)]
-                ents += [entry('gyroscope', t0 + i * 10_000_000 + 3_000_000, 0.0, 0.0, 0.01)
-                         for i in range(20)]
-                stamps.update(e['time'] for e in ents[20:])
-                data = body(ents, message_id=k)
-                status, _ = raw_request(port, 'POST /push HTTP/1.1\nHost: p\nContent-Type: '
-                                        f'application/json\nContent-Length: {len(data)}\n'
-                                        'Connection: close', data)
-                assert status == 200
+                stamps.update(t0 + i * 10_000_000 + 3_000_000 for i in range(20))  # gyroscope
+                assert post(port, imu_batch(t0, 20, k))[0] == 200
             return False
 
         stamps: set[int] = set()

@@ -68,12 +68,14 @@ class InputMonitor:
         self._arrivals: deque[int] = deque()
         self._stamps: deque[int] = deque()
         self.last_ns: int | None = None
+        self.last_stamp_ns: int | None = None
 
     def add(self, stamp_ns: int, arrival_ns: int) -> None:
         """Note one message: its stamp (ns) and its arrival (monotonic clock, ns)."""
         self._arrivals.append(arrival_ns)
         self._stamps.append(stamp_ns)
         self.last_ns = arrival_ns
+        self.last_stamp_ns = stamp_ns
         old = arrival_ns - self._window_ns
         arrivals = self._arrivals
         while arrivals[0] < old:

@@ -20,6 +20,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from imu_planar_odom.io.cdr import align
 import numpy as np
 
 #: float64 fields after the frame id: orientation 4, its covariance 9, angular velocity 3,
@@ -28,14 +29,9 @@ FLOATS = 37
 _GYRO, _GYRO_COV, _ACCEL, _ACCEL_COV, _ORI_COV = 13, 16, 25, 28, 4
 
 
-def _align(offset: int, n: int) -> int:
-    """Return ``offset`` rounded up to a multiple of ``n``."""
-    return (offset + n - 1) // n * n
-
-
 def payload_size(frame_id: bytes) -> int:
     """Return the payload length of an Imu with ``frame_id`` (bytes, no NUL), header incl."""
-    return 4 + _align(12 + len(frame_id) + 1, 8) + 8 * FLOATS
+    return 4 + align(12 + len(frame_id) + 1, 8) + 8 * FLOATS
 
 
 @dataclass(frozen=True)
@@ -79,7 +75,7 @@ def decode_imu_payloads(payloads: Sequence[bytes]) -> DecodedImu:
         big = first[1] == 0
         u32 = '>u4' if big else '<u4'
         length = int(np.frombuffer(first, dtype=u32, count=1, offset=12)[0])
-        ok = length >= 1 and size == 4 + _align(12 + length, 8) + 8 * FLOATS
+        ok = length >= 1 and size == 4 + align(12 + length, 8) + 8 * FLOATS
     if not ok:
         return DecodedImu(empty, empty, np.zeros((0, 3)), np.zeros((0, 3)), None, '',
                           np.arange(n))
@@ -91,7 +87,7 @@ def decode_imu_payloads(payloads: Sequence[bytes]) -> DecodedImu:
     fits = (rows[:, fixed] == rows[0, fixed]).all(axis=1)
     index = same[fits]
     rows = rows[fits]
-    start = 4 + _align(12 + length, 8)
+    start = 4 + align(12 + length, 8)
     f64 = np.dtype('>f8' if big else '<f8')
 
     def floats(first: int, count: int) -> np.ndarray:

@@ -12,7 +12,8 @@ import math
 
 from imu_planar_odom.bridge.clock import MODES
 from imu_planar_odom.bridge.sensorlogger_push import PLATFORMS
-from imu_planar_odom.ros.params import help_table, ParamSpec, QOS_CHOICES, yaml_text
+from imu_planar_odom.ros.params import (check_number, help_table, ParamSpec, QOS_CHOICES,
+                                        yaml_text)
 
 #: Where the samples come from.
 SOURCES = ('sensorlogger', 'phyphox')
@@ -101,13 +102,7 @@ def check_param(name: str, value: object) -> str | None:
         return None if ok else (f'{name} must be 3 variances >= 0 in {spec.unit} (x, y, z), '
                                 f'got {value!r}')
     if isinstance(spec.default, (int, float)):
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            return f'{name} must be a number in {spec.unit or "units"}, got {value!r}'
-        if isinstance(spec.default, int) and not isinstance(value, int):
-            return f'{name} must be an integer, got {value!r}'
-        if not math.isfinite(value) or not spec.low <= value <= spec.high:
-            return f'{name} must be in [{spec.low:g}, {spec.high:g}] {spec.unit}, got {value!r}'
-        return None
+        return check_number(spec, value)
     if not isinstance(value, str):
         return f'{name} must be a string, got {value!r}'
     if name == 'path' and not value.startswith('/'):

@@ -126,7 +126,7 @@ class TrackerNode(Node):
         self._calibration_rate: float | None = None
         self._calibrating_since: int | None = None
         self._refusal = ''
-        self._last_stamp_ns = 0
+        self._frame_warned = False
         self._period_snapshot = (0, 0)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, 10)
         self._level_log = LevelLog(self.get_logger(), 'tracker')
@@ -243,7 +243,6 @@ class TrackerNode(Node):
     def _on_imu(self, msg: Imu) -> None:
         """Translate one Imu message, step the tracker, publish what it produced."""
         values = imu_values(msg)
-        self._last_stamp_ns = values[0]
         self._monitor.add(values[0], time.monotonic_ns())
         if msg.header.frame_id != self._frame_id:
             self._on_frame_id(msg.header.frame_id)
@@ -316,7 +315,7 @@ class TrackerNode(Node):
         if self._frame_id is None:
             self._frame_id = frame_id
             return
-        if not getattr(self, '_frame_warned', False):
+        if not self._frame_warned:
             self._frame_warned = True
             self.get_logger().warning(
                 f'Imu frame_id {frame_id!r} differs from the first one, {self._frame_id!r}: '
@@ -350,12 +349,13 @@ class TrackerNode(Node):
         self._period_snapshot = (dropped, face_down)
         state = self._state_name()
         since = self._calibrating_since if bias is None else None
+        calibrating_s = (0.0 if since is None
+                         else (self._monitor.last_stamp_ns - since) * 1e-9)
         situation = Situation(state, stats, self._calibration_rate,
                               bool(bias is not None and bias.tilt_exceeded),
                               bias.tilt_deg if bias is not None else 0.0,
                               face_down > last_face_down, dropped - last_dropped,
-                              (self._last_stamp_ns - since) * 1e-9 if since is not None else 0.0,
-                              self._refusal)
+                              calibrating_s, self._refusal)
         level, message = assess(situation)
         cov = self._odom_msg.pose.covariance
         if bias is None:
@@ -483,18 +483,6 @@ class TrackerNode(Node):
     def tracker(self) -> PlanarTracker:
         """Return the core pipeline (for tests and diagnostics)."""
         return self._tracker
-
-
-def capped(poses: list, max_poses: int) -> list:
-    """
-    Return ``poses`` with fewer than ``max_poses`` entries (one place stays for the current pose).
-
-    Drops every second pose, keeping the first and the newest, until it fits: O(1) amortised
-    per appended pose, and the path still spans the whole run, coarser.
-    """
-    while len(poses) >= max_poses and len(poses) > 2:
-        poses = poses[:-1:2] + [poses[-1]]
-    return poses
 
 
 def _one_line(err: Exception) -> str:

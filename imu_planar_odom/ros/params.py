@@ -112,6 +112,19 @@ PARAMS: tuple[ParamSpec, ...] = tuple(_core_specs()) + (
 BY_NAME = {p.name: p for p in PARAMS}
 
 
+def check_number(spec: ParamSpec, value: object) -> str | None:
+    """Return why ``value`` is refused for the numeric parameter ``spec``, or ``None``."""
+    name = spec.name
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return f'{name} must be a number in {spec.unit or "units"}, got {value!r}'
+    if isinstance(spec.default, int) and not isinstance(value, int):
+        unit = f' ({spec.unit})' if spec.unit else ''
+        return f'{name} must be an integer{unit}, got {value!r}'
+    if not math.isfinite(value) or not spec.low <= value <= spec.high:
+        return f'{name} must be in [{spec.low:g}, {spec.high:g}] {spec.unit}, got {value!r}'
+    return None
+
+
 def check_param(name: str, value: object) -> str | None:
     """Return why ``value`` is refused for parameter ``name``, or ``None`` when accepted."""
     spec = BY_NAME.get(name)
@@ -124,12 +137,9 @@ def check_param(name: str, value: object) -> str | None:
     if isinstance(spec.default, bool):
         return None if isinstance(value, bool) else f'{name} must be true or false, got {value!r}'
     if isinstance(spec.default, (int, float)) and spec.low is not None:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            return f'{name} must be a number in {spec.unit}, got {value!r}'
-        if isinstance(spec.default, int) and not isinstance(value, int):
-            return f'{name} must be an integer ({spec.unit}), got {value!r}'
-        if not math.isfinite(value) or not spec.low <= value <= spec.high:
-            return f'{name} must be in [{spec.low:g}, {spec.high:g}] {spec.unit}, got {value!r}'
+        problem = check_number(spec, value)
+        if problem:
+            return problem
     if spec.path:
         return None if isinstance(value, str) else f'{name} must be a file path, got {value!r}'
     if isinstance(spec.default, str) and not spec.choices:

@@ -20,15 +20,20 @@ from __future__ import annotations
 import math
 import struct
 
+from imu_planar_odom.io.cdr import align, ENCAPSULATION_LE
 import numpy as np
 
-#: The encapsulation header: CDR, little endian.
-ENCAPSULATION = b'\x00\x01\x00\x00'
 
+def capped(poses: list, max_poses: int) -> list:
+    """
+    Return ``poses`` with fewer than ``max_poses`` entries (one place stays for the current pose).
 
-def _align(offset: int, n: int) -> int:
-    """Return ``offset`` rounded up to a multiple of ``n``."""
-    return (offset + n - 1) // n * n
+    Drops every second pose, keeping the first and the newest, until it fits: O(1) amortised
+    per appended pose, and the path still spans the whole run, coarser.
+    """
+    while len(poses) >= max_poses and len(poses) > 2:
+        poses = poses[:-1:2] + [poses[-1]]
+    return poses
 
 
 class PathBuffer:
@@ -42,13 +47,13 @@ class PathBuffer:
         self.frame_id = frame_id
         self._frame = frame_id.encode() + b'\x00'
         size = len(self._frame)
-        self._pad = _align(12 + size, 8) - (12 + size)
+        self._pad = align(12 + size, 8) - (12 + size)
         self._fmt = struct.Struct(f'<iII{size}s{self._pad}x7d')
         self.record_size = self._fmt.size
-        head_end = _align(12 + size, 4)
+        head_end = align(12 + size, 4)
         self._head = struct.Struct(f'<iII{size}s{head_end - 12 - size}xI')
         first = head_end + 4  # offset of the first record
-        pad0 = _align(first + 12 + size, 8) - (first + 12 + size)
+        pad0 = align(first + 12 + size, 8) - (first + 12 + size)
         # The first record's padding differs by this many bytes from the others' (0 or 4).
         self._first_shift = pad0 - self._pad
         self._rows = np.zeros((16, self.record_size), dtype=np.uint8)
@@ -84,15 +89,13 @@ class PathBuffer:
         """
         Drop every second pose, keeping the first and the newest, while ``max_poses`` or more.
 
-        The rule of :func:`imu_planar_odom.ros.node.capped`: one place stays free for the
+        The rule of :func:`capped`, applied to the records: one place stays free for the
         current pose, and the path still spans the whole run, coarser.
         """
         n = self._n
         if n < max_poses or n <= 2:
             return
-        keep = np.arange(n)
-        while keep.size >= max_poses and keep.size > 2:
-            keep = np.concatenate([keep[:-1:2], keep[-1:]])
+        keep = np.asarray(capped(list(range(n)), max_poses))
         self._rows[:keep.size] = self._rows[keep]
         self._n = int(keep.size)
         self.caps += 1
@@ -105,7 +108,7 @@ class PathBuffer:
         """
         n = self._n + (1 if extra else 0)
         sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
-        head = ENCAPSULATION + self._head.pack(sec, nsec, len(self._frame), self._frame, n)
+        head = ENCAPSULATION_LE + self._head.pack(sec, nsec, len(self._frame), self._frame, n)
         body = self._rows[:self._n].tobytes() + extra
         if n == 0 or self._first_shift == 0:
             return head + body
@@ -118,4 +121,4 @@ class PathBuffer:
 def pose_count(data: bytes) -> int:
     """Return the number of poses in a serialised Path (CDR, little endian), unparsed."""
     size = struct.unpack_from('<I', data, 4 + 8)[0]
-    return struct.unpack_from('<I', data, 4 + _align(12 + size, 4))[0]
+    return struct.unpack_from('<I', data, 4 + align(12 + size, 4))[0]
