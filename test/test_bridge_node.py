@@ -18,6 +18,7 @@ import math
 import os
 from pathlib import Path
 import threading
+import time
 from typing import Any
 
 from imu_planar_odom.cli.csv2bag import main as csv2bag_main
@@ -75,16 +76,18 @@ def push_in_real_time(port: int, batches: list[tuple[int, list[dict[str, Any]]]]
     newest = [max(e['time'] for e in entries) for _, entries in batches]
 
     async def run() -> list[int]:
-        loop = asyncio.get_running_loop()
         statuses: list[int] = []
         async with aiohttp.ClientSession() as client:
             async with client.get(f'http://127.0.0.1:{port}/push') as r:
                 assert r.status == 405  # only opens the connection: counted nowhere
-            start = loop.time() + 0.2
+            # Scheduled on the ROS clock (system time), not the monotonic one: the phone of
+            # this test keeps the ROS clock's rate exactly, so the spacing must come out
+            # exact even while NTP slews the system clock (a real phone's drift is slewed).
+            start = time.time() + 0.2
 
             async def post(k: int, delay: float) -> None:
                 await asyncio.sleep(max(start + (newest[k] - newest[0]) / 1e9 + delay
-                                        - loop.time(), 0.0))
+                                        - time.time(), 0.0))
                 entries = batches[k][1] + foreign_entries(newest[k])
                 async with client.post(f'http://127.0.0.1:{port}/push',
                                        data=body(entries, message_id=k, session=session),
