@@ -346,7 +346,10 @@ class PhoneBridgeNode(Node):
     def _halt(self) -> None:
         """Stop the loop thread (idempotent)."""
         if self._thread.is_alive():
-            self._loop.call_soon_threadsafe(self._loop.stop)
+            try:
+                self._loop.call_soon_threadsafe(self._loop.stop)
+            except RuntimeError:  # the source failed to start: the thread closed its loop
+                pass
             self._thread.join(timeout=START_TIMEOUT_S)
 
     def destroy_node(self) -> None:
