@@ -217,6 +217,11 @@ class RestWindowEstimator:
             raise
 
 
+#: Samples :func:`find_rest_window` looks at first; it looks at four times more each time it
+#: finds no window there (the rest usually comes first: an hour is not summed for 3 s of rest).
+FIRST_LOOK = 16384
+
+
 def find_rest_window(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
                      cfg: TrackerConfig) -> tuple[int, RestBias | None, list[str]]:
     """
@@ -224,7 +229,11 @@ def find_rest_window(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
 
     Decides like :class:`RestWindowEstimator` fed the same samples with a reset at every stamp
     gap longer than ``max_dt`` and after every face-down refusal, using cumulative sums over
-    the whole array (computed once: a long face-down stretch costs linear time).
+    the array (computed once: a long face-down stretch costs linear time).
+
+    A window's decision depends only on the samples up to its end, so the search runs on a
+    prefix of :data:`FIRST_LOOK` samples first, then on four times longer ones: a window found
+    in a prefix is the one the whole array gives (the same sums, bit for bit).
 
     :param stamp_ns: (N,) int64 strictly increasing stamps, ns.
     :param accel: (N, 3) m/s², phone frame.
@@ -232,6 +241,22 @@ def find_rest_window(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
     :returns: (index of the window's last sample, its biases, face-down refusal messages);
         (N, None, refusals) when no still window exists.
     """
+    n = stamp_ns.shape[0]
+    look = FIRST_LOOK
+    while True:
+        end = min(look, n)
+        found, bias, refusals = _first_rest_window(stamp_ns[:end], accel[:end], gyro[:end],
+                                                   cfg)
+        if bias is not None:
+            return found, bias, refusals
+        if end == n:
+            return n, None, refusals
+        look *= 4
+
+
+def _first_rest_window(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
+                       cfg: TrackerConfig) -> tuple[int, RestBias | None, list[str]]:
+    """Return :func:`find_rest_window` over all of the given samples."""
     t = stamp_ns
     n_all = t.shape[0]
     refusals: list[str] = []

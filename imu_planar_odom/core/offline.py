@@ -172,44 +172,44 @@ def track_streaming(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
     :param start_bias: skip the rest window and start from these biases (a bias file).
     """
     tracker = PlanarTracker(cfg, start_bias=start_bias)
-    names = ('x', 'y', 'yaw', 'v', 'yaw_rate', 'd', 'v_left')
-    cols: dict[str, list] = {k: [] for k in ('stamp_ns', 'var_xy', 'var_yaw', 'var_v',
-                                             'var_yaw_rate', 'segment', 'stationary')
-                             + names}
     biases: list[RestBias] = []
     messages: list[str] = []
     stops: list[str] = []
-    covs: list[OdometryCovariance | None] = []
+    # Per pose: stamp, state, variances, covariance, held, segment, yaw-rate variance; the
+    # columns are taken at the end (cheaper than appending to a list per column).
+    kept: list[tuple[int, PlanarState, float, float, float, OdometryCovariance | None, bool,
+                     int, float]] = []
+    keep = kept.append
     rate_var = 0.0
     step = tracker.step
+    calibrated, gap = Status.CALIBRATED, Status.GAP
     for t, a, g in zip(stamp_ns.tolist(), accel.tolist(), gyro.tolist()):
         u = step(t, a[0], a[1], a[2], g[0], g[1], g[2])
         status = u.status
-        if status is Status.CALIBRATED:
+        if status is calibrated:
             biases.append(tracker.bias)
             rate_var = yaw_rate_variance(NoiseModel.from_bias(tracker.bias, cfg.algorithm,
                                                               cfg.min_speed))
         elif u.stop:
             stops.append(f'{t * 1e-9:.3f} s: {u.message}')
-        elif u.message and status is not Status.GAP:
+        elif u.message and status is not gap:
             messages.append(u.message)
-        s = u.state
-        if s is None:
-            continue
-        cols['stamp_ns'].append(t)
-        for k in names:
-            cols[k].append(getattr(s, k))
-        cols['var_xy'].append(u.var_xy)
-        cols['var_yaw'].append(u.var_yaw)
-        cols['var_v'].append(u.var_v)
-        cols['var_yaw_rate'].append(rate_var)
-        cols['segment'].append(len(biases) - 1)
-        cols['stationary'].append(u.stationary)
-        covs.append(u.cov)
-    arrays = {k: np.asarray(v, dtype=np.float64) for k, v in cols.items()}
-    arrays['stamp_ns'] = np.asarray(cols['stamp_ns'], dtype=np.int64)
-    arrays['segment'] = np.asarray(cols['segment'], dtype=np.int64)
-    arrays['stationary'] = np.asarray(cols['stationary'], dtype=bool)
+        if u.state is not None:
+            keep((t, u.state, u.var_xy, u.var_yaw, u.var_v, u.cov, u.stationary,
+                  len(biases) - 1, rate_var))
+    n = len(kept)
+
+    def column(i: int, dtype: type) -> np.ndarray:
+        """Return field ``i`` of every kept tuple as an array."""
+        return np.fromiter((row[i] for row in kept), dtype=dtype, count=n)
+
+    arrays = {k: np.fromiter((getattr(row[1], k) for row in kept), dtype=np.float64, count=n)
+              for k in ('x', 'y', 'yaw', 'v', 'yaw_rate', 'd', 'v_left')}
+    arrays.update(stamp_ns=column(0, np.int64), var_xy=column(2, np.float64),
+                  var_yaw=column(3, np.float64), var_v=column(4, np.float64),
+                  stationary=column(6, bool), segment=column(7, np.int64),
+                  var_yaw_rate=column(8, np.float64))
+    covs = [row[5] for row in kept]
     arrays['cov'] = OdometryCovariance(*(np.asarray([0.0 if c is None else float(getattr(c, f))
                                                      for c in covs]) for f in _COV_FIELDS))
     return OfflineResult(Trajectory(**arrays), biases, tracker.counters, messages, stops,

@@ -5,6 +5,12 @@ Reads rosbag2 directories (``metadata.yaml`` plus MCAP or SQLite3 storage) and b
 (or ``.db3``) storage files with ``rosbags``, so no ROS install is needed. Message definitions
 come from the bag when it embeds them, else from the Jazzy typestore.
 
+Fast path: an indexed MCAP storage (what rosbag2 and ``csv2bag`` write) is read chunk by chunk
+(:mod:`~imu_planar_odom.io.mcap_chunks`) and its Imu payloads decoded with numpy
+(:mod:`~imu_planar_odom.io.imu_cdr`); payloads of another layout, SQLite3 storage and
+per-message compression go through rosbags' iteration and deserialiser. A test holds the two
+paths equal.
+
 A damaged bag (truncated or corrupted MCAP, unreadable metadata.yaml, unknown storage) raises
 :class:`BagError` with one line naming the bag: whatever rosbags' parsers raise on bytes they
 cannot make sense of (struct errors, absurd record sizes, bad message definitions) is caught.
@@ -18,7 +24,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from imu_planar_odom.io.errors import BagError
-from imu_planar_odom.io.imu_cdr import decode_imu_payloads
+from imu_planar_odom.io.imu_cdr import decode_imu_payloads, decode_imu_rows
+from imu_planar_odom.io.mcap_chunks import is_indexed_mcap, iter_channel_payloads
 from imu_planar_odom.io.recording import ImuRecording
 import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
@@ -179,7 +186,9 @@ def read_imu_bag(path: Path, topic: str | None = None) -> ImuBag:
         name = _pick_topic(path, topics, topic)
         conns: list[Connection] = [c for c in reader.connections if c.topic == name]
         try:
-            raw = _decode(reader, conns)
+            raw = _decode_chunks(reader, name)
+            if raw is False:
+                raw = _decode(reader, conns)
         except Exception as err:  # as in _open: damaged bytes raise anything
             raise BagError(f'{path}: cannot read topic {name} (truncated or corrupted?): '
                            f'{_reason(err)}') from err
@@ -210,6 +219,100 @@ def read_imu_bag(path: Path, topic: str | None = None) -> ImuBag:
 
 
 _Decoded = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[str], ImuCovariances]
+
+
+def _storages(reader: AnyReader) -> list[object] | None:
+    """Return the storage readers under ``reader``, or None where the fast path cannot go."""
+    out: list[object] = []
+    for bag in reader.readers:
+        storage = getattr(bag, 'storage', None)
+        if storage is None:
+            return None  # not a rosbag2 reader
+        inner = getattr(storage, 'storages', None)
+        if inner is None:
+            out.append(storage)
+            continue
+        if getattr(storage.metadata, 'compression_mode', '') == 'message':
+            return None  # each payload zstd-compressed: rosbags decompresses them
+        out.extend(inner)
+    return out
+
+
+def _decode_chunks(reader: AnyReader, topic: str) -> _Decoded | None | bool:
+    """
+    Return the messages on ``topic``, read chunk by chunk and decoded with numpy.
+
+    See :mod:`~imu_planar_odom.io.mcap_chunks` and :mod:`~imu_planar_odom.io.imu_cdr`; payloads
+    of another layout are deserialised by rosbags.
+
+    :returns: as :func:`_decode`; ``False`` when a storage is not an indexed MCAP file (SQLite3,
+        an MCAP without a chunk index, per-message compression): then use :func:`_decode`.
+    """
+    storages = _storages(reader)
+    if storages is None:
+        return False
+    earliest: tuple[int, bytes] | None = None  # log time and payload of the first message
+    times: list[np.ndarray] = []
+    stamps: list[np.ndarray] = []
+    accels: list[np.ndarray] = []
+    gyros: list[np.ndarray] = []
+    frames: list[str] = []
+    for storage in storages:
+        ids = [c.id for c in getattr(storage, 'connections', ())
+               if c.topic == topic and c.msgtype == IMU_TYPE]
+        if not ids:
+            continue
+        if not is_indexed_mcap(storage):
+            return False
+        for p in iter_channel_payloads(storage, ids):
+            n = len(p)
+            st = np.zeros(n, dtype=np.int64)
+            acc = np.zeros((n, 3), dtype=np.float64)
+            gyr = np.zeros((n, 3), dtype=np.float64)
+            fr = [''] * n
+            rest = range(n)
+            if p.rows is not None:
+                d = decode_imu_rows(p.rows)
+                st[d.index], acc[d.index], gyr[d.index] = d.stamp_ns, d.accel, d.gyro
+                if d.index.size == n:
+                    fr = [d.frame_id] * n
+                else:
+                    for i in d.index.tolist():
+                        fr[i] = d.frame_id
+                rest = d.rest.tolist()
+            for i in rest:
+                st[i], acc[i], gyr[i], fr[i] = _fields(reader.deserialize(p.payload(i),
+                                                                          IMU_TYPE))
+            times.append(p.log_time_ns)
+            stamps.append(st)
+            accels.append(acc)
+            gyros.append(gyr)
+            frames.extend(fr)
+            first = int(np.argmin(p.log_time_ns))  # ties: the first in file order, as rosbags
+            if earliest is None or p.log_time_ns[first] < earliest[0]:
+                earliest = (int(p.log_time_ns[first]), p.payload(first))
+    if earliest is None:
+        return None
+    cov = _covariances(reader.deserialize(earliest[1], IMU_TYPE))
+    return (np.concatenate(times), np.concatenate(stamps), np.concatenate(accels),
+            np.concatenate(gyros), frames, cov)
+
+
+def _covariances(msg: object) -> ImuCovariances:
+    """Return the covariances of a deserialised Imu message."""
+    return ImuCovariances(
+        accel=np.asarray(msg.linear_acceleration_covariance, dtype=np.float64).reshape(3, 3),
+        gyro=np.asarray(msg.angular_velocity_covariance, dtype=np.float64).reshape(3, 3),
+        orientation=np.asarray(msg.orientation_covariance, dtype=np.float64).reshape(3, 3))
+
+
+def _fields(msg: object) -> tuple[int, tuple[float, float, float], tuple[float, float, float],
+                                  str]:
+    """Return the stamp (ns), accel, gyro and frame id of a deserialised Imu message."""
+    st = msg.header.stamp
+    a, g = msg.linear_acceleration, msg.angular_velocity
+    return (st.sec * 1_000_000_000 + st.nanosec, (a.x, a.y, a.z), (g.x, g.y, g.z),
+            str(msg.header.frame_id))
 
 
 def _decode(reader: AnyReader, conns: list[Connection]) -> _Decoded | None:
@@ -253,16 +356,6 @@ def _decode(reader: AnyReader, conns: list[Connection]) -> _Decoded | None:
     for i in rest:
         msg = reader.deserialize(raws[i], types[i])
         if i == 0:
-            cov = ImuCovariances(
-                accel=np.asarray(msg.linear_acceleration_covariance,
-                                 dtype=np.float64).reshape(3, 3),
-                gyro=np.asarray(msg.angular_velocity_covariance, dtype=np.float64).reshape(3, 3),
-                orientation=np.asarray(msg.orientation_covariance,
-                                       dtype=np.float64).reshape(3, 3))
-        st = msg.header.stamp
-        stamps[i] = st.sec * 1_000_000_000 + st.nanosec
-        a, g = msg.linear_acceleration, msg.angular_velocity
-        accel[i] = (a.x, a.y, a.z)
-        gyro[i] = (g.x, g.y, g.z)
-        frames[i] = str(msg.header.frame_id)
+            cov = _covariances(msg)
+        stamps[i], accel[i], gyro[i], frames[i] = _fields(msg)
     return np.asarray(log_times, dtype=np.int64), stamps, accel, gyro, frames, cov

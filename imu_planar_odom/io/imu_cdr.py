@@ -9,7 +9,9 @@ orientation (4), its covariance (9), angular_velocity (3), its covariance (9),
 linear_acceleration (3), its covariance (9). So payloads of one length and one frame id are
 rows of one array, and each field is a column.
 
-:func:`decode_imu_payloads` decodes the payloads that fit that layout and says which did not
+:func:`decode_imu_rows` (payloads of one size, one per row, as
+:mod:`~imu_planar_odom.io.mcap_chunks` gathers them) and :func:`decode_imu_payloads` (a list
+of bytes) decode the payloads that fit that layout and say which did not
 (another length, another frame id, a length field that does not match): the caller decodes
 those the slow way (rosbags). A test checks the arrays against rosbags' decoding for frame
 ids of several lengths and both endiannesses.
@@ -18,7 +20,7 @@ ids of several lengths and both endiannesses.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from imu_planar_odom.io.cdr import align
 import numpy as np
@@ -65,28 +67,57 @@ def decode_imu_payloads(payloads: Sequence[bytes]) -> DecodedImu:
     :returns: the decoded ones and the positions of the others.
     """
     n = len(payloads)
-    empty = np.zeros(0, dtype=np.int64)
     if n == 0:
-        return DecodedImu(empty, empty, np.zeros((0, 3)), np.zeros((0, 3)), None, '', empty)
-    first = payloads[0]
-    size = len(first)
-    ok = len(first) >= 16 and first[0] == 0 and first[1] in (0, 1)
+        return _nothing(0)
+    size = len(payloads[0])
+    sizes = np.fromiter((len(p) for p in payloads), dtype=np.int64, count=n)
+    same = np.flatnonzero(sizes == size)
+    if size == 0:
+        return _nothing(n)
+    rows = np.frombuffer(b''.join(payloads[i] for i in same), dtype=np.uint8).reshape(-1, size)
+    d = decode_imu_rows(rows)
+    fits = np.zeros(n, dtype=bool)
+    fits[same[d.index]] = True
+    return replace(d, index=np.flatnonzero(fits), rest=np.flatnonzero(~fits))
+
+
+def _nothing(n: int) -> DecodedImu:
+    """Return a result that decoded none of ``n`` payloads."""
+    empty = np.zeros(0, dtype=np.int64)
+    return DecodedImu(empty, empty, np.zeros((0, 3)), np.zeros((0, 3)), None, '',
+                      np.arange(n, dtype=np.int64))
+
+
+def decode_imu_rows(rows: np.ndarray) -> DecodedImu:
+    """
+    Decode Imu payloads of one size, one per row, that share the first row's layout.
+
+    :param rows: (N, size) uint8: serialised ``sensor_msgs/msg/Imu`` messages (CDR, with the
+        4-byte encapsulation header) of one length.
+    :returns: the decoded rows (``index`` into ``rows``) and the positions of the others
+        (another endianness or frame id, or a length field that does not fit the size).
+    """
+    n, size = rows.shape if rows.ndim == 2 else (0, 0)
+    if n == 0:
+        return _nothing(0)
+    first = rows[0]
+    ok = size >= 16 and first[0] == 0 and first[1] in (0, 1)
     if ok:
         big = first[1] == 0
         u32 = '>u4' if big else '<u4'
-        length = int(np.frombuffer(first, dtype=u32, count=1, offset=12)[0])
+        length = int(np.ascontiguousarray(first[12:16]).view(u32)[0])
         ok = length >= 1 and size == 4 + align(12 + length, 8) + 8 * FLOATS
     if not ok:
-        return DecodedImu(empty, empty, np.zeros((0, 3)), np.zeros((0, 3)), None, '',
-                          np.arange(n))
-    sizes = np.fromiter((len(p) for p in payloads), dtype=np.int64, count=n)
-    same = np.flatnonzero(sizes == size)
-    rows = np.frombuffer(b''.join(payloads[i] for i in same), dtype=np.uint8).reshape(-1, size)
+        return _nothing(n)
     # Same encapsulation, length field and frame id bytes as the first payload.
     fixed = np.concatenate([np.arange(0, 4), np.arange(12, 16 + length)])
-    fits = (rows[:, fixed] == rows[0, fixed]).all(axis=1)
-    index = same[fits]
-    rows = rows[fits]
+    fits = (rows[:, fixed] == first[fixed]).all(axis=1)
+    if fits.all():
+        index = np.arange(n, dtype=np.int64)
+        rest = np.zeros(0, dtype=np.int64)
+    else:
+        index, rest = np.flatnonzero(fits), np.flatnonzero(~fits)
+        rows = rows[fits]
     start = 4 + align(12 + length, 8)
     f64 = np.dtype('>f8' if big else '<f8')
 
@@ -104,6 +135,5 @@ def decode_imu_payloads(payloads: Sequence[bytes]) -> DecodedImu:
     covs = (c0[_ACCEL_COV:_ACCEL_COV + 9].reshape(3, 3).copy(),
             c0[_GYRO_COV:_GYRO_COV + 9].reshape(3, 3).copy(),
             c0[_ORI_COV:_ORI_COV + 9].reshape(3, 3).copy())
-    rest = np.setdiff1d(np.arange(n), index)
     return DecodedImu(index, sec * 1_000_000_000 + nsec, floats(_ACCEL, 3), floats(_GYRO, 3),
                       covs, frame, rest)

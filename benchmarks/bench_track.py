@@ -1,0 +1,101 @@
+"""
+``track`` on the one-hour bag against rosbags' own reading loop, measured in one run.
+
+Each is a fresh process (interpreter start and imports included), timed on the wall clock;
+the best of ``--repeat`` runs is kept, so a neighbour's burst on a shared machine does not
+count. Printed, with the ratios against the issue's goal (``track`` <= 0.4 x the deserialise
+loop):
+
+- the rosbags deserialise loop: ``Reader`` + ``deserialize_cdr`` on every message;
+- rosbags' raw iteration (``Reader.messages()``, no decoding): the floor of that loop;
+- ``track --no-zupt`` (the paper's rest-window biases; the vectorised batch core) writing
+  ``traj.csv``: the goal;
+- ``track`` with its defaults (zero-velocity updates, the node's streaming pipeline sample by
+  sample): printed beside it, not vectorised (see the README's performance table).
+
+The bag is :mod:`hour_data`'s (``csv2bag`` of the simulated one-hour phyphox export).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+import subprocess
+import sys
+import tempfile
+import time
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from hour_data import hour_bag  # noqa: E402
+
+GOAL = 0.4
+
+_DESERIALISE = """
+import sys
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import get_typestore, Stores
+ts = get_typestore(Stores.ROS2_JAZZY)
+n = 0
+with Reader(sys.argv[1]) as reader:
+    for conn, t, raw in reader.messages():
+        msg = ts.deserialize_cdr(raw, conn.msgtype)
+        n += 1
+print(n)
+"""
+
+_RAW = """
+import sys
+from rosbags.rosbag2 import Reader
+n = 0
+with Reader(sys.argv[1]) as reader:
+    for conn, t, raw in reader.messages():
+        n += 1
+print(n)
+"""
+
+
+def best_of(cmd: list[str], repeat: int) -> float:
+    """Return the shortest wall time of ``repeat`` runs of ``cmd``, s (it must succeed)."""
+    best = float('inf')
+    for _ in range(repeat):
+        start = time.perf_counter()
+        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Measure and print; return 1 when the goal is missed."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--cache', type=Path, default=Path('out/bench'),
+                        help='where the one-hour export and bag are kept (default out/bench)')
+    parser.add_argument('--minutes', type=float, default=60.0, help='length (default 60)')
+    parser.add_argument('--repeat', type=int, default=3, help='runs of each (default 3)')
+    args = parser.parse_args(argv)
+    bag = hour_bag(args.cache, args.minutes)
+    py = sys.executable
+    track = str(Path(py).with_name('track'))
+    with tempfile.TemporaryDirectory() as tmp:
+        out = str(Path(tmp) / 'traj.csv')
+        deser = best_of([py, '-c', _DESERIALISE, str(bag)], args.repeat)
+        raw = best_of([py, '-c', _RAW, str(bag)], args.repeat)
+        rest = best_of([track, str(bag), '-o', out, '--force', '--quiet', '--no-zupt'],
+                       args.repeat)
+        zupt = best_of([track, str(bag), '-o', out, '--force', '--quiet'], args.repeat)
+    print(f'track on a {args.minutes:g}-minute 100 Hz bag ({bag}), best of {args.repeat}, '
+          'each a fresh process:')
+    print(f'  rosbags Reader + deserialize_cdr loop  {deser:6.2f} s')
+    print(f'  rosbags raw iteration (the floor)      {raw:6.2f} s  ({raw / deser:.2f} x the loop)')
+    print(f'  track --no-zupt, traj.csv written      {rest:6.2f} s')
+    print(f'  track (defaults: zupt, streaming)      {zupt:6.2f} s')
+    ok = rest / deser <= GOAL
+    print(f'track --no-zupt / rosbags deserialise loop: {rest / deser:.2f} (goal <= {GOAL}) '
+          f'{"met" if ok else "MISSED"}')
+    print(f'track (zupt, streaming) / rosbags deserialise loop: {zupt / deser:.2f} (not '
+          'vectorised; no goal met: see the README)')
+    return 0 if ok else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())
