@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from hypothesis import given, settings, strategies as st
 from imu_planar_odom.io.csv_text import fixed_cells, int_cells, join_rows, stamp_cells
+from imu_planar_odom.io.trajectory_csv import (CHUNK_ROWS, HEADER, pose_rows_python,
+                                               TRACK_HEADER, write_pose_csv)
 import numpy as np
 import pytest
 
@@ -56,3 +60,19 @@ def test_rows_join_columns_with_commas() -> None:
     assert join_rows([a, b]) == b'1.25,7\n-300.50,12345\n'
     with pytest.raises(ValueError, match='decimals'):
         fixed_cells(np.zeros(1), 12)
+
+
+def test_a_track_file_equals_the_python_rows(tmp_path: Path) -> None:
+    """write_pose_csv (numpy, in chunks) writes what the old row-by-row formatting wrote."""
+    rng = np.random.default_rng(11)
+    n = CHUNK_ROWS + 1234
+    t = 1_700_000_000_000_000_000 + np.cumsum(rng.integers(1, 20_000_000, n))
+    cols = [np.cumsum(rng.normal(0, 0.01, n)) for _ in range(5)]
+    cols[2][::97] = -0.0
+    held = rng.random(n) < 0.3
+    out = tmp_path / 'traj.csv'
+    write_pose_csv(out, t, *cols, stationary=held)
+    assert out.read_bytes() == (TRACK_HEADER + '\n').encode() + pose_rows_python(t, cols, held)
+    write_pose_csv(out, t[:5], *(c[:5] for c in cols), force=True)
+    assert out.read_bytes() == (HEADER + '\n').encode() + pose_rows_python(t[:5], [
+        c[:5] for c in cols], None)
