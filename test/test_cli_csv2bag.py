@@ -341,3 +341,59 @@ def test_progress_draws_only_on_a_terminal() -> None:
     with Progress('reading', late, delay_s=60.0) as bar:
         bar(1, 2)
     assert late.getvalue() == ''
+
+
+def reference_payloads(rec: ImuRecording, frame_id: str, accel_cov: np.ndarray,
+                       gyro_cov: np.ndarray) -> list[tuple[int, bytes]]:
+    """Return (log time, payload) of the bag the message-object writer made of ``rec``."""
+    from imu_planar_odom.io.bag_writer import TYPESTORE
+    t = TYPESTORE.types
+    out = []
+    for stamp, a, g in zip(rec.stamp_ns.tolist(), rec.accel.tolist(), rec.gyro.tolist()):
+        sec, nanosec = divmod(stamp, 1_000_000_000)
+        msg = t['sensor_msgs/msg/Imu'](
+            header=t['std_msgs/msg/Header'](
+                stamp=t['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec),
+                frame_id=frame_id),
+            orientation=t['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=0.0),
+            orientation_covariance=np.r_[-1.0, np.zeros(8)],
+            angular_velocity=t['geometry_msgs/msg/Vector3'](x=g[0], y=g[1], z=g[2]),
+            angular_velocity_covariance=gyro_cov.reshape(9),
+            linear_acceleration=t['geometry_msgs/msg/Vector3'](x=a[0], y=a[1], z=a[2]),
+            linear_acceleration_covariance=accel_cov.reshape(9))
+        out.append((stamp, bytes(TYPESTORE.serialize_cdr(msg, 'sensor_msgs/msg/Imu'))))
+    return out
+
+
+@pytest.mark.parametrize('fmt', ['phyphox', 'sensorlogger'])
+def test_csv2bag_payloads_equal_the_slow_converter(tmp_path: Path, fmt: str,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    """
+    csv2bag (numpy reader, numpy CDR) writes the old converter's bag, byte for byte.
+
+    The reference reads the export with the csv module row by row (the fast path switched
+    off) and serialises one message object per sample with rosbags.
+    """
+    from imu_planar_odom.cli.csv2bag import csv2bag
+    from imu_planar_odom.io import bag_writer
+    from imu_planar_odom.io.noise import estimate_rest_covariance
+    from imu_planar_odom.io.phone_csv import read_recording, table
+    from imu_planar_odom.io.phone_export import write_phone_export
+    from rosbags.rosbag2 import Reader
+    monkeypatch.setattr(bag_writer, 'WRITE_CHUNK', 256)
+    rng = np.random.default_rng(3)
+    n = 2500
+    start = 1_719_687_296_000_000_000
+    accel_ns = start + 5_000_000 + np.cumsum(rng.integers(9_000_000, 11_000_000, n))
+    accel = rng.normal(0, 0.3, (n, 3)) + [0, 0, 9.81]
+    gyro = rng.normal(0, 0.2, (n, 3))
+    export = tmp_path / 'export'
+    write_phone_export(fmt, export, start, accel_ns, accel, accel_ns + 2_000_000, gyro)
+    rec, summary = csv2bag([export], tmp_path / 'bag', frame_id='phone/imu_link')
+    with Reader(tmp_path / 'bag') as reader:
+        got = [(t, bytes(raw)) for _, t, raw in reader.messages()]
+    monkeypatch.setattr(table, '_read_plain', lambda *args: None)
+    slow = read_recording([export])
+    acov, gcov = estimate_rest_covariance(slow.stamp_ns, slow.accel, slow.gyro)
+    assert got == reference_payloads(slow, 'phone/imu_link', acov, gcov)
+    assert rec.notes == slow.notes and summary.message_count == len(slow) > 2000

@@ -26,6 +26,7 @@ import re
 
 from imu_planar_odom.io.atomic import atomic_output_dir
 from imu_planar_odom.io.errors import OptionError, OutputError
+from imu_planar_odom.io.imu_cdr_pack import pack_imu_payloads
 from imu_planar_odom.io.noise import estimate_rest_covariance
 from imu_planar_odom.io.recording import ImuRecording, MAX_STAMP_NS
 import numpy as np
@@ -203,6 +204,10 @@ def _open_bag(out: Path, force: bool,
             raise OutputError(f'{out}: cannot write the bag: {err}') from err
 
 
+#: Imu messages packed per numpy call while writing (bounds the payload memory).
+WRITE_CHUNK = 10_000
+
+
 def _progress_step(n: int) -> int:
     """Return how many messages to write between progress calls (about 200 calls in all)."""
     return max(1, n // 200)
@@ -222,6 +227,10 @@ def write_imu_bag(out: Path, rec: ImuRecording, topic: str = '/imu', frame_id: s
     The 3x3 covariances (row-major) are the given ones, or, when missing, the recording's own
     rest noise from :func:`~imu_planar_odom.io.noise.estimate_rest_covariance` (zeros, i.e.
     unknown, for a single sample).
+
+    The payloads are packed with numpy, :data:`WRITE_CHUNK` messages at a time
+    (:func:`~imu_planar_odom.io.imu_cdr_pack.pack_imu_payloads`, byte for byte rosbags'
+    ``serialize_cdr`` of the message objects), and handed to rosbags' Writer one by one.
 
     :param out: the rosbag2 directory to create (its MCAP file is ``<out>/<out name>.mcap``).
     :param rec: the samples.
@@ -254,33 +263,30 @@ def write_imu_bag(out: Path, rec: ImuRecording, topic: str = '/imu', frame_id: s
     ocov = np.zeros(9)
     ocov[0] = -1.0
 
-    imu_cls = TYPESTORE.types[IMU_TYPE]
-    quat_cls = TYPESTORE.types['geometry_msgs/msg/Quaternion']
     n = len(rec)
     step = _progress_step(n)
-    stamp_list = stamps.tolist()
-    accel = rec.accel.tolist()
-    gyro = rec.gyro.tolist()
     custom = {'imu_planar_odom.source_format': rec.source_format,
               'imu_planar_odom.time_base': rec.time_base,
               'imu_planar_odom.sources': '\n'.join(rec.sources)}
     with _open_bag(out, force, custom) as writer:
         conn = writer.add_connection(topic, IMU_TYPE, typestore=TYPESTORE,
                                      offered_qos_profiles=[OFFERED_QOS])
-        for i in range(n):
-            stamp = stamp_list[i]
-            msg = imu_cls(
-                header=_header(stamp, frame_id),
-                orientation=quat_cls(x=0.0, y=0.0, z=0.0, w=0.0),
-                orientation_covariance=ocov,
-                angular_velocity=_vector3(*gyro[i]),
-                angular_velocity_covariance=gcov,
-                linear_acceleration=_vector3(*accel[i]),
-                linear_acceleration_covariance=acov,
-            )
-            writer.write(conn, stamp, TYPESTORE.serialize_cdr(msg, IMU_TYPE))
-            if progress is not None and (i + 1) % step == 0:
-                progress(i + 1, n)
+        write = writer.write
+        # Whole progress steps per packed chunk, so progress comes every ``step`` messages.
+        chunk = step * max(1, WRITE_CHUNK // step)
+        for lo in range(0, n, chunk):
+            hi = min(n, lo + chunk)
+            rows = pack_imu_payloads(stamps[lo:hi], frame_id, rec.accel[lo:hi],
+                                     rec.gyro[lo:hi], acov, gcov, ocov)
+            size = rows.shape[1]
+            data = memoryview(rows.reshape(-1))
+            stamp_list = stamps[lo:hi].tolist()
+            for first in range(0, hi - lo, step):
+                last = min(hi - lo, first + step)
+                for j in range(first, last):
+                    write(conn, stamp_list[j], data[j * size:(j + 1) * size])
+                if progress is not None and (lo + last) % step == 0:
+                    progress(lo + last, n)
     if progress is not None:
         progress(n, n)
     return BagSummary(path=Path(out), topics=(topic,), message_counts=(n,), message_count=n,

@@ -15,6 +15,9 @@ import numpy as np
 #: Length of the stillest window searched by default, s.
 REST_WINDOW_S = 1.0
 
+#: Windows scored per numpy block: the search's temporaries do not grow with the recording.
+BLOCK_WINDOWS = 1 << 14
+
 
 def _window_length(stamp_ns: np.ndarray, window_s: float) -> int:
     """Return the window length in samples for ``window_s`` at the median sample interval."""
@@ -29,21 +32,24 @@ def _window_length(stamp_ns: np.ndarray, window_s: float) -> int:
 
 def _sliding_variance(x: np.ndarray, w: int) -> np.ndarray:
     """
-    Return the unbiased variance of every ``w``-sample window of each column of ``x``.
+    Return the unbiased variance of every ``w``-sample window of each row of ``x``.
 
-    Vectorised with cumulative sums of x and x² (after removing the column means, which keeps
-    the cancellation error small for the ~9.81 m/s² gravity offset).
+    Vectorised with cumulative sums of x and x² (after removing the row means, which keeps
+    the cancellation error small for the ~9.81 m/s² gravity offset). Rows are the axes, so
+    the sums run along contiguous memory.
 
-    :param x: shape (N, K).
+    :param x: shape (K, N), one row per axis.
     :param w: window length in samples, 2 <= w <= N.
-    :returns: shape (N - w + 1, K); row i is the variance of x[i:i + w].
+    :returns: shape (K, N - w + 1); column i is the variance of x[:, i:i + w].
     """
-    xc = x - x.mean(axis=0)
-    zeros = np.zeros((1, x.shape[1]))
-    s1 = np.concatenate([zeros, np.cumsum(xc, axis=0)])
-    s2 = np.concatenate([zeros, np.cumsum(xc * xc, axis=0)])
-    win1 = s1[w:] - s1[:-w]
-    win2 = s2[w:] - s2[:-w]
+    k, n = x.shape
+    xc = x - x.mean(axis=1, keepdims=True)
+    s1 = np.zeros((k, n + 1))
+    s2 = np.zeros((k, n + 1))
+    np.cumsum(xc, axis=1, out=s1[:, 1:])
+    np.cumsum(xc * xc, axis=1, out=s2[:, 1:])
+    win1 = s1[:, w:] - s1[:, :-w]
+    win2 = s2[:, w:] - s2[:, :-w]
     var = (win2 - win1 * win1 / w) / (w - 1)
     return np.maximum(var, 0.0)
 
@@ -88,12 +94,18 @@ def estimate_rest_covariance(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.n
                          f'{gyro.shape}')
     if n < 2:
         raise ValueError(f'need at least 2 samples to estimate a variance, got {n}')
-    x = np.hstack([accel, gyro])
     w = _window_length(stamp_ns, window_s)
-    var = _sliding_variance(x, w)
-    total = x.var(axis=0, ddof=1)
+    total = np.concatenate([accel.var(axis=0, ddof=1), gyro.var(axis=0, ddof=1)])
     scale = np.where(total > 0, total, 1.0)
-    score = (var / scale).sum(axis=1)
-    start = int(np.argmin(score))
-    exact = x[start:start + w].var(axis=0, ddof=1)
+    # Blocks of windows (each with its w - 1 samples of overlap) bound the temporaries; each
+    # block's cumulative sums start afresh, which only makes them more accurate.
+    best, start = np.inf, 0
+    for lo in range(0, n - w + 1, BLOCK_WINDOWS):
+        hi = min(n - w + 1, lo + BLOCK_WINDOWS) + w - 1
+        var = _sliding_variance(np.vstack([accel[lo:hi].T, gyro[lo:hi].T]), w)
+        score = (var / scale[:, None]).sum(axis=0)
+        k = int(np.argmin(score))
+        if score[k] < best:
+            best, start = float(score[k]), lo + k
+    exact = np.hstack([accel[start:start + w], gyro[start:start + w]]).var(axis=0, ddof=1)
     return np.diag(exact[:3]), np.diag(exact[3:])

@@ -3,10 +3,12 @@ Low-level CSV reading for the phone readers: dialect, header, numbers and 1-base
 
 A file is first *probed* (:func:`probe`): its separator (comma, semicolon or tab) is guessed from
 the header line, the decimal mark (point or comma) from the first data row, and the header and
-first data row are kept. :func:`read_columns` then streams the file through :mod:`csv` in chunks
-of :data:`CHUNK_ROWS` rows and converts only the wanted columns with numpy, so a 10^6-row file
-holds no per-cell Python objects beyond one chunk. Every row keeps the physical line it starts
-on, so messages stay right through quoted fields, blank lines and CR/LF endings.
+first data row are kept. :func:`read_columns` then reads a plain numeric table with numpy's C
+parser in blocks (:mod:`~imu_planar_odom.io.phone_csv.fast_table`), and any other file (quoted
+cells, blank lines, a bad cell or row) through :mod:`csv` in chunks of :data:`CHUNK_ROWS` rows,
+converting only the wanted columns with numpy, so a 10^6-row file holds no per-cell Python
+objects beyond one chunk. Every row keeps the physical line it starts on, so messages stay
+right through quoted fields, blank lines and CR/LF endings.
 
 Cells are numbers as Python writes them, with the file's decimal mark; a Unicode minus sign
 (U+2212, as some locales write it) is read as ``-``. A row with fewer cells than the wanted
@@ -22,6 +24,7 @@ import csv
 from dataclasses import dataclass
 
 from imu_planar_odom.io.errors import InputError
+from imu_planar_odom.io.phone_csv.fast_table import Column, PlainTable, read_plain
 from imu_planar_odom.io.phone_csv.inputs import Source
 import numpy as np
 
@@ -72,6 +75,25 @@ class ProgressMeter:
         if self._callback is not None and self.done >= self._next:
             self._next = self.done + PROGRESS_STEP
             self._callback(min(self.done, self.total), self.total)
+
+    def advance_steps(self, n: int) -> None:
+        """Add ``n`` bytes read at once, reporting at every step they pass (a big block)."""
+        if self._callback is None:
+            self.done += n
+            return
+        while n > 0:
+            k = min(n, max(1, self._next - self.done))
+            self.advance(k)
+            n -= k
+
+    def rewind(self, done: int) -> None:
+        """
+        Go back to ``done`` bytes read (a file read again after the fast path gave up).
+
+        The next report still waits for the step after the last one, so reports never go
+        backwards.
+        """
+        self.done = done
 
     def finish(self) -> None:
         """Report the end: ``(total, total)``."""
@@ -299,6 +321,11 @@ def read_columns(p: Probe, wanted: Mapping[int, Converter],
     """
     Read the data rows of a probed file and convert the ``wanted`` columns.
 
+    A plain numeric table (the usual export) is read by numpy in blocks
+    (:mod:`~imu_planar_odom.io.phone_csv.fast_table`); anything else, including every file
+    with a bad cell or row, is read row by row with the csv module, which names the file and
+    line of the first problem. Both give the same numbers and lines.
+
     A file whose last line has no line break was cut short when that line lacks cells, or,
     with ``final_break``, whatever it holds (the cut may fall inside its last number): that
     row is dropped and :attr:`Columns.notes` says so.
@@ -312,6 +339,34 @@ def read_columns(p: Probe, wanted: Mapping[int, Converter],
     :raises InputError: a row is too short (but for a cut last line) or longer than the
         header, a cell does not convert, or there is no data row.
     """
+    fast = _read_plain(p, wanted, meter, final_break)
+    if fast is not None:
+        return fast
+    return _read_rows(p, wanted, meter, final_break)
+
+
+def _read_plain(p: Probe, wanted: Mapping[int, Converter], meter: ProgressMeter | None,
+                final_break: bool) -> Columns | None:
+    """Return the columns read by the fast path, or None (progress rewound) for the slow one."""
+    if not wanted or any(convert not in _PLAIN for convert in wanted.values()):
+        return None
+    columns = tuple(Column(i, *_PLAIN[wanted[i]]) for i in sorted(wanted))
+    table = PlainTable(p.dialect.separator, p.dialect.decimal_comma, len(p.header),
+                       p.first_line, final_break)
+    start = meter.done if meter is not None else 0
+    got = read_plain(p.source, table, columns,
+                     meter.advance_steps if meter is not None else lambda n: None)
+    if got is None:
+        if meter is not None:
+            meter.rewind(start)
+        return None
+    values, lines = got
+    return Columns(values=values, lines=lines)
+
+
+def _read_rows(p: Probe, wanted: Mapping[int, Converter], meter: ProgressMeter | None,
+               final_break: bool) -> Columns:
+    """Read like :func:`read_columns`, row by row with the csv module (the slow path)."""
     need = max(wanted) + 1 if wanted else 0
     chunks: dict[int, list[np.ndarray]] = {i: [] for i in wanted}
     line_chunks: list[np.ndarray] = []
@@ -501,6 +556,14 @@ def to_int(cells: list[str], lines: list[int], cell: Cell) -> np.ndarray:
         raise InputError(cell.path, f'cell {shown(cells[i])} in column {cell.column!r} is out of '
                          'range: expected an integer that fits 64 bits (below 9.2e18)', lines[i])
     return values.astype(np.int64)
+
+
+#: Converters the fast path knows -> (parsed as int64, magnitude limit). Empty cells (the
+#: ``_or_nan`` converters' NaN) make numpy fail, so those files take the slow path.
+_PLAIN: dict[Converter, tuple[bool, float | None]] = {
+    to_float: (False, None), to_float_or_nan: (False, None),
+    to_reading: (False, MAX_READING), to_reading_or_nan: (False, MAX_READING),
+    to_int: (True, None)}
 
 
 def read_small(p: Probe, max_rows: int = 10000) -> list[tuple[int, tuple[str, ...]]]:
