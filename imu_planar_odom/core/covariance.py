@@ -96,7 +96,7 @@ from collections.abc import MutableSequence
 from dataclasses import dataclass
 import math
 
-from imu_planar_odom.core.algorithms import BatchResult, PlanarState
+from imu_planar_odom.core.algorithms import BatchResult, fast_frozen_init, PlanarState
 from imu_planar_odom.core.bias import RestBias
 from imu_planar_odom.core.noise import DEFAULT_LAGS, long_run_std, predictive_factor
 import numpy as np
@@ -237,6 +237,7 @@ class NoiseModel:
                    se_a_left=s_l / root)
 
 
+@fast_frozen_init
 @dataclass(frozen=True)
 class OdometryCovariance:
     """

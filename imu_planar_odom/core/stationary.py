@@ -111,15 +111,21 @@ class StationaryDetector:
             None while it does not yet span ``zupt_window`` (after a reset) and no sample in
             it turns.
         """
-        if self._shift is None:
-            self._shift = (ax, ay, az)
         sh = self._shift
+        if sh is None:
+            sh = self._shift = (ax, ay, az)
         s1, s2 = self._s1, self._s2
         turning = abs(wz_corrected) > self._gyro_max
-        for k, value in enumerate((ax, ay, az)):
-            d = value - sh[k]
-            s1[k] += d
-            s2[k] += d * d
+        # Per axis, unrolled (the same operations in the same order as a loop over k).
+        d = ax - sh[0]
+        s1[0] += d
+        s2[0] += d * d
+        d = ay - sh[1]
+        s1[1] += d
+        s2[1] += d * d
+        d = az - sh[2]
+        s1[2] += d
+        s2[2] += d * d
         body = self._body
         body[0] += a_fwd
         body[1] += a_left
@@ -132,10 +138,15 @@ class StationaryDetector:
             self._turning -= old[7]
             body[0] -= old[5]
             body[1] -= old[6]
-            for k in range(3):
-                d = old[k + 1] - sh[k]
-                s1[k] -= d
-                s2[k] -= d * d
+            d = old[1] - sh[0]
+            s1[0] -= d
+            s2[0] -= d * d
+            d = old[2] - sh[1]
+            s1[1] -= d
+            s2[1] -= d * d
+            d = old[3] - sh[2]
+            s1[2] -= d
+            s2[2] -= d * d
         n = len(win)
         self.offset = None
         if self._turning:
@@ -152,7 +163,10 @@ class StationaryDetector:
     def _quiet(self, n: int) -> bool:
         """Return True when every accelerometer axis of the window is within the std limit."""
         s1, s2 = self._s1, self._s2
-        return all((s2[k] - s1[k] * s1[k] / n) / (n - 1) <= self._var_max for k in range(3))
+        top = self._var_max
+        return ((s2[0] - s1[0] * s1[0] / n) / (n - 1) <= top
+                and (s2[1] - s1[1] * s1[1] / n) / (n - 1) <= top
+                and (s2[2] - s1[2] * s1[2] / n) / (n - 1) <= top)
 
 
 @dataclass

@@ -28,7 +28,7 @@ from dataclasses import dataclass, fields, replace
 import enum
 import math
 
-from imu_planar_odom.core.algorithms import make_algorithm, PlanarState
+from imu_planar_odom.core.algorithms import fast_frozen_init, make_algorithm, PlanarState
 from imu_planar_odom.core.bias import RestBias, RestWindowEstimator
 from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.covariance import (CarriedCovariance, ErrorCovariance, NoiseModel,
@@ -41,6 +41,8 @@ from imu_planar_odom.core.stationary import (BIAS_RANDOM_WALK, BiasEstimate, GYR
 
 #: A phone that reads still this long, s, but off its biases is reported once.
 OFFSET_WARN_S = 2.0
+
+_isfinite = math.isfinite
 
 
 class Status(enum.Enum):
@@ -56,6 +58,10 @@ class Status(enum.Enum):
     TIME_JUMP = 'time_jump'
     FACE_DOWN = 'face_down'
     ZERO_STAMP = 'zero_stamp'
+
+    # The members are singletons compared by identity: hash them so too (Enum hashes the name
+    # in Python, twice a sample for the node's per-status counts).
+    __hash__ = object.__hash__
 
 
 @dataclass
@@ -79,6 +85,7 @@ class Counters:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
+@fast_frozen_init
 @dataclass(frozen=True)
 class Update:
     """
@@ -178,6 +185,8 @@ class PlanarTracker:
         self._segment_s1 = 0j
         self._segment_s3 = 0j
         self._carried = CarriedCovariance()
+        self._spike_bias: RestBias | None = None
+        self._spike = 0.0
 
     @property
     def calibrated(self) -> bool:
@@ -195,8 +204,8 @@ class PlanarTracker:
         """
         c = self.counters
         c.received += 1
-        if not (math.isfinite(ax) and math.isfinite(ay) and math.isfinite(az)
-                and math.isfinite(wx) and math.isfinite(wy) and math.isfinite(wz)):
+        if not (_isfinite(ax) and _isfinite(ay) and _isfinite(az)
+                and _isfinite(wx) and _isfinite(wy) and _isfinite(wz)):
             c.non_finite += 1
             return Update(Status.NON_FINITE, stamp_ns)
         if stamp_ns <= 0:  # an unset header.stamp: dropped, never taken for a jump back
@@ -242,7 +251,10 @@ class PlanarTracker:
         a_left = m.lx * ax + m.ly * ay - b.a_left
         still = detector.add(stamp_ns, ax, ay, az, wz, a_fwd, a_left, wz_c)
         if self._stationary:
-            spike = max(SPIKE_SIGMAS * b.a_fwd_std, self.cfg.zupt_accel_std_max)
+            if self._spike_bias is not b:  # once per set of biases, not per sample
+                self._spike_bias = b
+                self._spike = max(SPIKE_SIGMAS * b.a_fwd_std, self.cfg.zupt_accel_std_max)
+            spike = self._spike
             if still is not False and abs(a_fwd) <= spike and abs(a_left) <= spike:
                 self._still.add(stamp_ns, ax, ay, az, wz)
                 c.stationary += 1

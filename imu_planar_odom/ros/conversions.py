@@ -4,14 +4,17 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
 import math
+import struct
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, Quaternion
 from imu_planar_odom.core.algorithms import PlanarState
 from imu_planar_odom.core.covariance import (fill_odometry_covariance, odometry_diagonals,
                                              OdometryCovariance)
+from imu_planar_odom.io.cdr import align
 from imu_planar_odom.io.recording import ImuRecording
 from nav_msgs.msg import Odometry
+import numpy as np
 from sensor_msgs.msg import Imu
 
 
@@ -130,6 +133,114 @@ def fill_odometry(msg: Odometry, stamp_ns: int, s: PlanarState, var_xy: float, v
     pc[35] = var_yaw
     msg.twist.covariance[0] = var_v
     return msg
+
+
+def odometry_padding(odom_frame: str, base_frame: str) -> tuple[tuple[int, int], ...]:
+    """
+    Return the alignment padding of a serialised Odometry with these frames: (start, end) pairs.
+
+    Offsets count from the byte after the encapsulation header; the last pair ends where the
+    85 float64 begin. CDR does not say what padding holds (rclpy leaves what was in memory).
+    """
+    frame_end = 12 + len(odom_frame.encode()) + 1
+    child = align(frame_end, 4)
+    child_end = child + 4 + len(base_frame.encode()) + 1
+    return (frame_end, child), (child_end, align(child_end, 8))
+
+
+class SerializedOdometry:
+    """
+    One Odometry kept serialised (CDR) and filled in place per sample: publishing it is a copy.
+
+    The node's per-sample fast path (issue 10). rclpy converts a message from Python to C at
+    each publish, about 10 µs for an Odometry and its two 36-float covariances; the bytes are
+    published as they are (rclpy's ``publish_raw``), as the Path's are
+    (:mod:`~imu_planar_odom.ros.path_buffer`). :meth:`fill` writes what
+    :func:`fill_odometry` writes into a reused message, and the bytes equal rclpy's
+    ``serialize_message`` of that message, byte for byte (a test compares them over whole
+    recordings, for frame ids of every length mod 8). It writes the pose and twist only when
+    the state is another object, and the covariance only when it is another object (both are
+    frozen: a stop holds one of each).
+
+    Layout (XCDR1, little endian, after the 4-byte encapsulation header): header (int32 sec,
+    uint32 nanosec, frame_id as uint32 length with the NUL and the bytes), child_frame_id
+    likewise, then 85 float64 from the next multiple of 8: position (3), orientation (4), pose
+    covariance (36), linear (3) and angular (3) twist, twist covariance (36).
+    """
+
+    _STAMP = struct.Struct('<iI')
+    #: (x_x, x_y, y_x, y_y, x_yaw, yaw_x, y_yaw, yaw_y, yaw_yaw) in the pose covariance, as
+    #: :func:`~imu_planar_odom.core.covariance.fill_odometry_covariance` writes them; the
+    #: twist's (v, v_left, yaw rate) block takes the same slots.
+    _POSE_COV = 7
+    _TWIST_COV = 49
+
+    def __init__(self, odom_frame: str, base_frame: str) -> None:
+        """Serialise the message :func:`new_odometry` builds; find where its numbers are."""
+        from rclpy.serialization import serialize_message
+        self._buf = bytearray(serialize_message(new_odometry(odom_frame, base_frame)))
+        self.padding = padding = odometry_padding(odom_frame, base_frame)
+        first = padding[-1][1]
+        if len(self._buf) != 4 + first + 8 * 85:
+            raise AssertionError(f'unexpected Odometry CDR size {len(self._buf)}')
+        for start, end in padding:  # the serialiser leaves them as they were in memory
+            self._buf[4 + start:4 + end] = bytes(end - start)
+        self._d = np.frombuffer(self._buf, dtype='<f8', count=85, offset=4 + first)
+        self.invalidate()
+
+    @property
+    def pose_covariance(self) -> np.ndarray:
+        """Return the pose covariance as it is now (36 floats, a read-only copy)."""
+        return self._d[7:43].copy()
+
+    def invalidate(self) -> None:
+        """Forget what was written: the next :meth:`fill` writes every variable field."""
+        self._state: PlanarState | None = None
+        self._cov: OdometryCovariance | None = None
+
+    def set_yaw_rate_variance(self, value: float) -> None:
+        """Write the twist's yaw rate variance (slot 35) until the next covariance is filled."""
+        self._d[self._TWIST_COV + 35] = value
+        self._cov = None
+
+    def fill(self, stamp_ns: int, s: PlanarState, var_xy: float, var_yaw: float,
+             var_v: float, cov: OdometryCovariance | None = None) -> bytes:
+        """Write one pose as :func:`fill_odometry` does; return the serialised message."""
+        self._STAMP.pack_into(self._buf, 4, *divmod(stamp_ns, 1_000_000_000))
+        d = self._d
+        if s is not self._state:
+            self._state = s
+            d[0] = s.x
+            d[1] = s.y
+            d[5] = math.sin(0.5 * s.yaw)  # yaw_to_quaternion; x and y stay 0.0
+            d[6] = math.cos(0.5 * s.yaw)
+            d[43] = s.v
+            d[44] = s.v_left
+            d[48] = s.yaw_rate
+        if cov is not None:
+            if cov is not self._cov:
+                self._cov = cov
+                p = self._POSE_COV
+                d[p] = cov.x_x
+                d[p + 1] = d[p + 6] = cov.x_y
+                d[p + 7] = cov.y_y
+                d[p + 5] = d[p + 30] = cov.x_yaw
+                d[p + 11] = d[p + 31] = cov.y_yaw
+                d[p + 35] = cov.yaw_yaw
+                t = self._TWIST_COV
+                d[t] = cov.v_v
+                d[t + 1] = d[t + 6] = cov.v_vl
+                d[t + 7] = cov.vl_vl
+                d[t + 5] = d[t + 30] = cov.v_w
+                d[t + 11] = d[t + 31] = cov.vl_w
+                d[t + 35] = cov.w_w
+            return bytes(self._buf)
+        self._cov = None
+        p = self._POSE_COV
+        d[p] = d[p + 7] = var_xy
+        d[p + 35] = var_yaw
+        d[self._TWIST_COV] = var_v
+        return bytes(self._buf)
 
 
 def pose_stamped(frame_id: str, stamp_ns: int, s: PlanarState) -> PoseStamped:

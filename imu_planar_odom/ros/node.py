@@ -15,6 +15,22 @@ Topics (relative, remap as usual):
 
 All numerics live in :class:`imu_planar_odom.core.tracker.PlanarTracker`; this class only
 translates messages and parameters.
+
+Per message the node does what the sample needs and no more (issue 10): one Odometry kept
+serialised and filled in place (:class:`~imu_planar_odom.ros.conversions.SerializedOdometry`:
+the constant fields once, pose and covariance only when they changed, published as bytes),
+parameters read into attributes when they change, nothing logged unless something happened.
+
+Its publishers and its subscription have **no QoS event handlers**: rclpy's executor visits
+every waitable of a node in every wait, so at 1 kHz each one costs CPU per message whether or
+not an event ever comes. Instead each diagnostics pass (:meth:`TrackerNode.diagnostics`, every
+``diagnostic_period``) checks the graph for endpoints on the node's topics whose QoS or type
+cannot match (``qos_check_compatible``), counts the Imu publishers among them (``incompatible
+QoS publishers``) and logs each once, as rclpy's default handlers would have at once.
+
+The executor is rclpy's default (``rclpy.spin``, :mod:`imu_planar_odom.cli.node_main`). The
+experimental ``EventsExecutor`` of rclpy 7.1.6 was tried: with this node it spun at 100 % of a
+core before the first message, took none, and ignored SIGINT and SIGTERM.
 """
 
 from __future__ import annotations
@@ -29,7 +45,7 @@ from imu_planar_odom.core.covariance import NoiseModel, yaw_rate_variance
 from imu_planar_odom.core.errors import ConfigError
 from imu_planar_odom.core.health import assess, InputMonitor, Situation
 from imu_planar_odom.core.tracker import PlanarTracker, Status, Update
-from imu_planar_odom.ros.conversions import fill_odometry, imu_values, new_odometry
+from imu_planar_odom.ros.conversions import ns_to_stamp, SerializedOdometry, yaw_to_quaternion
 from imu_planar_odom.ros.diagnostics import diagnostic_array, LevelLog, TOPIC as DIAGNOSTICS
 from imu_planar_odom.ros.errors import StartupError
 from imu_planar_odom.ros.param_guard import check_overrides
@@ -38,18 +54,29 @@ from imu_planar_odom.ros.path_buffer import PathBuffer
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
-from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterException)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import qos_check_compatible, qos_profile_sensor_data, QoSCompatibility
 from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 _THROTTLE_S = 5.0
+_monotonic_ns = time.monotonic_ns
+
+
+def _quiet_pub() -> PublisherEventCallbacks:
+    """Return publisher event callbacks that create no handler (see the module docstring)."""
+    return PublisherEventCallbacks(use_default_callbacks=False)
+
+
+def _type_name(msg_type: type) -> str:
+    """Return the ROS name of a message class, e.g. ``sensor_msgs/msg/Imu``."""
+    return f'{msg_type.__module__.split(".")[0]}/msg/{msg_type.__name__}'
 
 
 def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
@@ -111,28 +138,32 @@ class TrackerNode(Node):
             raise StartupError(str(err)) from err
         self._tf = self._make_tf_broadcaster() if self._values['publish_tf'] else None
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._odom_msg = new_odometry(self._values['odom_frame'], self._values['base_frame'])
-        self._odom_pub = self.create_publisher(Odometry, 'odom', 50)
-        self._path_pub = self.create_publisher(Path, 'path', 5)
+        self._odom = SerializedOdometry(self._values['odom_frame'], self._values['base_frame'])
+        self._odom_pub = self.create_publisher(Odometry, 'odom', 50, event_callbacks=_quiet_pub())
+        self._path_pub = self.create_publisher(Path, 'path', 5, event_callbacks=_quiet_pub())
         latched = QoSProfile(depth=1, durability=QoSDurabilityPolicy.TRANSIENT_LOCAL,
                              reliability=QoSReliabilityPolicy.RELIABLE)
-        self._stationary_pub = self.create_publisher(Bool, '~/stationary', latched)
+        self._stationary_pub = self.create_publisher(Bool, '~/stationary', latched,
+                                                     event_callbacks=_quiet_pub())
         self._stationary: bool | None = None
         self._monitor = InputMonitor()
         self._counts = dict.fromkeys(Status, 0)
         self._frame_id: str | None = None
         self._incompatible_qos = 0
+        self._graph_refused: set[tuple[int, ...]] = set()
         self._last_gap_s: float | None = None
         self._calibration_rate: float | None = None
         self._calibrating_since: int | None = None
         self._refusal = ''
         self._frame_warned = False
         self._period_snapshot = (0, 0)
-        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, 10)
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, 10,
+                                               event_callbacks=_quiet_pub())
         self._level_log = LevelLog(self.get_logger(), 'tracker')
         self._sub = self.create_subscription(
             Imu, 'imu', self._on_imu, self._imu_qos(),
-            event_callbacks=SubscriptionEventCallbacks(incompatible_qos=self._on_incompatible))
+            event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+        self._take_values()
         self._diag_timer = self.create_timer(self._values['diagnostic_period'],
                                              self._publish_diagnostics)
         self._reset_srv = self.create_service(Trigger, '~/reset', self._on_reset)
@@ -193,6 +224,12 @@ class TrackerNode(Node):
                          depth=self._values['imu_depth'])
         return qos
 
+    def _take_values(self) -> None:
+        """Copy the parameters the per-sample path reads into attributes (no dict look-ups)."""
+        min_d = self._values['path_min_distance']
+        self._path_min_d2 = min_d * min_d
+        self._path_max_poses = self._values['path_max_poses']
+
     def _make_tf_broadcaster(self) -> Any:
         """Return a tf2_ros broadcaster, imported lazily (there is no tf2 wheel on PyPI)."""
         try:
@@ -230,8 +267,9 @@ class TrackerNode(Node):
         frames = ('odom_frame', 'base_frame')
         new_frames = any(values[k] != self._values[k] for k in frames)
         self._values = values
+        self._take_values()
         if new_frames:
-            self._odom_msg = new_odometry(values['odom_frame'], values['base_frame'])
+            self._odom = SerializedOdometry(values['odom_frame'], values['base_frame'])
             self._clear_path()
         if len(self._path) >= values['path_max_poses']:
             self._path.cap(values['path_max_poses'])
@@ -242,11 +280,16 @@ class TrackerNode(Node):
 
     def _on_imu(self, msg: Imu) -> None:
         """Translate one Imu message, step the tracker, publish what it produced."""
-        values = imu_values(msg)
-        self._monitor.add(values[0], time.monotonic_ns())
-        if msg.header.frame_id != self._frame_id:
-            self._on_frame_id(msg.header.frame_id)
-        u = self._tracker.step(*values)
+        header = msg.header
+        stamp = header.stamp
+        stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec  # conversions.imu_values, inline
+        self._monitor.add(stamp_ns, _monotonic_ns())
+        frame_id = header.frame_id
+        if frame_id != self._frame_id:
+            self._on_frame_id(frame_id)
+        a = msg.linear_acceleration
+        w = msg.angular_velocity
+        u = self._tracker.step(stamp_ns, a.x, a.y, a.z, w.x, w.y, w.z)
         self._counts[u.status] += 1
         if self._calibrating_since is None and u.status is Status.CALIBRATING:
             self._calibrating_since = u.stamp_ns
@@ -270,27 +313,27 @@ class TrackerNode(Node):
     def _publish_state(self, u: Update) -> None:
         """Publish Odometry (and tf) for one pose; append it to the path when far enough."""
         s = u.state
-        msg = fill_odometry(self._odom_msg, u.stamp_ns, s, u.var_xy, u.var_yaw, u.var_v, u.cov)
-        self._odom_pub.publish(msg)
+        self._odom_pub.publish(self._odom.fill(u.stamp_ns, s, u.var_xy, u.var_yaw, u.var_v,
+                                               u.cov))
         if self._tf is not None:
-            self._send_tf(msg)
+            self._send_tf(u.stamp_ns, s)
         self._path_latest = (u.stamp_ns, s)
         self._path_dirty = True
         last = self._path_last
-        min_d = self._values['path_min_distance']
-        if last is None or (s.x - last[0]) ** 2 + (s.y - last[1]) ** 2 >= min_d * min_d:
+        if last is None or (s.x - last[0]) ** 2 + (s.y - last[1]) ** 2 >= self._path_min_d2:
             self._path.append(u.stamp_ns, s.x, s.y, s.yaw)
             self._path_last = (s.x, s.y)
-            self._path.cap(self._values['path_max_poses'])
+            self._path.cap(self._path_max_poses)
 
-    def _send_tf(self, odom: Odometry) -> None:
-        """Broadcast odom -> base_link from an Odometry message."""
+    def _send_tf(self, stamp_ns: int, s: Any) -> None:
+        """Broadcast odom -> base_link: the pose the Odometry of ``stamp_ns`` carries."""
         t = TransformStamped()
-        t.header = odom.header
-        t.child_frame_id = odom.child_frame_id
-        t.transform.translation.x = odom.pose.pose.position.x
-        t.transform.translation.y = odom.pose.pose.position.y
-        t.transform.rotation = odom.pose.pose.orientation
+        t.header.frame_id = self._values['odom_frame']
+        ns_to_stamp(stamp_ns, t.header.stamp)
+        t.child_frame_id = self._values['base_frame']
+        t.transform.translation.x = s.x
+        t.transform.translation.y = s.y
+        yaw_to_quaternion(s.yaw, t.transform.rotation)
         self._tf.sendTransform(t)
 
     def _on_calibrated(self, u: Update) -> None:
@@ -303,8 +346,8 @@ class TrackerNode(Node):
         log.info(f'calibrated: {u.message}')
         self._write_bias_file(u.stamp_ns)
         cfg = self._tracker.cfg
-        self._odom_msg.twist.covariance[35] = yaw_rate_variance(
-            NoiseModel.from_bias(bias, cfg.algorithm, cfg.min_speed))
+        self._odom.set_yaw_rate_variance(yaw_rate_variance(
+            NoiseModel.from_bias(bias, cfg.algorithm, cfg.min_speed)))
         if bias is not None and bias.tilt_exceeded:
             log.warning(f'phone tilted {bias.tilt_deg:.1f} deg > max_tilt_deg '
                         f'{self._values["max_tilt_deg"]:g} deg: gravity leaks into a_x, a_y '
@@ -321,13 +364,60 @@ class TrackerNode(Node):
                 f'Imu frame_id {frame_id!r} differs from the first one, {self._frame_id!r}: '
                 'two IMUs on one topic? The samples are used as they come (warned once)')
 
-    def _on_incompatible(self, info: Any) -> None:
-        """Count publishers offering an incompatible QoS (and say so, as rclpy would)."""
-        self._incompatible_qos = info.total_count
-        self.get_logger().warning(
-            f'a publisher on {self._sub.topic_name} offers a QoS incompatible with imu_qos '
-            f'{self._values["imu_qos"]!r} (last policy: {info.last_policy_kind.name}): none of '
-            f'its messages arrive ({info.total_count} so far)')
+    def _check_graph(self) -> None:
+        """
+        Count and log, once each, endpoints on our topics that cannot match ours.
+
+        What rclpy's default QoS event handlers would report (the node has none; see the module
+        docstring): an Imu publisher whose QoS the subscription refuses (counted as
+        ``incompatible QoS publishers``) or of another type, and a subscriber of ``odom``,
+        ``path``, ``~/stationary`` or ``/diagnostics`` that asks for a QoS they do not offer or
+        has another type.
+        """
+        log = self.get_logger()
+        sub = self._sub
+        imu_type = _type_name(sub.msg_type)
+        # Our own QoS as the graph reports it (defaults filled in as the other side's are).
+        ours = self._own_endpoint(self.get_subscriptions_info_by_topic(sub.topic_name))
+        for info in (self.get_publishers_info_by_topic(sub.topic_name) if ours else ()):
+            gid = tuple(info.endpoint_gid)
+            if gid in self._graph_refused:
+                continue
+            if info.topic_type != imu_type:
+                self._graph_refused.add(gid)
+                log.warning(f'a publisher on {sub.topic_name} has type {info.topic_type}, not '
+                            f'{imu_type}: none of its messages arrive')
+                continue
+            compatible, reason = qos_check_compatible(info.qos_profile, ours.qos_profile)
+            if compatible == QoSCompatibility.ERROR:
+                self._graph_refused.add(gid)
+                self._incompatible_qos += 1
+                log.warning(
+                    f'a publisher on {sub.topic_name} offers a QoS incompatible with imu_qos '
+                    f'{self._values["imu_qos"]!r} ({_one_line(reason)}): none of its messages '
+                    f'arrive ({self._incompatible_qos} so far)')
+        for pub in (self._odom_pub, self._path_pub, self._stationary_pub, self._diag_pub):
+            type_name = _type_name(pub.msg_type)
+            ours = self._own_endpoint(self.get_publishers_info_by_topic(pub.topic_name))
+            for info in (self.get_subscriptions_info_by_topic(pub.topic_name) if ours else ()):
+                gid = tuple(info.endpoint_gid)
+                if gid in self._graph_refused:
+                    continue
+                if info.topic_type != type_name:
+                    problem = f'has type {info.topic_type}, not {type_name}'
+                else:
+                    compatible, reason = qos_check_compatible(ours.qos_profile, info.qos_profile)
+                    if compatible != QoSCompatibility.ERROR:
+                        continue
+                    problem = f'asks for a QoS the tracker does not offer ({_one_line(reason)})'
+                self._graph_refused.add(gid)
+                log.warning(f'a subscriber of {pub.topic_name} {problem}: it gets no messages')
+
+    def _own_endpoint(self, infos: list[Any]) -> Any:
+        """Return this node's endpoint among ``infos`` (graph entries of one topic), or None."""
+        name, namespace = self.get_name(), self.get_namespace()
+        return next((i for i in infos if i.node_name == name and i.node_namespace == namespace),
+                    None)
 
     def _state_name(self) -> str:
         """Return the diagnostic state: waiting for data, calibrating, stationary, tracking."""
@@ -339,6 +429,7 @@ class TrackerNode(Node):
 
     def diagnostics(self) -> tuple[int, str, dict[str, object]]:
         """Return the level, message and key-values of ``/diagnostics`` now."""
+        self._check_graph()
         stats = self._monitor.stats(time.monotonic_ns())
         c = self._counts
         bias = self._tracker.bias
@@ -357,7 +448,7 @@ class TrackerNode(Node):
                               face_down > last_face_down, dropped - last_dropped,
                               calibrating_s, self._refusal)
         level, message = assess(situation)
-        cov = self._odom_msg.pose.covariance
+        cov = self._odom.pose_covariance
         if bias is None:
             check = 'face-down' if face_down > last_face_down else 'not calibrated yet'
         else:
