@@ -12,7 +12,7 @@ help:
 	@echo "make test       run the test suite: unit, node, lint (sets up .venv)"
 	@echo "make venv       create .venv with the pinned ROS 2 Jazzy wheels, install the package"
 	@echo "make docs       refresh the README's figures and accuracy table from a demo run"
-	@echo "make benchmark  per-sample cost ratios, Path publish cost, the hour-long soak (benchmarks/)"
+	@echo "make benchmark  track, csv2bag, node CPU vs a relay, flat cost: each ratio beside its goal"
 	@echo "make colcon-check  colcon build into a temp dir; check the ros2-run executables"
 	@echo "make aiohttp39-check  the bridge tests against aiohttp 3.9.1 (Ubuntu 24.04)"
 
@@ -42,11 +42,11 @@ docs: demo
 	cp $(OUT)/demo/fig8_lego_trajectories.png $(OUT)/demo/fig9_wheel.png docs/
 	$(PY) -c "import re, pathlib; r = pathlib.Path('README.md'); t = pathlib.Path('$(OUT)/demo/accuracy.md').read_text().split('\n', 2)[2].replace('\n## ', '\n#### '); s = r.read_text(); a = s.index('<!-- accuracy:begin'); a = s.index('\n', a) + 1; b = s.index('<!-- accuracy:end -->'); r.write_text(s[:a] + t + s[b:])"
 
+# The issue's goals (track, csv2bag, node CPU against a relay, flat cost), then the older
+# breakdowns; ends with each ratio beside its goal. About 10 minutes; the one-hour data is
+# made once in out/bench.
 benchmark: $(STAMP)
-	$(PY) benchmarks/bench_step.py
-	$(PY) benchmarks/bench_node.py
-	$(PY) benchmarks/bench_path.py
-	$(PY) benchmarks/bench_soak.py
+	$(PY) benchmarks/run_all.py
 
 colcon-check: $(STAMP)
 	bash .ci/colcon_check
