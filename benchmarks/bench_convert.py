@@ -43,6 +43,9 @@ RUNS = 3
 #: Goals of the issue: csv2bag / naive converter, CSV reader / np.loadtxt.
 GOAL_CONVERT = 0.4
 GOAL_READER = 1.5
+#: Peak memory of a conversion of twice the length over that of the one-hour one: bounded by a
+#: chunk means flat, as the soak's flat memory (<= 1.10).
+GOAL_MEMORY = 1.1
 IMU = 'sensor_msgs/msg/Imu'
 
 #: Peak RSS of one csv2bag run, kB: VmHWM of the process (ru_maxrss would include the
@@ -156,6 +159,11 @@ def _peak_rss_mb(export: Path, out: Path) -> tuple[float, float]:
     return int(base) / 1024.0, int(peak) / 1024.0
 
 
+def _verdict(ok: bool) -> str:
+    """Return 'met' or 'MISSED'."""
+    return 'met' if ok else 'MISSED'
+
+
 def main() -> int:
     """Run the benchmarks, print the ratios and return 1 if a goal is missed."""
     export = hour_export(CACHE)
@@ -181,16 +189,22 @@ def main() -> int:
     r_convert, r_reader = t_ours / t_naive, t_reader / t_loadtxt
     print(f'naive converter: {t_naive:.2f} s; csv2bag: {t_ours:.2f} s '
           f'(best of {RUNS}, 1 h phyphox export, {rows // 2} rows per sensor)')
-    print(f'csv2bag / naive converter: {r_convert:.2f} (goal <= {GOAL_CONVERT})')
+    print(f'csv2bag / naive converter: {r_convert:.2f} (goal <= {GOAL_CONVERT}) '
+          f'{_verdict(r_convert <= GOAL_CONVERT)}')
     print(f'message payloads identical to the naive converter: {same}')
     print(f'np.loadtxt: {t_loadtxt:.3f} s; CSV reader: {t_reader:.3f} s ({rows} rows, 4 columns)')
-    print(f'CSV reader / np.loadtxt: {r_reader:.2f} (goal <= {GOAL_READER})')
+    print(f'CSV reader / np.loadtxt: {r_reader:.2f} (goal <= {GOAL_READER}) '
+          f'{_verdict(r_reader <= GOAL_READER)}')
     print('peak RSS of csv2bag in a fresh process (after its imports): '
           + ', '.join(f'{m:g} min {mb[1]:.0f} MB ({mb[0]:.0f} MB)' for m, mb in rss.items()))
     grow_mb = rss[120.0][1] - rss[60.0][1]
     print(f'peak RSS growth from the 1 h to the 2 h export: {grow_mb:.0f} MB '
           f'({grow_mb * 1024**2 / 360_000:.0f} bytes per extra sample)')
-    ok = r_convert <= GOAL_CONVERT and r_reader <= GOAL_READER and same
+    r_memory = rss[120.0][1] / rss[60.0][1]
+    print(f'csv2bag peak RSS, 2 h export / 1 h export: {r_memory:.2f} (goal <= {GOAL_MEMORY}: '
+          f'memory bounded by a chunk) {_verdict(r_memory <= GOAL_MEMORY)}')
+    ok = (r_convert <= GOAL_CONVERT and r_reader <= GOAL_READER and same
+          and r_memory <= GOAL_MEMORY)
     return 0 if ok else 1
 
 

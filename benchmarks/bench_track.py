@@ -9,9 +9,10 @@ loop):
 - the rosbags deserialise loop: ``Reader`` + ``deserialize_cdr`` on every message;
 - rosbags' raw iteration (``Reader.messages()``, no decoding): the floor of that loop;
 - ``track --no-zupt`` (the paper's rest-window biases; the vectorised batch core) writing
-  ``traj.csv``: the goal;
-- ``track`` with its defaults (zero-velocity updates, the node's streaming pipeline sample by
-  sample): printed beside it, not vectorised (see the README's performance table).
+  ``traj.csv``;
+- ``track`` with its defaults (zero-velocity updates: the node's streaming pipeline, sample by
+  sample, so that it ends on the node's pose exactly): held to the same goal, and missing it
+  (see the README's performance table).
 
 The bag is :mod:`hour_data`'s (``csv2bag`` of the simulated one-hour phyphox export).
 """
@@ -89,12 +90,12 @@ def main(argv: list[str] | None = None) -> int:
     print(f'  rosbags raw iteration (the floor)      {raw:6.2f} s  ({raw / deser:.2f} x the loop)')
     print(f'  track --no-zupt, traj.csv written      {rest:6.2f} s')
     print(f'  track (defaults: zupt, streaming)      {zupt:6.2f} s')
-    ok = rest / deser <= GOAL
-    print(f'track --no-zupt / rosbags deserialise loop: {rest / deser:.2f} (goal <= {GOAL}) '
-          f'{"met" if ok else "MISSED"}')
-    print(f'track (zupt, streaming) / rosbags deserialise loop: {zupt / deser:.2f} (not '
-          'vectorised; no goal met: see the README)')
-    return 0 if ok else 1
+    ok_rest, ok_zupt = rest / deser <= GOAL, zupt / deser <= GOAL
+    print(f'track --no-zupt (batch core) / rosbags deserialise loop: {rest / deser:.2f} '
+          f'(goal <= {GOAL}) {"met" if ok_rest else "MISSED"}')
+    print(f'track (defaults: zupt, streaming core) / rosbags deserialise loop: '
+          f'{zupt / deser:.2f} (goal <= {GOAL}) {"met" if ok_zupt else "MISSED"}')
+    return 0 if ok_rest and ok_zupt else 1
 
 
 if __name__ == '__main__':

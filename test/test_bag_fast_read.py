@@ -155,12 +155,12 @@ def test_first_message_in_a_later_chunk_gives_the_covariances(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     rng = np.random.default_rng(3)
     recs = [('/imu', IMU, 2_000_000_000 + k, serialise(imu(k, 'imu', rng))) for k in range(60)]
-    recs.append(('/imu', IMU, 1_000, serialise(imu(999, 'imu', rng))))  # earliest, last
+    recs.append(('/imu', IMU, 1_000, serialise(imu(999, 'imu_x', rng))))  # earliest, last
     path = mcap_file(tmp_path / 'late.mcap', recs, chunk_size=2048,
                      compression=CompressionType.NONE)
     fast, slow = both(path, monkeypatch)
     assert_same(fast, slow)
-    assert fast.covariances.accel[0, 0] > 999
+    assert fast.covariances.accel[0, 0] > 999 and fast.frame_id == 'imu_x'
 
 
 def test_compressed_and_unindexed_bags_read_the_same(tmp_path: Path) -> None:
@@ -192,3 +192,20 @@ def test_a_chunk_that_does_not_add_up_is_a_bag_error(tmp_path: Path) -> None:
     path.write_bytes(bytes(raw))
     with pytest.raises(BagError, match='bad.mcap: cannot read topic /imu'):
         read_imu_bag(path)
+
+
+def test_a_bag_without_message_definitions_reads_with_the_jazzy_types(tmp_path: Path) -> None:
+    """No schema text in the file: the Jazzy typestore is taken, on that bag only."""
+    rng = np.random.default_rng(6)
+    path = tmp_path / 'bare.mcap'
+    with open(path, 'wb') as f:
+        w = McapWriter(f, compression=CompressionType.NONE)
+        w.start(profile='ros2', library='test')
+        schema = w.register_schema(IMU, '', b'')
+        channel = w.register_channel('/imu', 'cdr', schema)
+        for k in range(20):
+            w.add_message(channel, log_time=1_000 + k, data=serialise(imu(k, 'imu', rng)),
+                          publish_time=1_000 + k)
+        w.finish()
+    got = read_imu_bag(path)
+    assert len(got.recording) == 20 and got.frame_id == 'imu'

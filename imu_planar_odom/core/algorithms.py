@@ -89,6 +89,23 @@ def fast_frozen_init(cls: type[_T]) -> type[_T]:
     return cls
 
 
+def running(initial: float, steps: np.ndarray) -> np.ndarray:
+    """
+    Return ``initial + steps[0]``, ``(initial + steps[0]) + steps[1]``, ...: a running sum.
+
+    The same additions in the same order as a loop of ``value += step`` (``np.cumsum`` adds
+    one element at a time), so a streaming sum and its batch twin agree bit for bit.
+    """
+    return np.cumsum(np.concatenate([[initial], steps]))[1:]
+
+
+def cos_sin(angle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return ``math.cos`` and ``math.sin`` of each angle (numpy's may differ in the last bit)."""
+    values = angle.tolist()
+    return (np.fromiter(map(math.cos, values), dtype=np.float64, count=len(values)),
+            np.fromiter(map(math.sin, values), dtype=np.float64, count=len(values)))
+
+
 @fast_frozen_init
 @dataclass(frozen=True)
 class PlanarState:
@@ -167,6 +184,40 @@ class Algorithm1:
         d = self._d + dt * abs(v)
         self._x, self._y, self._yaw, self._v, self._d, self._rate = x, y, yaw, v, d, w_z
         return PlanarState(x=x, y=y, yaw=yaw, v=v, yaw_rate=w_z, d=d)
+
+    def preview(self, dt: np.ndarray, a_fwd: np.ndarray, w_z: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Return the speed and heading :meth:`step` would give after each of several samples.
+
+        Nothing is taken: :meth:`step_many` then integrates a prefix of them. Bit for bit
+        :meth:`step`'s: each running value is a cumulative sum started at the current one (the
+        same additions in the same order).
+
+        :returns: v (m/s) and yaw (rad) after each sample.
+        """
+        return running(self._v, dt * a_fwd), running(self._yaw, dt * w_z)
+
+    def step_many(self, dt: np.ndarray, v: np.ndarray, yaw: np.ndarray, w_z: np.ndarray
+                  ) -> tuple[BatchResult, np.ndarray, np.ndarray]:
+        """
+        Integrate several samples, :meth:`step` for each, bit for bit.
+
+        :param dt: (K,) time steps, s.
+        :param v: (K,) and ``yaw``: :meth:`preview` of these samples (or a prefix of it).
+        :param w_z: (K,) bias-corrected yaw rates, rad/s.
+        :returns: the states after each sample, and cos(yaw), sin(yaw) of each (from
+            :mod:`math`, as :meth:`step` takes them).
+        """
+        step = dt * v
+        c, sn = cos_sin(yaw)
+        x = running(self._x, step * c)
+        y = running(self._y, step * sn)
+        d = running(self._d, dt * np.abs(v))
+        self._x, self._y, self._yaw = float(x[-1]), float(y[-1]), float(yaw[-1])
+        self._v, self._d, self._rate = float(v[-1]), float(d[-1]), float(w_z[-1])
+        return BatchResult(x=x, y=y, yaw=yaw, v=v, yaw_rate=np.array(w_z, dtype=np.float64),
+                           d=d), c, sn
 
     @staticmethod
     def batch(dt: np.ndarray, a_fwd: np.ndarray, a_left: np.ndarray, w_z: np.ndarray,

@@ -96,7 +96,7 @@ from collections.abc import MutableSequence
 from dataclasses import dataclass
 import math
 
-from imu_planar_odom.core.algorithms import BatchResult, fast_frozen_init, PlanarState
+from imu_planar_odom.core.algorithms import BatchResult, fast_frozen_init, PlanarState, running
 from imu_planar_odom.core.bias import RestBias
 from imu_planar_odom.core.noise import DEFAULT_LAGS, long_run_std, predictive_factor
 import numpy as np
@@ -790,6 +790,53 @@ class ErrorCovariance:
             s.ht = h
         self._moved = True
         return _assemble1(s, self._st)
+
+    def step_many(self, dt: np.ndarray, v: np.ndarray, c: np.ndarray, sn: np.ndarray
+                  ) -> OdometryCovariance:
+        """
+        Advance by several integrated samples of Algorithm 1: :meth:`step` for each, as arrays.
+
+        :param dt: (K,) time steps, s, all > 0.
+        :param v: (K,) speed after each sample, m/s.
+        :param c: (K,) ``math.cos`` of the yaw after each sample; ``sn`` its sine.
+        :returns: the covariance after each sample (fields of shape (K,)), bit for bit what
+            :meth:`step` returns one at a time; :attr:`current` is the last one.
+        """
+        if self._alg != 1:
+            raise ValueError('step_many runs Algorithm 1 only')
+        s = self._s1
+        h = dt
+        hh = h * h
+        t = running(s.t, h)
+        ux, uy = running(s.ux, h * c), running(s.uy, h * sn)
+        hv = h * v
+        wx, wy = running(s.wx, hv * c), running(s.wy, hv * sn)
+        ux0, uy0 = np.concatenate([[s.ux], ux[:-1]]), np.concatenate([[s.uy], uy[:-1]])
+        wx0, wy0 = np.concatenate([[s.wx], wx[:-1]]), np.concatenate([[s.wy], wy[:-1]])
+        hux, huy, hwx, hwy = hh * ux0, hh * uy0, hh * wx0, hh * wy0
+        ht = h * t
+        htv = ht * v
+        out = _Sums1()
+        out.t, out.ux, out.uy, out.wx, out.wy = t, ux, uy, wx, wy
+        out.s0 = running(s.s0, hh)
+        out.s1x, out.s1y = running(s.s1x, hux), running(s.s1y, huy)
+        out.s2xx, out.s2xy = running(s.s2xx, hux * ux0), running(s.s2xy, hux * uy0)
+        out.s2yy = running(s.s2yy, huy * uy0)
+        out.r1x, out.r1y = running(s.r1x, hwx), running(s.r1y, hwy)
+        out.r2xx, out.r2xy = running(s.r2xx, hwx * wx0), running(s.r2xy, hwx * wy0)
+        out.r2yy = running(s.r2yy, hwy * wy0)
+        out.px, out.py = running(s.px, ht * c), running(s.py, ht * sn)
+        out.qx, out.qy = running(s.qx, htv * c), running(s.qy, htv * sn)
+        out.vx, out.vy, out.ht = v * c, v * sn, h
+        cov = _assemble1(out, self._st)
+        k = h.shape[0]
+        cov = OdometryCovariance(*(np.broadcast_to(np.asarray(getattr(cov, f), np.float64),
+                                                   (k,)) for f in _FIELDS))
+        for name in _Sums1.__slots__:
+            setattr(s, name, float(getattr(out, name)[-1]))
+        self._moved = True
+        self.current = OdometryCovariance(*(float(getattr(cov, f)[-1]) for f in _FIELDS))
+        return cov
 
     def _step3(self, h: float, state: PlanarState) -> OdometryCovariance:
         """Update the Algorithm 3 sums with one sample and assemble."""

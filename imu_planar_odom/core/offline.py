@@ -17,7 +17,7 @@ from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.covariance import (error_covariance_batch, NoiseModel,
                                              OdometryCovariance, yaw_rate_variance)
 from imu_planar_odom.core.frames import axis_map
-from imu_planar_odom.core.tracker import Counters, PlanarTracker, Status
+from imu_planar_odom.core.tracker import Counters, PlanarTracker, Status, Stretch
 from imu_planar_odom.core.zero_drift import (describe_fallback, fit_zero_drift, integrate_fit,
                                              ZeroDriftFit)
 import numpy as np
@@ -161,15 +161,65 @@ def track_arrays(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
                          final_bias=biases[-1] if biases else None)
 
 
+#: Samples offered to :meth:`PlanarTracker.take` at a time: twice the last offer if it took
+#: all, else a quarter more than it took the last time in the same state (moving or held),
+#: within these bounds (its cost grows with what it is offered, not with what it takes).
+TAKE_BLOCK, TAKE_BLOCK_MIN = 16384, 256
+#: Samples stepped one by one after :meth:`PlanarTracker.take` took none, before it is
+#: offered more (near a stop's beginning or end, where every sample is a decision).
+TAKE_BACKOFF = 8
+
+_Kept = tuple[int, PlanarState, float, float, float, 'OdometryCovariance | None', bool, int,
+              float]
+
+
+def _kept_columns(kept: list[_Kept]) -> dict[str, object]:
+    """Return the columns of the poses of single steps (stamp, state, variances, ...)."""
+    n = len(kept)
+
+    def column(i: int, dtype: type) -> np.ndarray:
+        """Return field ``i`` of every kept tuple as an array."""
+        return np.fromiter((row[i] for row in kept), dtype=dtype, count=n)
+
+    cols: dict[str, object] = {
+        k: np.fromiter((getattr(row[1], k) for row in kept), dtype=np.float64, count=n)
+        for k in ('x', 'y', 'yaw', 'v', 'yaw_rate', 'd', 'v_left')}
+    cols.update(stamp_ns=column(0, np.int64), var_xy=column(2, np.float64),
+                var_yaw=column(3, np.float64), var_v=column(4, np.float64),
+                stationary=column(6, bool), segment=column(7, np.int64),
+                var_yaw_rate=column(8, np.float64))
+    covs = [row[5] for row in kept]
+    cols['cov'] = OdometryCovariance(*(np.asarray([0.0 if c is None else float(getattr(c, f))
+                                                   for c in covs], dtype=np.float64)
+                                       for f in _COV_FIELDS))
+    return cols
+
+
+def _stretch_columns(got: Stretch, segment: int, rate_var: float) -> dict[str, object]:
+    """Return the columns of the poses :meth:`PlanarTracker.take` made at once."""
+    n = len(got)
+    cols: dict[str, object] = {k: getattr(got, k) for k in (
+        'stamp_ns', 'x', 'y', 'yaw', 'v', 'yaw_rate', 'd', 'v_left', 'var_xy', 'var_yaw',
+        'var_v')}
+    cols.update(stationary=np.full(n, got.stationary), segment=np.full(n, segment),
+                var_yaw_rate=np.full(n, rate_var), cov=got.cov)
+    return cols
+
+
 def track_streaming(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
-                    cfg: TrackerConfig, start_bias: RestBias | None = None) -> OfflineResult:
+                    cfg: TrackerConfig, start_bias: RestBias | None = None,
+                    fast: bool = True) -> OfflineResult:
     """
-    Run the node's streaming pipeline over arrays, sample by sample (the same numbers).
+    Run the node's streaming pipeline over arrays (the same numbers, bit for bit).
 
     Zero-velocity updates make the integration depend on its own past decisions, so with
-    ``zupt`` the offline tools run exactly what the node runs.
+    ``zupt`` the offline tools run exactly what the node runs: :meth:`PlanarTracker.step`
+    per sample where a decision may fall, :meth:`PlanarTracker.take` (its batch twin, equal to
+    the last bit) over the runs of samples between.
 
     :param start_bias: skip the rest window and start from these biases (a bias file).
+    :param fast: use :meth:`PlanarTracker.take`; False steps every sample (the reference the
+        tests compare against).
     """
     tracker = PlanarTracker(cfg, start_bias=start_bias)
     biases: list[RestBias] = []
@@ -177,13 +227,43 @@ def track_streaming(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
     stops: list[str] = []
     # Per pose: stamp, state, variances, covariance, held, segment, yaw-rate variance; the
     # columns are taken at the end (cheaper than appending to a list per column).
-    kept: list[tuple[int, PlanarState, float, float, float, OdometryCovariance | None, bool,
-                     int, float]] = []
-    keep = kept.append
+    kept: list[_Kept] = []
     rate_var = 0.0
     step = tracker.step
     calibrated, gap = Status.CALIBRATED, Status.GAP
-    for t, a, g in zip(stamp_ns.tolist(), accel.tolist(), gyro.tolist()):
+    parts: list[dict[str, object]] = []  # columns of the poses so far, in order
+    n = stamp_ns.shape[0]
+    fast = fast and cfg.zupt and cfg.algorithm == 1
+    if fast:  # rows are converted one at a time where they are stepped
+        stamps, rows_a, rows_g = stamp_ns, accel, gyro
+    else:
+        stamps, rows_a, rows_g = stamp_ns.tolist(), accel.tolist(), gyro.tolist()
+    i = 0
+    wait = 0
+    blocks = {True: TAKE_BLOCK_MIN, False: TAKE_BLOCK_MIN}
+    while i < n:
+        if fast and wait == 0:
+            holding = tracker.holding
+            block = blocks[holding]
+            got = tracker.take(stamp_ns[i:i + block], accel[i:i + block], gyro[i:i + block])
+            if got is not None:
+                parts.append(_kept_columns(kept))
+                kept = []
+                parts.append(_stretch_columns(got, len(biases) - 1, rate_var))
+                i += len(got)
+                # Next time: twice as much if it took all, else a little more than this run
+                # of its kind (moving or held).
+                more = 2 * block if len(got) == block else len(got) * 5 // 4
+                blocks[holding] = min(TAKE_BLOCK, max(TAKE_BLOCK_MIN, more))
+                continue
+            wait = TAKE_BACKOFF
+        elif wait:
+            wait -= 1
+        if fast:
+            t, a, g = int(stamps[i]), rows_a[i].tolist(), rows_g[i].tolist()
+        else:
+            t, a, g = stamps[i], rows_a[i], rows_g[i]
+        i += 1
         u = step(t, a[0], a[1], a[2], g[0], g[1], g[2])
         status = u.status
         if status is calibrated:
@@ -195,23 +275,13 @@ def track_streaming(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
         elif u.message and status is not gap:
             messages.append(u.message)
         if u.state is not None:
-            keep((t, u.state, u.var_xy, u.var_yaw, u.var_v, u.cov, u.stationary,
-                  len(biases) - 1, rate_var))
-    n = len(kept)
-
-    def column(i: int, dtype: type) -> np.ndarray:
-        """Return field ``i`` of every kept tuple as an array."""
-        return np.fromiter((row[i] for row in kept), dtype=dtype, count=n)
-
-    arrays = {k: np.fromiter((getattr(row[1], k) for row in kept), dtype=np.float64, count=n)
-              for k in ('x', 'y', 'yaw', 'v', 'yaw_rate', 'd', 'v_left')}
-    arrays.update(stamp_ns=column(0, np.int64), var_xy=column(2, np.float64),
-                  var_yaw=column(3, np.float64), var_v=column(4, np.float64),
-                  stationary=column(6, bool), segment=column(7, np.int64),
-                  var_yaw_rate=column(8, np.float64))
-    covs = [row[5] for row in kept]
-    arrays['cov'] = OdometryCovariance(*(np.asarray([0.0 if c is None else float(getattr(c, f))
-                                                     for c in covs]) for f in _COV_FIELDS))
+            kept.append((t, u.state, u.var_xy, u.var_yaw, u.var_v, u.cov, u.stationary,
+                         len(biases) - 1, rate_var))
+    parts.append(_kept_columns(kept))
+    arrays: dict[str, object] = {k: np.concatenate([p[k] for p in parts])
+                                 for k in parts[0] if k != 'cov'}
+    arrays['cov'] = OdometryCovariance(*(np.concatenate([getattr(p['cov'], f) for p in parts])
+                                         for f in _COV_FIELDS))
     return OfflineResult(Trajectory(**arrays), biases, tracker.counters, messages, stops,
                          tracker.bias)
 

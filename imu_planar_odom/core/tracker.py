@@ -28,7 +28,7 @@ from dataclasses import dataclass, fields, replace
 import enum
 import math
 
-from imu_planar_odom.core.algorithms import fast_frozen_init, make_algorithm, PlanarState
+from imu_planar_odom.core.algorithms import fast_frozen_init, make_algorithm, PlanarState, running
 from imu_planar_odom.core.bias import RestBias, RestWindowEstimator
 from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.covariance import (CarriedCovariance, ErrorCovariance, NoiseModel,
@@ -38,6 +38,7 @@ from imu_planar_odom.core.frames import axis_map
 from imu_planar_odom.core.stationary import (BIAS_RANDOM_WALK, BiasEstimate, GYRO_RANDOM_WALK,
                                              MEAN_FACTOR, SPIKE_SIGMAS, StationaryDetector,
                                              StillAverage)
+import numpy as np
 
 #: A phone that reads still this long, s, but off its biases is reported once.
 OFFSET_WARN_S = 2.0
@@ -127,6 +128,40 @@ class Update:
                                                     and self.stop == 'begin')
 
 
+_STATE_FIELDS = ('x', 'y', 'yaw', 'v', 'yaw_rate', 'd', 'v_left')
+_COV_FIELDS = ('x_x', 'x_y', 'y_y', 'x_yaw', 'y_yaw', 'yaw_yaw', 'v_v', 'v_vl', 'vl_vl', 'v_w',
+               'vl_w', 'w_w')
+
+
+@dataclass(frozen=True)
+class Stretch:
+    """
+    The poses of samples :meth:`PlanarTracker.take` processed at once, one row per sample.
+
+    The fields of :class:`~imu_planar_odom.core.algorithms.PlanarState` and of
+    :class:`Update` (same units), as arrays of shape (K,); ``stationary`` holds for all or
+    none of them.
+    """
+
+    stamp_ns: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    yaw: np.ndarray
+    v: np.ndarray
+    yaw_rate: np.ndarray
+    d: np.ndarray
+    v_left: np.ndarray
+    var_xy: np.ndarray
+    var_yaw: np.ndarray
+    var_v: np.ndarray
+    cov: OdometryCovariance
+    stationary: bool
+
+    def __len__(self) -> int:
+        """Return the number of samples."""
+        return int(self.stamp_ns.shape[0])
+
+
 def aged(bias: RestBias, stamp_ns: int) -> RestBias:
     """
     Return known biases as of ``stamp_ns``: their variances grown by the bias random walk.
@@ -187,6 +222,11 @@ class PlanarTracker:
         self._carried = CarriedCovariance()
         self._spike_bias: RestBias | None = None
         self._spike = 0.0
+
+    @property
+    def holding(self) -> bool:
+        """Return True while a stop holds the pose (``zupt``)."""
+        return self._stationary
 
     @property
     def calibrated(self) -> bool:
@@ -276,6 +316,99 @@ class PlanarTracker:
                 f'{MEAN_FACTOR:g}·zupt_accel_std_max): not taken for a stop. If it rests, the '
                 'biases are off (tilted? ~/reset calibrates again)'))
         return u
+
+    def take(self, stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray) -> Stretch | None:
+        """
+        Process the leading samples that need no decision, at once; :meth:`step` the rest.
+
+        The batch twin of :meth:`step` for the bulk of a recording with ``zupt`` and
+        Algorithm 1: a run of samples while moving (none makes the window still or off its
+        biases) or while stationary (none ends the stop), with no gap, no bad sample and no
+        stamp out of order. Every sum runs through the same additions in the same order as
+        :meth:`step` (:func:`~imu_planar_odom.core.algorithms.running`), so the poses, the
+        covariances, the counters and the state left behind are bit for bit those of
+        :meth:`step`; a test holds them equal. Anything else (calibrating, another algorithm,
+        ``zupt`` off, the sample where a stop begins or ends) takes none: call :meth:`step`.
+
+        :param stamp_ns: (K,) int64 stamps, ns, of the next samples.
+        :param accel: (K, 3) m/s², phone frame; ``gyro`` (K, 3) rad/s.
+        :returns: the poses of the samples taken (their count is ``len``), or None for none.
+        """
+        det, last, b = self._detector, self._last_ns, self.bias
+        if (det is None or b is None or last is None or self.cfg.algorithm != 1
+                or stamp_ns.shape[0] == 0):
+            return None
+        dt_ns = np.diff(stamp_ns, prepend=last)
+        ok = ((dt_ns > 0) & (dt_ns <= self._max_dt_ns)
+              & np.isfinite(accel).all(axis=1) & np.isfinite(gyro).all(axis=1))
+        k = int(np.argmin(ok)) if not ok.all() else ok.shape[0]
+        if k == 0:
+            return None
+        t = stamp_ns[:k]
+        ax, ay, az = accel[:k, 0], accel[:k, 1], accel[:k, 2]
+        wz = gyro[:k, 2]
+        m = self._map
+        a_fwd = m.fx * ax + m.fy * ay - b.a_fwd
+        a_left = m.lx * ax + m.ly * ay - b.a_left
+        wz_c = wz - b.w_z
+        scan = det.scan(t, ax, ay, az, wz, a_fwd, a_left, wz_c)
+        if self._stationary:
+            if self._spike_bias is not b:
+                self._spike_bias = b
+                self._spike = max(SPIKE_SIGMAS * b.a_fwd_std, self.cfg.zupt_accel_std_max)
+            spike = self._spike
+            go = (scan.still != 0) & (np.abs(a_fwd) <= spike) & (np.abs(a_left) <= spike)
+        else:
+            dt = dt_ns[:k].astype(np.float64) * 1e-9
+            v, yaw = self._algo.preview(dt, a_fwd, wz_c)
+            # A stop begins where the window is still and the speed (hypot(v, 0) = |v|) low.
+            stop = (scan.still == 1) & (np.abs(v) <= self.cfg.zupt_speed)
+            go = ~stop & ~scan.offset
+        k = int(np.argmin(go)) if not go.all() else go.shape[0]
+        if k == 0:
+            return None
+        det.commit(scan, k)
+        c = self.counters
+        c.received += k
+        self._last_ns = int(t[k - 1])
+        t = t[:k]
+        if self._stationary:
+            self._still.add_many(int(t[0]), int(t[-1]), ax[:k], ay[:k], az[:k], wz[:k])
+            c.stationary += k
+            held = self._held_fields
+            cov = held['cov']
+            s = self.state
+            return Stretch(t, *(np.full(k, getattr(s, f)) for f in _STATE_FIELDS),
+                           var_xy=np.full(k, held['var_xy']),
+                           var_yaw=np.full(k, held['var_yaw']), var_v=np.zeros(k),
+                           cov=OdometryCovariance(*(np.full(k, getattr(cov, f))
+                                                    for f in _COV_FIELDS)),
+                           stationary=True)
+        dt = dt[:k]
+        out, cos_y, sin_y = self._algo.step_many(dt, v[:k], yaw[:k], wz_c[:k])
+        self.state = PlanarState(x=float(out.x[-1]), y=float(out.y[-1]), yaw=float(out.yaw[-1]),
+                                 v=float(out.v[-1]), yaw_rate=float(out.yaw_rate[-1]),
+                                 d=float(out.d[-1]))
+        seg_t = running(self._segment_t, dt)
+        e_re = running(self._segment_e.real, dt * cos_y)
+        e_im = running(self._segment_e.imag, dt * sin_y)
+        tau = dt * seg_t
+        self._segment_t = float(seg_t[-1])
+        self._segment_e = complex(float(e_re[-1]), float(e_im[-1]))
+        self._segment_v2 = float(running(self._segment_v2, dt * dt)[-1])
+        self._segment_s1 = complex(float(running(self._segment_s1.real, tau * cos_y)[-1]),
+                                   float(running(self._segment_s1.imag, tau * sin_y)[-1]))
+        self._segment_s3 = complex(float(running(self._segment_s3.real, dt * e_re)[-1]),
+                                   float(running(self._segment_s3.imag, dt * e_im)[-1]))
+        cov = self._cov.step_many(dt, out.v, cos_y, sin_y)
+        c.integrated += k
+        self._offset_since = None
+        half = 0.5 * (cov.x_x - cov.y_y)
+        root = np.fromiter((r ** 0.5 for r in (half * half + cov.x_y * cov.x_y).tolist()),
+                           dtype=np.float64, count=k)  # float ** 0.5, as var_xy on floats
+        return Stretch(t, out.x, out.y, out.yaw, out.v, out.yaw_rate, out.d, np.zeros(k),
+                       var_xy=0.5 * (cov.x_x + cov.y_y) + root, var_yaw=cov.yaw_yaw,
+                       var_v=cov.v_v, cov=cov, stationary=False)
 
     def _integrate(self, stamp_ns: int, dt: float, a_fwd: float, a_left: float,
                    w_z: float) -> Update:

@@ -21,6 +21,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+import functools
 from pathlib import Path
 
 from imu_planar_odom.io.errors import BagError
@@ -32,6 +33,7 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.interfaces import Connection
 from rosbags.rosbag2 import ReaderError
 from rosbags.typesys import get_typestore, Stores
+from rosbags.typesys.store import Typestore
 
 IMU_TYPE = 'sensor_msgs/msg/Imu'
 
@@ -41,7 +43,11 @@ STORAGE_SUFFIXES = ('.mcap', '.db3')
 #: Characters of a rosbags error message kept in a BagError.
 REASON_CHARS = 300
 
-_TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+
+@functools.cache
+def _jazzy_typestore() -> Typestore:
+    """Return the Jazzy typestore (built on first use: it costs tens of ms to import)."""
+    return get_typestore(Stores.ROS2_JAZZY)
 
 
 @dataclass(frozen=True)
@@ -113,8 +119,15 @@ def _open(path: Path) -> Iterator[AnyReader]:
     """Open ``path`` with rosbags' AnyReader, turning any error of it into BagError."""
     _check_path(path)
     try:
-        reader = AnyReader([path], default_typestore=_TYPESTORE)
-        reader.open()
+        try:
+            # Bags written by rosbag2 since Iron, and by csv2bag, carry their definitions.
+            reader = AnyReader([path])
+            reader.open()
+        except AnyReaderError as err:
+            if 'default_typestore' not in str(err):
+                raise
+            reader = AnyReader([path], default_typestore=_jazzy_typestore())
+            reader.open()
     except Exception as err:  # rosbags' parsers raise anything on damaged bytes
         raise BagError(f'{path}: cannot open as a rosbag2 bag: {_reason(err)}') from err
     try:
@@ -195,7 +208,12 @@ def read_imu_bag(path: Path, topic: str | None = None) -> ImuBag:
     if raw is None:
         raise BagError(f'{path}: topic {name} has no messages')
     log_arr, stamp_arr, accel, gyro, frames, cov = raw
-    order = np.argsort(log_arr, kind='stable')
+    if log_arr.size < 2 or (np.diff(log_arr) >= 0).all():
+        order: slice | np.ndarray = slice(None)  # in log-time order (a recorder writes it so)
+        first = frames[0]
+    else:
+        order = np.argsort(log_arr, kind='stable')
+        first = frames[int(order[0])]
     stamp_arr = stamp_arr[order]
     notes: list[str] = []
     if stamp_arr.size > 1 and not (np.diff(stamp_arr) > 0).all():
@@ -203,7 +221,7 @@ def read_imu_bag(path: Path, topic: str | None = None) -> ImuBag:
         notes.append(f'{bad} header stamps do not increase in log-time order')
     if len(set(frames)) > 1:
         notes.append(f'several frame_ids on {name}: {", ".join(sorted(set(frames)))}; using '
-                     f'the first, {frames[0]}')
+                     f'the first, {first}')
     rec = ImuRecording(
         stamp_ns=stamp_arr,
         accel=accel[order],
@@ -214,7 +232,7 @@ def read_imu_bag(path: Path, topic: str | None = None) -> ImuBag:
         sources=(str(path),),
         notes=tuple(notes),
     )
-    return ImuBag(recording=rec, log_time_ns=log_arr[order], frame_id=frames[0],
+    return ImuBag(recording=rec, log_time_ns=log_arr[order], frame_id=first,
                   topic=name, covariances=cov)
 
 

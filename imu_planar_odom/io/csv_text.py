@@ -138,5 +138,4 @@ def join_rows(columns: Sequence[np.ndarray], sep: bytes = b',') -> bytes:
             parts.append(mark)
         parts.append(col)
     parts.append(np.full((n, 1), ord('\n'), dtype=np.uint8))
-    table = np.concatenate(parts, axis=1).reshape(-1)
-    return table[table != 0].tobytes()
+    return np.concatenate(parts, axis=1).tobytes().translate(None, b'\x00')
