@@ -47,8 +47,8 @@ class ChannelPayloads:
     The messages of some channels, in file order.
 
     :param log_time_ns: (N,) int64 log (receive) time of each message, ns.
-    :param rows: (N, size) uint8, one payload per row, when every payload has one size;
-        else ``None``.
+    :param rows: (N, size) uint8, one payload per row, when every payload has one size
+        (possibly a read-only view into the chunk, valid while the chunk is); else ``None``.
     :param payloads: the payloads as bytes when their sizes differ; else ``None``.
     """
 
@@ -166,10 +166,11 @@ def iter_channel_payloads(storage: Any, channel_ids: Collection[int]
             .reshape(-1) for pos, count, length in runs]).astype(np.int64, copy=False)
         sizes = {length for *_, length in runs}
         if len(sizes) == 1:
-            rows = np.concatenate([
-                _strided(u8, pos + 9 + _MSG_HEADER, count, 9 + length, length - _MSG_HEADER)
-                for pos, count, length in runs])
-            yield ChannelPayloads(log_time, rows, None)
+            views = [_strided(u8, pos + 9 + _MSG_HEADER, count, 9 + length, length - _MSG_HEADER)
+                     for pos, count, length in runs]
+            # One run (a chunk of one topic): a view into the chunk, not a copy.
+            yield ChannelPayloads(log_time, views[0] if len(views) == 1 else np.concatenate(views),
+                                  None)
         else:
             yield ChannelPayloads(log_time, None, [
                 row.tobytes() for pos, count, length in runs
