@@ -162,8 +162,8 @@ def track_arrays(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
 
 
 #: Samples offered to :meth:`PlanarTracker.take` at a time: twice the last offer if it took
-#: all, else a quarter more than it took the last time in the same state (moving or held),
-#: within these bounds (its cost grows with what it is offered, not with what it takes).
+#: all, else a quarter more than the last run between two decisions in the same state (moving
+#: or held), within these bounds (its cost grows with what it is offered, not what it takes).
 TAKE_BLOCK, TAKE_BLOCK_MIN = 16384, 256
 #: Samples stepped one by one after :meth:`PlanarTracker.take` took none, before it is
 #: offered more (near a stop's beginning or end, where every sample is a decision).
@@ -241,6 +241,7 @@ def track_streaming(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
     i = 0
     wait = 0
     blocks = {True: TAKE_BLOCK_MIN, False: TAKE_BLOCK_MIN}
+    run = 0  # samples taken in the current run of takes
     while i < n:
         if fast and wait == 0:
             holding = tracker.holding
@@ -251,13 +252,17 @@ def track_streaming(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
                 kept = []
                 parts.append(_stretch_columns(got, len(biases) - 1, rate_var))
                 i += len(got)
-                # Next time: twice as much if it took all, else a little more than this run
-                # of its kind (moving or held).
-                more = 2 * block if len(got) == block else len(got) * 5 // 4
-                blocks[holding] = min(TAKE_BLOCK, max(TAKE_BLOCK_MIN, more))
+                run += len(got)
+                if len(got) == block:  # took all: offer twice as much
+                    blocks[holding] = min(TAKE_BLOCK, 2 * block)
+                else:  # a decision ended the run: its sample is stepped, the next run sized
+                    blocks[holding] = min(TAKE_BLOCK, max(TAKE_BLOCK_MIN, run * 5 // 4))
+                    run = 0
+                    wait = 1
                 continue
+            run = 0
             wait = TAKE_BACKOFF
-        elif wait:
+        if wait:
             wait -= 1
         if fast:
             t, a, g = int(stamps[i]), rows_a[i].tolist(), rows_g[i].tolist()

@@ -32,38 +32,43 @@ def _digit_count(v: np.ndarray) -> np.ndarray:
     return np.maximum(np.searchsorted(_POW10, v, side='right'), 1)
 
 
-def _digits(v: np.ndarray, width: int) -> np.ndarray:
-    """Return ``(N, width)`` ASCII digits of non-negative ``v``, zero-filled on the left."""
+def _digits(v: np.ndarray, out: np.ndarray) -> None:
+    """Write the ASCII digits of non-negative ``v`` into ``out`` (width, N), zero-filled."""
     # uint32 division is several times faster than int64 where the values fit.
     small = v.shape[0] == 0 or int(v.max()) < 2 ** 32
     rest = v.astype(np.uint32) if small else v
     ten = np.uint32(10) if small else 10
-    out = np.empty((width, v.shape[0]), dtype=np.uint8)
-    for k in range(width - 1, -1, -1):
+    for k in range(out.shape[0] - 1, -1, -1):
         rest, digit = np.divmod(rest, ten)
         out[k] = digit
     out += _ZERO
-    return out.T
 
 
 def _unsigned_text(mag: np.ndarray, negative: np.ndarray, frac: np.ndarray | None,
                    decimals: int) -> np.ndarray:
-    """Return the cells ``[-]mag[.frac]`` (frac zero-padded to ``decimals``), right-aligned."""
+    """
+    Return the cells ``[-]mag[.frac]`` (frac zero-padded to ``decimals``), right-aligned.
+
+    Built digit position by digit position, each a contiguous row of a (width, N) array (one
+    vector operation per position); the result is its transpose, (N, width).
+    """
+    n = mag.shape[0]
     count = _digit_count(mag)
     int_width = int(count.max(initial=1))
     tail = decimals + 1 if frac is not None else 0
     width = 1 + int_width + tail
-    out = np.zeros((mag.shape[0], width), dtype=np.uint8)
-    digits = _digits(mag, int_width)
-    lead = np.arange(int_width)[None, :] < (int_width - count)[:, None]
-    digits[lead] = 0
-    out[:, 1:1 + int_width] = digits
+    out = np.zeros((width, n), dtype=np.uint8)
+    ints = out[1:1 + int_width]
+    _digits(mag, ints)
+    pad = int_width - count  # leading zeros to blank
+    for k in range(int_width - 1):
+        ints[k] *= pad <= k
     if frac is not None:
-        out[:, 1 + int_width] = _DOT
-        out[:, 2 + int_width:] = _digits(frac, decimals)
+        out[1 + int_width] = _DOT
+        _digits(frac, out[2 + int_width:])
     rows = np.flatnonzero(negative)
-    out[rows, int_width - count[rows]] = _MINUS
-    return out
+    out[pad[rows], rows] = _MINUS
+    return out.T
 
 
 def int_cells(values: np.ndarray) -> np.ndarray:
