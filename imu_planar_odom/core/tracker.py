@@ -20,6 +20,9 @@ Per sample (stamps in integer ns, phone-frame m/s² and rad/s):
    while stationary (``stationary`` samples) and refines the biases at every stop.
 
 :func:`imu_planar_odom.core.offline.track_arrays` implements the same rules over arrays.
+:meth:`PlanarTracker.take` is :meth:`PlanarTracker.step`'s batch twin for the runs of samples
+between decisions (Algorithm 1 with ``zupt``), equal to it bit for bit; the offline tools use
+it, the node steps.
 """
 
 from __future__ import annotations
