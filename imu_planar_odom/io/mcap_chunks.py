@@ -38,7 +38,6 @@ _MSG_HEADER = 22
 _PROBE = 64
 _U8Q = struct.Struct('<BQ')
 _H = struct.Struct('<H')
-_Q = struct.Struct('<Q')
 
 
 @dataclass(frozen=True)
