@@ -43,8 +43,8 @@ docs: demo
 	$(PY) -c "import re, pathlib; r = pathlib.Path('README.md'); t = pathlib.Path('$(OUT)/demo/accuracy.md').read_text().split('\n', 2)[2].replace('\n## ', '\n#### '); s = r.read_text(); a = s.index('<!-- accuracy:begin'); a = s.index('\n', a) + 1; b = s.index('<!-- accuracy:end -->'); r.write_text(s[:a] + t + s[b:])"
 
 # The issue's goals (track, csv2bag, node CPU against a relay, flat cost), then the older
-# breakdowns; ends with each ratio beside its goal. About 10 minutes; the one-hour data is
-# made once in out/bench.
+# breakdowns; ends with each ratio beside its goal (exit 1 while one is missed). About
+# 5 minutes; the one-hour data is made once in out/bench.
 benchmark: $(STAMP)
 	$(PY) benchmarks/run_all.py
 
