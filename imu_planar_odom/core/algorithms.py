@@ -132,6 +132,10 @@ class PlanarState:
     v_left: float = 0.0
 
 
+#: The fields of :class:`PlanarState`, in order.
+STATE_FIELDS = tuple(f.name for f in dataclasses.fields(PlanarState))
+
+
 @dataclass(frozen=True)
 class BatchResult:
     """

@@ -93,6 +93,7 @@ get :data:`UNOBSERVED_VARIANCE`.
 from __future__ import annotations
 
 from collections.abc import MutableSequence
+import dataclasses
 from dataclasses import dataclass
 import math
 
@@ -276,8 +277,26 @@ class OdometryCovariance:
         Put on both x and y of a diagonal, it bounds the full block (for callers that publish
         one variance for x and y).
         """
+        mean, square = self._xy_terms()
+        return mean + square ** 0.5
+
+    def var_xy_each(self) -> np.ndarray:
+        """
+        Return :attr:`var_xy` of every row, each as the property computes it on floats.
+
+        ``float ** 0.5`` per row (numpy's array power may differ in the last bit): for a batch
+        that must equal the streaming values bit for bit
+        (:meth:`~imu_planar_odom.core.tracker.PlanarTracker.take`).
+        """
+        mean, square = self._xy_terms()
+        square = np.asarray(square, dtype=np.float64)
+        return mean + np.fromiter((r ** 0.5 for r in square.tolist()), dtype=np.float64,
+                                  count=square.shape[0])
+
+    def _xy_terms(self) -> tuple[ArrayOrFloat, ArrayOrFloat]:
+        """Return the mean of the x and y variances and the square of the eigen spread, m²."""
         half = 0.5 * (self.x_x - self.y_y)
-        return 0.5 * (self.x_x + self.y_y) + (half * half + self.x_y * self.x_y) ** 0.5
+        return 0.5 * (self.x_x + self.y_y), half * half + self.x_y * self.x_y
 
     def pose_matrix(self) -> np.ndarray:
         """Return the (x, y, yaw) covariance, shape (3, 3) or (N, 3, 3)."""
@@ -286,6 +305,10 @@ class OdometryCovariance:
     def twist_matrix(self) -> np.ndarray:
         """Return the (v, v_left, yaw rate) covariance, shape (3, 3) or (N, 3, 3)."""
         return _sym3(self.v_v, self.v_vl, self.v_w, self.vl_vl, self.vl_w, self.w_w)
+
+
+#: The fields of :class:`OdometryCovariance`, in order.
+COVARIANCE_FIELDS = tuple(f.name for f in dataclasses.fields(OdometryCovariance))
 
 
 def _sym3(a: ArrayOrFloat, b: ArrayOrFloat, c: ArrayOrFloat, d: ArrayOrFloat,
@@ -831,11 +854,12 @@ class ErrorCovariance:
         cov = _assemble1(out, self._st)
         k = h.shape[0]
         cov = OdometryCovariance(*(np.broadcast_to(np.asarray(getattr(cov, f), np.float64),
-                                                   (k,)) for f in _FIELDS))
+                                                   (k,)) for f in COVARIANCE_FIELDS))
         for name in _Sums1.__slots__:
             setattr(s, name, float(getattr(out, name)[-1]))
         self._moved = True
-        self.current = OdometryCovariance(*(float(getattr(cov, f)[-1]) for f in _FIELDS))
+        self.current = OdometryCovariance(*(float(getattr(cov, f)[-1])
+                                            for f in COVARIANCE_FIELDS))
         return cov
 
     def _step3(self, h: float, state: PlanarState) -> OdometryCovariance:
@@ -1054,17 +1078,13 @@ def error_covariance_batch(model: NoiseModel, dt: np.ndarray, out: BatchResult,
     else:
         raise ValueError(f'algorithm must be 1, 2 or 3, got {model.algorithm!r}')
     cov = OdometryCovariance(*(np.broadcast_to(np.asarray(getattr(cov, f), np.float64),
-                                               (n,)).copy() for f in _FIELDS))
+                                               (n,)).copy() for f in COVARIANCE_FIELDS))
     if n == 0:
         return cov, carried
     if rows is None:
         return cov, CarriedCovariance(_pose_tuple(cov, -1), carried.pose_bias)
     txx, txy, tyy = (_last(v) for v in _timing(sums, st))
     return cov, CarriedCovariance(_pose_tuple(cov, -1, txx, txy, tyy), _carry(st, rows))
-
-
-_FIELDS = ('x_x', 'x_y', 'y_y', 'x_yaw', 'y_yaw', 'yaw_yaw', 'v_v', 'v_vl', 'vl_vl', 'v_w',
-           'vl_w', 'w_w')
 
 
 # -- Odometry layout --------------------------------------------------------------------

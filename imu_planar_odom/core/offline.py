@@ -11,11 +11,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
-from imu_planar_odom.core.algorithms import ALGORITHMS, PlanarState
+from imu_planar_odom.core.algorithms import ALGORITHMS, PlanarState, STATE_FIELDS
 from imu_planar_odom.core.bias import find_rest_window, RestBias
 from imu_planar_odom.core.config import TrackerConfig
-from imu_planar_odom.core.covariance import (error_covariance_batch, NoiseModel,
-                                             OdometryCovariance, yaw_rate_variance)
+from imu_planar_odom.core.covariance import (COVARIANCE_FIELDS, error_covariance_batch,
+                                             NoiseModel, OdometryCovariance, yaw_rate_variance)
 from imu_planar_odom.core.frames import axis_map
 from imu_planar_odom.core.tracker import Counters, PlanarTracker, Status, Stretch
 from imu_planar_odom.core.zero_drift import (describe_fallback, fit_zero_drift, integrate_fit,
@@ -94,9 +94,6 @@ class OfflineResult:
     final_bias: RestBias | None = None
 
 
-_COV_FIELDS = ('x_x', 'x_y', 'y_y', 'x_yaw', 'y_yaw', 'yaw_yaw', 'v_v', 'v_vl', 'vl_vl', 'v_w',
-               'vl_w', 'w_w')
-
 _COLUMNS = ('x', 'y', 'yaw', 'v', 'yaw_rate', 'd', 'var_xy', 'var_yaw', 'var_v',
             'var_yaw_rate')
 
@@ -151,7 +148,7 @@ def track_arrays(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
         cols = {k: np.concatenate([p[k] for p in parts]) for k in ('stamp_ns', 'segment',
                                                                    'v_left') + _COLUMNS}
         cols['cov'] = OdometryCovariance(*(np.concatenate([getattr(p['cov'], f) for p in parts])
-                                           for f in _COV_FIELDS))
+                                           for f in COVARIANCE_FIELDS))
     else:
         cols = {k: np.zeros(0) for k in _COLUMNS + ('v_left',)}
         cols['stamp_ns'] = np.zeros(0, dtype=np.int64)
@@ -183,7 +180,7 @@ def _kept_columns(kept: list[_Kept]) -> dict[str, object]:
 
     cols: dict[str, object] = {
         k: np.fromiter((getattr(row[1], k) for row in kept), dtype=np.float64, count=n)
-        for k in ('x', 'y', 'yaw', 'v', 'yaw_rate', 'd', 'v_left')}
+        for k in STATE_FIELDS}
     cols.update(stamp_ns=column(0, np.int64), var_xy=column(2, np.float64),
                 var_yaw=column(3, np.float64), var_v=column(4, np.float64),
                 stationary=column(6, bool), segment=column(7, np.int64),
@@ -191,7 +188,7 @@ def _kept_columns(kept: list[_Kept]) -> dict[str, object]:
     covs = [row[5] for row in kept]
     cols['cov'] = OdometryCovariance(*(np.asarray([0.0 if c is None else float(getattr(c, f))
                                                    for c in covs], dtype=np.float64)
-                                       for f in _COV_FIELDS))
+                                       for f in COVARIANCE_FIELDS))
     return cols
 
 
@@ -286,7 +283,7 @@ def track_streaming(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
     arrays: dict[str, object] = {k: np.concatenate([p[k] for p in parts])
                                  for k in parts[0] if k != 'cov'}
     arrays['cov'] = OdometryCovariance(*(np.concatenate([getattr(p['cov'], f) for p in parts])
-                                         for f in _COV_FIELDS))
+                                         for f in COVARIANCE_FIELDS))
     return OfflineResult(Trajectory(**arrays), biases, tracker.counters, messages, stops,
                          tracker.bias)
 
@@ -339,7 +336,7 @@ def _integrate(t: np.ndarray, accel: np.ndarray, gyro: np.ndarray, cfg: TrackerC
     rows['var_yaw_rate'] = np.full(rows['stamp_ns'].shape[0], yaw_rate_variance(model))
     # The start pose is known exactly (the origin): zero covariance there.
     rows['cov'] = OdometryCovariance(*(np.concatenate([[0.0], np.asarray(getattr(cov, f))[ok]])
-                                       for f in _COV_FIELDS))
+                                       for f in COVARIANCE_FIELDS))
     return rows, int(gap.sum())
 
 
@@ -422,7 +419,8 @@ def track_zero_drift(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
     at = np.searchsorted(tr.stamp_ns, cols['stamp_ns'])
     for k in ('var_xy', 'var_yaw', 'var_v', 'var_yaw_rate', 'segment'):
         cols[k] = getattr(tr, k)[at]
-    cols['cov'] = OdometryCovariance(*(np.asarray(getattr(tr.cov, f))[at] for f in _COV_FIELDS))
+    cols['cov'] = OdometryCovariance(*(np.asarray(getattr(tr.cov, f))[at]
+                                       for f in COVARIANCE_FIELDS))
     cols['stationary'] = cols['stationary'].astype(bool)
     final = replace(bias, w_z=fit.w_z)
     if fit.segments:

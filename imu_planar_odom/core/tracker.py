@@ -31,11 +31,12 @@ from dataclasses import dataclass, fields, replace
 import enum
 import math
 
-from imu_planar_odom.core.algorithms import fast_frozen_init, make_algorithm, PlanarState, running
+from imu_planar_odom.core.algorithms import (fast_frozen_init, make_algorithm, PlanarState,
+                                             running, STATE_FIELDS)
 from imu_planar_odom.core.bias import RestBias, RestWindowEstimator
 from imu_planar_odom.core.config import TrackerConfig
-from imu_planar_odom.core.covariance import (CarriedCovariance, ErrorCovariance, NoiseModel,
-                                             OdometryCovariance)
+from imu_planar_odom.core.covariance import (CarriedCovariance, COVARIANCE_FIELDS,
+                                             ErrorCovariance, NoiseModel, OdometryCovariance)
 from imu_planar_odom.core.errors import FaceDownError
 from imu_planar_odom.core.frames import axis_map
 from imu_planar_odom.core.stationary import (BIAS_RANDOM_WALK, BiasEstimate, GYRO_RANDOM_WALK,
@@ -129,11 +130,6 @@ class Update:
         """
         return self.status is Status.STATIONARY or (self.status is Status.CALIBRATED
                                                     and self.stop == 'begin')
-
-
-_STATE_FIELDS = ('x', 'y', 'yaw', 'v', 'yaw_rate', 'd', 'v_left')
-_COV_FIELDS = ('x_x', 'x_y', 'y_y', 'x_yaw', 'y_yaw', 'yaw_yaw', 'v_v', 'v_vl', 'vl_vl', 'v_w',
-               'vl_w', 'w_w')
 
 
 @dataclass(frozen=True)
@@ -294,10 +290,7 @@ class PlanarTracker:
         a_left = m.lx * ax + m.ly * ay - b.a_left
         still = detector.add(stamp_ns, ax, ay, az, wz, a_fwd, a_left, wz_c)
         if self._stationary:
-            if self._spike_bias is not b:  # once per set of biases, not per sample
-                self._spike_bias = b
-                self._spike = max(SPIKE_SIGMAS * b.a_fwd_std, self.cfg.zupt_accel_std_max)
-            spike = self._spike
+            spike = self._spike_limit(b)
             if still is not False and abs(a_fwd) <= spike and abs(a_left) <= spike:
                 self._still.add(stamp_ns, ax, ay, az, wz)
                 c.stationary += 1
@@ -356,10 +349,7 @@ class PlanarTracker:
         wz_c = wz - b.w_z
         scan = det.scan(t, ax, ay, az, wz, a_fwd, a_left, wz_c)
         if self._stationary:
-            if self._spike_bias is not b:
-                self._spike_bias = b
-                self._spike = max(SPIKE_SIGMAS * b.a_fwd_std, self.cfg.zupt_accel_std_max)
-            spike = self._spike
+            spike = self._spike_limit(b)
             go = (scan.still != 0) & (np.abs(a_fwd) <= spike) & (np.abs(a_left) <= spike)
         else:
             dt = dt_ns[:k].astype(np.float64) * 1e-9
@@ -381,11 +371,11 @@ class PlanarTracker:
             held = self._held_fields
             cov = held['cov']
             s = self.state
-            return Stretch(t, *(np.full(k, getattr(s, f)) for f in _STATE_FIELDS),
+            return Stretch(t, *(np.full(k, getattr(s, f)) for f in STATE_FIELDS),
                            var_xy=np.full(k, held['var_xy']),
                            var_yaw=np.full(k, held['var_yaw']), var_v=np.zeros(k),
                            cov=OdometryCovariance(*(np.full(k, getattr(cov, f))
-                                                    for f in _COV_FIELDS)),
+                                                    for f in COVARIANCE_FIELDS)),
                            stationary=True)
         dt = dt[:k]
         out, cos_y, sin_y = self._algo.step_many(dt, v[:k], yaw[:k], wz_c[:k])
@@ -406,12 +396,16 @@ class PlanarTracker:
         cov = self._cov.step_many(dt, out.v, cos_y, sin_y)
         c.integrated += k
         self._offset_since = None
-        half = 0.5 * (cov.x_x - cov.y_y)
-        root = np.fromiter((r ** 0.5 for r in (half * half + cov.x_y * cov.x_y).tolist()),
-                           dtype=np.float64, count=k)  # float ** 0.5, as var_xy on floats
         return Stretch(t, out.x, out.y, out.yaw, out.v, out.yaw_rate, out.d, np.zeros(k),
-                       var_xy=0.5 * (cov.x_x + cov.y_y) + root, var_yaw=cov.yaw_yaw,
+                       var_xy=cov.var_xy_each(), var_yaw=cov.yaw_yaw,
                        var_v=cov.v_v, cov=cov, stationary=False)
+
+    def _spike_limit(self, b: RestBias) -> float:
+        """Return the specific force, m/s², that ends a stop with biases ``b`` (cached)."""
+        if self._spike_bias is not b:  # once per set of biases, not per sample
+            self._spike_bias = b
+            self._spike = max(SPIKE_SIGMAS * b.a_fwd_std, self.cfg.zupt_accel_std_max)
+        return self._spike
 
     def _integrate(self, stamp_ns: int, dt: float, a_fwd: float, a_left: float,
                    w_z: float) -> Update:

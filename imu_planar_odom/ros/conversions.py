@@ -10,7 +10,7 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, Quaternion
 from imu_planar_odom.core.algorithms import PlanarState
 from imu_planar_odom.core.covariance import (fill_odometry_covariance, odometry_diagonals,
-                                             OdometryCovariance)
+                                             OdometryCovariance, POSE_SLOTS, TWIST_SLOTS)
 from imu_planar_odom.io.cdr import align
 from imu_planar_odom.io.recording import ImuRecording
 from nav_msgs.msg import Odometry
@@ -169,11 +169,15 @@ class SerializedOdometry:
     """
 
     _STAMP = struct.Struct('<iI')
-    #: (x_x, x_y, y_x, y_y, x_yaw, yaw_x, y_yaw, yaw_y, yaw_yaw) in the pose covariance, as
-    #: :func:`~imu_planar_odom.core.covariance.fill_odometry_covariance` writes them; the
-    #: twist's (v, v_left, yaw rate) block takes the same slots.
+    #: Where the pose covariance (36 float64, row-major) starts in the float64 block; the
+    #: twist covariance likewise.
     _POSE_COV = 7
     _TWIST_COV = 49
+    #: (field, index into the float64 block) of every covariance slot, from the one layout
+    #: :data:`~imu_planar_odom.core.covariance.POSE_SLOTS` and ``TWIST_SLOTS``.
+    _COV_SLOTS = tuple((name, start + k) for start, slots in ((_POSE_COV, POSE_SLOTS),
+                                                              (_TWIST_COV, TWIST_SLOTS))
+                       for name, at in slots.items() for k in at)
 
     def __init__(self, odom_frame: str, base_frame: str) -> None:
         """Serialise the message :func:`new_odometry` builds; find where its numbers are."""
@@ -220,20 +224,8 @@ class SerializedOdometry:
         if cov is not None:
             if cov is not self._cov:
                 self._cov = cov
-                p = self._POSE_COV
-                d[p] = cov.x_x
-                d[p + 1] = d[p + 6] = cov.x_y
-                d[p + 7] = cov.y_y
-                d[p + 5] = d[p + 30] = cov.x_yaw
-                d[p + 11] = d[p + 31] = cov.y_yaw
-                d[p + 35] = cov.yaw_yaw
-                t = self._TWIST_COV
-                d[t] = cov.v_v
-                d[t + 1] = d[t + 6] = cov.v_vl
-                d[t + 7] = cov.vl_vl
-                d[t + 5] = d[t + 30] = cov.v_w
-                d[t + 11] = d[t + 31] = cov.vl_w
-                d[t + 35] = cov.w_w
+                for name, at in self._COV_SLOTS:
+                    d[at] = getattr(cov, name)
             return bytes(self._buf)
         self._cov = None
         p = self._POSE_COV
