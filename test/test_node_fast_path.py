@@ -19,6 +19,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 import dataclasses
 import inspect
+import os
 
 from imu_planar_odom.core.algorithms import fast_frozen_init, PlanarState
 from imu_planar_odom.core.config import TrackerConfig
@@ -33,9 +34,13 @@ from imu_planar_odom.sim.scenarios import simulate_scenario
 from nav_msgs.msg import Odometry, Path
 import numpy as np
 import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSDurabilityPolicy, QoSProfile, QoSReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
+from std_msgs.msg import String
 
 
 def _rows(name: str, rate_hz: float = 200.0) -> list[tuple[int, list, list]]:
@@ -220,6 +225,39 @@ class _Log:
         pass
 
     error = info
+
+
+def test_the_graph_check_logs_endpoints_of_another_type_once(ros_context: object) -> None:
+    node = TrackerNode(context=ros_context, parameter_overrides=[
+        Parameter('diagnostic_period', value=60.0)])
+    log = _Log()
+    node.get_logger = lambda: log
+    h = Loopback(ros_context, [node], imu_topic='imu_loopback')
+    # A participant of its own: Fast DDS refuses two types on one topic in one participant.
+    other_ctx = Context()
+    rclpy.init(context=other_ctx, domain_id=int(os.environ['ROS_DOMAIN_ID']))
+    other = Node('other_types', context=other_ctx)
+    try:
+        other.create_publisher(String, 'imu', 10)
+        other.create_subscription(String, 'odom', lambda m: None, 10)
+
+        def warned() -> bool:
+            node.diagnostics()
+            return (any('publisher on /imu has type std_msgs/msg/String' in w
+                        for w in log.warnings)
+                    and any('subscriber of /odom has type std_msgs/msg/String' in w
+                            for w in log.warnings))
+
+        h.spin_until(warned, 'the warnings about the String endpoints')
+        node.diagnostics()
+        assert len(log.warnings) == 2, log.warnings
+        # Another type is not an incompatible QoS.
+        assert node.diagnostics()[2]['incompatible QoS publishers'] == 0
+    finally:
+        other.destroy_node()
+        rclpy.try_shutdown(context=other_ctx)
+        h.close()
+        node.destroy_node()
 
 
 def test_the_graph_check_logs_an_incompatible_subscriber_once(ros_context: object) -> None:

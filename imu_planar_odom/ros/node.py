@@ -35,6 +35,7 @@ core before the first message, took none, and ignored SIGINT and SIGTERM.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 import time
 from typing import Any
 
@@ -377,41 +378,53 @@ class TrackerNode(Node):
         log = self.get_logger()
         sub = self._sub
         imu_type = _type_name(sub.msg_type)
-        # Our own QoS as the graph reports it (defaults filled in as the other side's are).
-        ours = self._own_endpoint(self.get_subscriptions_info_by_topic(sub.topic_name))
-        for info in (self.get_publishers_info_by_topic(sub.topic_name) if ours else ()):
-            gid = tuple(info.endpoint_gid)
-            if gid in self._graph_refused:
-                continue
-            if info.topic_type != imu_type:
-                self._graph_refused.add(gid)
+        for info, reason in self._refused(sub.topic_name, imu_type, we_publish=False):
+            if reason is None:
                 log.warning(f'a publisher on {sub.topic_name} has type {info.topic_type}, not '
                             f'{imu_type}: none of its messages arrive')
                 continue
-            compatible, reason = qos_check_compatible(info.qos_profile, ours.qos_profile)
-            if compatible == QoSCompatibility.ERROR:
-                self._graph_refused.add(gid)
-                self._incompatible_qos += 1
-                log.warning(
-                    f'a publisher on {sub.topic_name} offers a QoS incompatible with imu_qos '
-                    f'{self._values["imu_qos"]!r} ({_one_line(reason)}): none of its messages '
-                    f'arrive ({self._incompatible_qos} so far)')
+            self._incompatible_qos += 1
+            log.warning(
+                f'a publisher on {sub.topic_name} offers a QoS incompatible with imu_qos '
+                f'{self._values["imu_qos"]!r} ({reason}): none of its messages '
+                f'arrive ({self._incompatible_qos} so far)')
         for pub in (self._odom_pub, self._path_pub, self._stationary_pub, self._diag_pub):
             type_name = _type_name(pub.msg_type)
-            ours = self._own_endpoint(self.get_publishers_info_by_topic(pub.topic_name))
-            for info in (self.get_subscriptions_info_by_topic(pub.topic_name) if ours else ()):
-                gid = tuple(info.endpoint_gid)
-                if gid in self._graph_refused:
-                    continue
-                if info.topic_type != type_name:
-                    problem = f'has type {info.topic_type}, not {type_name}'
-                else:
-                    compatible, reason = qos_check_compatible(ours.qos_profile, info.qos_profile)
-                    if compatible != QoSCompatibility.ERROR:
-                        continue
-                    problem = f'asks for a QoS the tracker does not offer ({_one_line(reason)})'
-                self._graph_refused.add(gid)
+            for info, reason in self._refused(pub.topic_name, type_name, we_publish=True):
+                problem = (f'has type {info.topic_type}, not {type_name}' if reason is None
+                           else f'asks for a QoS the tracker does not offer ({reason})')
                 log.warning(f'a subscriber of {pub.topic_name} {problem}: it gets no messages')
+
+    def _refused(self, topic: str, type_name: str, we_publish: bool
+                 ) -> Iterator[tuple[Any, str | None]]:
+        """
+        Yield the endpoints on ``topic`` newly found unable to match ours, each once.
+
+        :param we_publish: True for our publisher and the other side's subscribers, False for
+            our subscription and the other side's publishers.
+        :returns: per refused endpoint its graph entry and the QoS reason, or None when its
+            type is not ``type_name``.
+        """
+        ours_of, theirs_of = ((self.get_publishers_info_by_topic,
+                               self.get_subscriptions_info_by_topic) if we_publish else
+                              (self.get_subscriptions_info_by_topic,
+                               self.get_publishers_info_by_topic))
+        # Our own QoS as the graph reports it (defaults filled in as the other side's are).
+        ours = self._own_endpoint(ours_of(topic))
+        for info in (theirs_of(topic) if ours else ()):
+            gid = tuple(info.endpoint_gid)
+            if gid in self._graph_refused:
+                continue
+            reason = None
+            if info.topic_type == type_name:
+                offered, requested = (ours, info) if we_publish else (info, ours)
+                compatible, why = qos_check_compatible(offered.qos_profile,
+                                                       requested.qos_profile)
+                if compatible != QoSCompatibility.ERROR:
+                    continue
+                reason = _one_line(why)
+            self._graph_refused.add(gid)
+            yield info, reason
 
     def _own_endpoint(self, infos: list[Any]) -> Any:
         """Return this node's endpoint among ``infos`` (graph entries of one topic), or None."""
