@@ -57,5 +57,20 @@ def run_node(argv: list[str] | None, prog: str, description: str, epilog: str,
     finally:
         if node is not None:
             node.destroy_node()
-        rclpy.try_shutdown()
+        _try_shutdown(rclpy)
     return 0
+
+
+def _try_shutdown(rclpy: Any) -> None:
+    """
+    ``rclpy.try_shutdown()``, tolerating rclpy's SIGINT handler shutting down at the same time.
+
+    In rclpy 7.1.6 the check and the shutdown inside ``try_shutdown`` can race the signal
+    handler's own shutdown, which then raises "rcl_shutdown already called" (seen in about one
+    of eight SIGINTs at start-up): the context is shut down either way.
+    """
+    try:
+        rclpy.try_shutdown()
+    except RuntimeError as err:  # rclpy's RCLError
+        if 'already called' not in str(err):
+            raise
