@@ -99,7 +99,12 @@ def test_phone_bridge_process_publishes_a_push_and_exits_0_on_sigint(
                 k, t0 = len(sent), time.time_ns()
                 sent.append(time.monotonic())
                 stamps.update(t0 + i * 10_000_000 + 3_000_000 for i in range(20))  # gyroscope
-                assert post(port, imu_batch(t0, 20, k))[0] == 200
+                try:
+                    status = post(port, imu_batch(t0, 20, k))[0]
+                except ConnectionRefusedError:
+                    # The publisher is up before the HTTP server listens: try again in 0.3 s.
+                    return False
+                assert status == 200
             return False
 
         stamps: set[int] = set()
