@@ -28,7 +28,8 @@ from imu_planar_odom.io.bag_writer import (
 from imu_planar_odom.io.errors import IoError
 from imu_planar_odom.io.noise import REST_WINDOW_S
 from imu_planar_odom.io.phone_csv import read_recording
-from imu_planar_odom.io.recording import find_gaps, GAP_FACTOR, ImuRecording
+from imu_planar_odom.io.recording import GAP_FACTOR, ImuRecording, RecordingFacts
+from imu_planar_odom.io.spool import SpoolArena, SpooledRecording
 import numpy as np
 
 EXIT_OK = 0
@@ -75,7 +76,7 @@ def csv2bag(inputs: Sequence[Path | str], out: Path, *, fmt: str = 'auto',
             accel_cov: np.ndarray | None = None, gyro_cov: np.ndarray | None = None,
             force: bool = False, read_progress: _Progress | None = None,
             write_progress: _Progress | None = None,
-            reader: _Reader | None = None) -> tuple[ImuRecording, BagSummary]:
+            reader: _Reader | None = None) -> tuple[RecordingFacts, BagSummary]:
     """
     Read a phone export and write it as a rosbag2 MCAP bag of ``sensor_msgs/msg/Imu``.
 
@@ -94,17 +95,31 @@ def csv2bag(inputs: Sequence[Path | str], out: Path, *, fmt: str = 'auto',
     :param force: replace an existing ``out``.
     :param read_progress: ``progress(done, total)`` while reading.
     :param write_progress: ``progress(done, total)`` while writing (messages).
-    :param reader: the CSV reader (default :func:`imu_planar_odom.io.phone_csv.read_recording`).
-    :returns: the recording read and what was written.
+    :param reader: the CSV reader; by default
+        :func:`imu_planar_odom.io.phone_csv.read_recording`, streaming the samples through
+        temporary files beside ``out`` where the export allows it (see its ``spools``).
+    :returns: what the recording read holds (its samples are not kept) and what was written.
     :raises IoError: bad input (InputError, naming file and line), bad options, or an output
         that exists without ``force`` or cannot be written.
     """
-    read = reader if reader is not None else read_recording
-    rec = read(inputs, fmt=fmt, columns=columns, accel_unit=accel_unit, gyro_unit=gyro_unit,
-               time_unit=time_unit, start_time_ns=start_time_ns, progress=read_progress)
-    summary = write_imu_bag(out, rec, topic=topic, frame_id=frame_id, accel_cov=accel_cov,
-                            gyro_cov=gyro_cov, force=force, progress=write_progress)
-    return rec, summary
+    if reader is not None:
+        rec: ImuRecording | SpooledRecording = reader(
+            inputs, fmt=fmt, columns=columns, accel_unit=accel_unit, gyro_unit=gyro_unit,
+            time_unit=time_unit, start_time_ns=start_time_ns, progress=read_progress)
+    else:
+        # The samples go to temporary files beside the output (removed at the end), so
+        # memory stays one chunk whatever the recording's length.
+        rec = read_recording(inputs, fmt=fmt, columns=columns, accel_unit=accel_unit,
+                             gyro_unit=gyro_unit, time_unit=time_unit,
+                             start_time_ns=start_time_ns, progress=read_progress,
+                             spools=SpoolArena(Path(out).absolute().parent))
+    try:
+        summary = write_imu_bag(out, rec, topic=topic, frame_id=frame_id, accel_cov=accel_cov,
+                                gyro_cov=gyro_cov, force=force, progress=write_progress)
+    finally:
+        if isinstance(rec, SpooledRecording):
+            rec.close()
+    return rec.facts(), summary
 
 
 def _sigma_text(cov: np.ndarray, unit: str) -> str:
@@ -113,12 +128,12 @@ def _sigma_text(cov: np.ndarray, unit: str) -> str:
     return f'σ = {sig[0]:.3g}, {sig[1]:.3g}, {sig[2]:.3g} {unit}'
 
 
-def format_summary(rec: ImuRecording, summary: BagSummary, fmt: str, units: str,
+def format_summary(rec: RecordingFacts, summary: BagSummary, fmt: str, units: str,
                    frame_id: str, covariance: str) -> str:
     """
     Return the human summary printed after a conversion, one ``key: value`` per line.
 
-    :param rec: the recording read.
+    :param rec: what the recording read holds.
     :param summary: what was written.
     :param fmt: the format used (detected or given).
     :param units: how the input units were interpreted.
@@ -126,9 +141,8 @@ def format_summary(rec: ImuRecording, summary: BagSummary, fmt: str, units: str,
     :param covariance: where the covariances came from.
     :returns: the summary text without a trailing newline.
     """
-    gaps_at, median_ns = find_gaps(rec.stamp_ns)
-    count, median_dt = int(gaps_at.size), median_ns * 1e-9
-    largest = float(np.diff(rec.stamp_ns)[gaps_at].max()) * 1e-9 if count else 0.0
+    count, median_dt = rec.gaps.count, rec.gaps.median_ns * 1e-9
+    largest = float(rec.gaps.largest_ns) * 1e-9
     if count:
         gaps = (f'{count} intervals > {GAP_FACTOR:g} x median dt {median_dt * 1e3:.3g} ms '
                 f'(largest {largest:.3f} s)')
@@ -240,7 +254,7 @@ def command(inputs: Sequence[Path | str], out: Path, *, fmt: str = 'auto',
     return EXIT_OK
 
 
-def _units_text(rec: ImuRecording, accel_unit: str, gyro_unit: str, time_unit: str) -> str:
+def _units_text(rec: RecordingFacts, accel_unit: str, gyro_unit: str, time_unit: str) -> str:
     """Return how the units were interpreted, for the summary."""
     written = 'written as m/s² and rad/s'
     if rec.source_format == 'generic':

@@ -27,8 +27,8 @@ import re
 from imu_planar_odom.io.atomic import atomic_output_dir
 from imu_planar_odom.io.errors import OptionError, OutputError
 from imu_planar_odom.io.imu_cdr_pack import pack_imu_payloads
-from imu_planar_odom.io.noise import estimate_rest_covariance
-from imu_planar_odom.io.recording import ImuRecording, MAX_STAMP_NS
+from imu_planar_odom.io.noise import estimate_rest_covariance_rows
+from imu_planar_odom.io.recording import ImuRecording, ImuRows, MAX_STAMP_NS
 import numpy as np
 from rosbags.interfaces import (
     Qos,
@@ -213,7 +213,7 @@ def _progress_step(n: int) -> int:
     return max(1, n // 200)
 
 
-def write_imu_bag(out: Path, rec: ImuRecording, topic: str = '/imu', frame_id: str = 'imu_link',
+def write_imu_bag(out: Path, rec: ImuRows, topic: str = '/imu', frame_id: str = 'imu_link',
                   accel_cov: np.ndarray | None = None, gyro_cov: np.ndarray | None = None,
                   force: bool = False, progress: _Progress | None = None) -> BagSummary:
     """
@@ -233,7 +233,9 @@ def write_imu_bag(out: Path, rec: ImuRecording, topic: str = '/imu', frame_id: s
     ``serialize_cdr`` of the message objects), and handed to rosbags' Writer one by one.
 
     :param out: the rosbag2 directory to create (its MCAP file is ``<out>/<out name>.mcap``).
-    :param rec: the samples.
+    :param rec: the samples: an :class:`ImuRecording`, or one kept on disk
+        (:class:`~imu_planar_odom.io.spool.SpooledRecording`), read
+        :data:`WRITE_CHUNK` samples at a time.
     :param topic: fully qualified topic name.
     :param frame_id: tf2 frame of the IMU.
     :param accel_cov: 3x3 (or its (3,) diagonal) linear acceleration covariance, (m/s²)².
@@ -247,13 +249,12 @@ def write_imu_bag(out: Path, rec: ImuRecording, topic: str = '/imu', frame_id: s
     """
     validate_topic(topic)
     validate_frame_id(frame_id, 'frame_id')
-    stamps = rec.stamp_ns
-    _check_stamps(stamps)
-    _check_finite('accel', rec.accel, stamps, 'm/s²')
-    _check_finite('gyro', rec.gyro, stamps, 'rad/s')
+    n = len(rec)
+    first_ns, last_ns = _check_rows(rec)
     if accel_cov is None or gyro_cov is None:
-        if len(rec) >= 2:
-            est_accel, est_gyro = estimate_rest_covariance(stamps, rec.accel, rec.gyro)
+        if n >= 2:
+            est_accel, est_gyro = estimate_rest_covariance_rows(n, rec.rows,
+                                                                rec.median_interval_ns())
         else:
             est_accel = est_gyro = np.zeros((3, 3))
         accel_cov = est_accel if accel_cov is None else accel_cov
@@ -263,7 +264,6 @@ def write_imu_bag(out: Path, rec: ImuRecording, topic: str = '/imu', frame_id: s
     ocov = np.zeros(9)
     ocov[0] = -1.0
 
-    n = len(rec)
     step = _progress_step(n)
     custom = {'imu_planar_odom.source_format': rec.source_format,
               'imu_planar_odom.time_base': rec.time_base,
@@ -276,11 +276,11 @@ def write_imu_bag(out: Path, rec: ImuRecording, topic: str = '/imu', frame_id: s
         chunk = step * max(1, WRITE_CHUNK // step)
         for lo in range(0, n, chunk):
             hi = min(n, lo + chunk)
-            rows = pack_imu_payloads(stamps[lo:hi], frame_id, rec.accel[lo:hi],
-                                     rec.gyro[lo:hi], acov, gcov, ocov)
+            stamps, accel, gyro = rec.rows(lo, hi)
+            rows = pack_imu_payloads(stamps, frame_id, accel, gyro, acov, gcov, ocov)
             size = rows.shape[1]
             data = memoryview(rows.reshape(-1))
-            stamp_list = stamps[lo:hi].tolist()
+            stamp_list = stamps.tolist()
             for first in range(0, hi - lo, step):
                 last = min(hi - lo, first + step)
                 for j in range(first, last):
@@ -291,7 +291,49 @@ def write_imu_bag(out: Path, rec: ImuRecording, topic: str = '/imu', frame_id: s
         progress(n, n)
     return BagSummary(path=Path(out), topics=(topic,), message_counts=(n,), message_count=n,
                       accel_cov=acov.reshape(3, 3), gyro_cov=gcov.reshape(3, 3),
-                      first_stamp_ns=int(stamps.min()), last_stamp_ns=int(stamps.max()))
+                      first_stamp_ns=first_ns, last_stamp_ns=last_ns)
+
+
+#: Samples checked per block before writing.
+CHECK_ROWS = 1 << 16
+
+
+def _check_rows(rec: ImuRows) -> tuple[int, int]:
+    """
+    Check the samples before anything is written, a block at a time; return the stamp range.
+
+    :returns: the smallest and the largest stamp, ns.
+    :raises OutputError: no samples, stamps that are not integers or that
+        builtin_interfaces/Time cannot hold, or a non-finite value (the first one named).
+    """
+    n = len(rec)
+    if isinstance(rec, ImuRecording) or n == 0:
+        stamps, accel, gyro = rec.rows(0, n)
+        _check_stamps(stamps)
+        _check_finite('accel', accel, stamps, 'm/s²')
+        _check_finite('gyro', gyro, stamps, 'rad/s')
+        return int(stamps.min()), int(stamps.max())
+    lo = hi = None
+    bad: dict[str, tuple[int, np.ndarray, int]] = {}
+    for start in range(0, n, CHECK_ROWS):
+        stamps, accel, gyro = rec.rows(start, start + CHECK_ROWS)
+        if not np.issubdtype(stamps.dtype, np.integer):
+            _check_stamps(stamps)
+        small, large = int(stamps.min()), int(stamps.max())
+        lo = small if lo is None else min(lo, small)
+        hi = large if hi is None else max(hi, large)
+        for name, arr in (('accel', accel), ('gyro', gyro)):
+            if name not in bad and not np.isfinite(arr).all():
+                i = int(np.argwhere(~np.isfinite(arr))[0][0])
+                bad[name] = (start + i, arr[i], int(stamps[i]))
+    assert lo is not None and hi is not None
+    _check_stamps(np.array([lo, hi], dtype=np.int64))
+    for name, unit in (('accel', 'm/s²'), ('gyro', 'rad/s')):
+        if name in bad:
+            i, value, stamp = bad[name]
+            raise OutputError(f'{name}: sample {i} (stamp {stamp} ns) is not finite: '
+                              f'{value.tolist()} {unit}')
+    return lo, hi
 
 
 def _check_1d(name: str, arr: np.ndarray, n: int, unit: str) -> np.ndarray:

@@ -9,7 +9,12 @@ sample variance is the sensor's white noise. :func:`estimate_rest_covariance` fi
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
+
+#: ``rows(lo, hi)`` -> stamps (int64 ns), accel (K, 3) m/s², gyro (K, 3) rad/s.
+Rows = Callable[[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 
 #: Length of the stillest window searched by default, s.
@@ -19,15 +24,37 @@ REST_WINDOW_S = 1.0
 BLOCK_WINDOWS = 1 << 14
 
 
-def _window_length(stamp_ns: np.ndarray, window_s: float) -> int:
+def _window_length(n: int, median_dt_ns: float | None, window_s: float) -> int:
     """Return the window length in samples for ``window_s`` at the median sample interval."""
-    n = stamp_ns.shape[0]
-    dt = np.diff(stamp_ns)
-    dt = dt[dt > 0]
-    if dt.size == 0:
+    if median_dt_ns is None:
         return n
-    median_dt_s = float(np.median(dt)) * 1e-9
+    median_dt_s = median_dt_ns * 1e-9
     return int(min(n, max(2, round(window_s / median_dt_s))))
+
+
+def _total_variance(n: int, rows: Rows) -> np.ndarray:
+    """
+    Return the unbiased variance of each of the six axes over all ``n`` samples.
+
+    Two passes (the mean, then the squared deviations), each summed over blocks of
+    :data:`BLOCK_WINDOWS` samples in order, so samples held in memory and samples read from
+    disk a block at a time give the same numbers, bit for bit.
+    """
+    total = np.zeros(6)
+    for lo in range(0, n, BLOCK_WINDOWS):
+        total = total + _six(rows, lo, lo + BLOCK_WINDOWS).sum(axis=0)
+    mean = total / n
+    squares = np.zeros(6)
+    for lo in range(0, n, BLOCK_WINDOWS):
+        d = _six(rows, lo, lo + BLOCK_WINDOWS) - mean
+        squares = squares + (d * d).sum(axis=0)
+    return squares / (n - 1)
+
+
+def _six(rows: Rows, lo: int, hi: int) -> np.ndarray:
+    """Return samples ``lo`` to ``hi`` as (K, 6): accel then gyro."""
+    _, accel, gyro = rows(lo, hi)
+    return np.hstack([accel, gyro])
 
 
 def _sliding_variance(x: np.ndarray, w: int) -> np.ndarray:
@@ -92,20 +119,47 @@ def estimate_rest_covariance(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.n
     if accel.shape != (n, 3) or gyro.shape != (n, 3):
         raise ValueError(f'accel and gyro must have shape ({n}, 3), got {accel.shape} and '
                          f'{gyro.shape}')
+    dt = np.diff(stamp_ns)
+    dt = dt[dt > 0]
+    median = float(np.median(dt)) if dt.size else None
+    return estimate_rest_covariance_rows(
+        n, lambda lo, hi: (stamp_ns[lo:hi], accel[lo:hi], gyro[lo:hi]), median, window_s)
+
+
+def estimate_rest_covariance_rows(n: int, rows: Rows, median_dt_ns: float | None,
+                                  window_s: float = REST_WINDOW_S
+                                  ) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Estimate the covariances like :func:`estimate_rest_covariance`, reading samples by range.
+
+    Holds one block of samples at a time, so a recording kept on disk
+    (:class:`~imu_planar_odom.io.spool.SpooledRecording`) is searched in bounded memory;
+    the result is the same, bit for bit, as for the same samples in memory.
+
+    :param n: the number of samples.
+    :param rows: ``rows(lo, hi)`` returns samples ``lo`` to ``hi`` (exclusive): stamps
+        (int64 ns), accel (float64 (K, 3), m/s²) and gyro (float64 (K, 3), rad/s).
+    :param median_dt_ns: the median positive sample interval, ns (None: the window is all).
+    :param window_s: rest window length, s (> 0).
+    :returns: ``(accel_cov, gyro_cov)``, diagonal 3x3, (m/s²)² and (rad/s)².
+    :raises ValueError: fewer than two samples or a non-positive window.
+    """
+    if not window_s > 0:
+        raise ValueError(f'window_s must be > 0 s, got {window_s} s')
     if n < 2:
         raise ValueError(f'need at least 2 samples to estimate a variance, got {n}')
-    w = _window_length(stamp_ns, window_s)
-    total = np.concatenate([accel.var(axis=0, ddof=1), gyro.var(axis=0, ddof=1)])
+    w = _window_length(n, median_dt_ns, window_s)
+    total = _total_variance(n, rows)
     scale = np.where(total > 0, total, 1.0)
     # Blocks of windows (each with its w - 1 samples of overlap) bound the temporaries; each
     # block's cumulative sums start afresh, which only makes them more accurate.
     best, start = np.inf, 0
     for lo in range(0, n - w + 1, BLOCK_WINDOWS):
         hi = min(n - w + 1, lo + BLOCK_WINDOWS) + w - 1
-        var = _sliding_variance(np.vstack([accel[lo:hi].T, gyro[lo:hi].T]), w)
+        var = _sliding_variance(np.ascontiguousarray(_six(rows, lo, hi).T), w)
         score = (var / scale[:, None]).sum(axis=0)
         k = int(np.argmin(score))
         if score[k] < best:
             best, start = float(score[k]), lo + k
-    exact = np.hstack([accel[start:start + w], gyro[start:start + w]]).var(axis=0, ddof=1)
+    exact = _six(rows, start, start + w).var(axis=0, ddof=1)
     return np.diag(exact[:3]), np.diag(exact[3:])

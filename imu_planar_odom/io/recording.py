@@ -8,7 +8,9 @@ face-up at rest); angular rate in rad/s, right-handed.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -93,3 +95,127 @@ class ImuRecording:
         """Mean sample rate, Hz (0 for fewer than two samples)."""
         d = self.duration_s
         return (len(self) - 1) / d if d > 0 else 0.0
+
+    def with_note(self, note: str) -> ImuRecording:
+        """Return the same recording with ``note`` added to its notes."""
+        return dataclasses.replace(self, notes=self.notes + (note,))
+
+    def rows(self, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return samples ``lo`` to ``hi`` (exclusive): stamps, accel and gyro (views)."""
+        return self.stamp_ns[lo:hi], self.accel[lo:hi], self.gyro[lo:hi]
+
+    def median_interval_ns(self) -> float | None:
+        """Return the median of the positive sample intervals, ns (None without any)."""
+        dt = np.diff(self.stamp_ns)
+        dt = dt[dt > 0]
+        return float(np.median(dt)) if dt.size else None
+
+    def facts(self) -> RecordingFacts:
+        """Return what a summary says of this recording (:class:`RecordingFacts`)."""
+        n = len(self)
+        return RecordingFacts(samples=n, first_ns=int(self.stamp_ns[0]) if n else 0,
+                              last_ns=int(self.stamp_ns[-1]) if n else 0,
+                              gaps=gap_stats(self.stamp_ns), source_format=self.source_format,
+                              time_base=self.time_base, sources=self.sources, notes=self.notes)
+
+
+@dataclass(frozen=True)
+class GapStats:
+    """
+    The gaps of a time base (:func:`find_gaps`).
+
+    :param count: intervals longer than :data:`GAP_FACTOR` median intervals.
+    :param median_ns: the median interval, ns (0 for fewer than three samples).
+    :param largest_ns: the longest interval, ns (0 without gaps).
+    :param largest_at_ns: the start of the longest interval (its first), ns after the first
+        sample (0 without gaps).
+    """
+
+    count: int
+    median_ns: float
+    largest_ns: int
+    largest_at_ns: int
+
+    def note(self) -> str | None:
+        """Return the recording note about the gaps, or None when there are none."""
+        if not self.count:
+            return None
+        return (f'{self.count} gaps longer than {GAP_FACTOR:g}x the median period '
+                f'{self.median_ns * 1e-6:.3g} ms; the longest is {self.largest_ns * 1e-6:.1f} '
+                f'ms at t={self.largest_at_ns * 1e-9:.3f} s')
+
+
+def gap_stats(stamp_ns: np.ndarray) -> GapStats:
+    """Return the :class:`GapStats` of increasing stamps (int64 ns)."""
+    gaps, median = find_gaps(stamp_ns)
+    if gaps.size == 0:
+        return GapStats(0, median, 0, 0)
+    dt = np.diff(stamp_ns)
+    worst = int(gaps[np.argmax(dt[gaps])])
+    return GapStats(int(gaps.size), median, int(dt[worst]),
+                    int(stamp_ns[worst] - stamp_ns[0]))
+
+
+@dataclass(frozen=True)
+class RecordingFacts:
+    """
+    What a conversion summary says of a recording, without its samples.
+
+    :param samples: the number of samples.
+    :param first_ns: the first stamp, UTC epoch ns (0 when empty).
+    :param last_ns: the last stamp, UTC epoch ns (0 when empty).
+    :param gaps: the gaps of the time base.
+    :param source_format: as :attr:`ImuRecording.source_format`.
+    :param time_base: as :attr:`ImuRecording.time_base`.
+    :param sources: as :attr:`ImuRecording.sources`.
+    :param notes: as :attr:`ImuRecording.notes`.
+    """
+
+    samples: int
+    first_ns: int
+    last_ns: int
+    gaps: GapStats
+    source_format: str
+    time_base: str = ''
+    sources: tuple[str, ...] = ()
+    notes: tuple[str, ...] = ()
+
+    def __len__(self) -> int:
+        """Return the number of samples."""
+        return self.samples
+
+    @property
+    def duration_s(self) -> float:
+        """Time from the first to the last sample, s."""
+        if self.samples < 2:
+            return 0.0
+        return float(self.last_ns - self.first_ns) * 1e-9
+
+    @property
+    def rate_hz(self) -> float:
+        """Mean sample rate, Hz (0 for fewer than two samples)."""
+        d = self.duration_s
+        return (self.samples - 1) / d if d > 0 else 0.0
+
+
+class ImuRows(Protocol):
+    """
+    Samples read a range at a time: an :class:`ImuRecording`, or one kept on disk.
+
+    ``rows(lo, hi)`` returns the stamps (int64 UTC epoch ns), accel (float64 (K, 3), m/s²)
+    and gyro (float64 (K, 3), rad/s) of samples ``lo`` to ``hi`` (exclusive);
+    ``median_interval_ns()`` the median of the positive sample intervals, ns, or None.
+    """
+
+    source_format: str
+    time_base: str
+    sources: tuple[str, ...]
+
+    def __len__(self) -> int:
+        """Return the number of samples."""
+
+    def rows(self, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return samples ``lo`` to ``hi``: stamps, accel and gyro."""
+
+    def median_interval_ns(self) -> float | None:
+        """Return the median of the positive sample intervals, ns, or None."""

@@ -122,7 +122,7 @@ def _dtype(columns: tuple[Column, ...]) -> np.dtype:
     return np.dtype([(f'c{c.index}', np.int64 if c.integer else np.float64) for c in columns])
 
 
-class _NotPlain(Exception):
+class NotPlain(Exception):
     """The file is not a plain table: the slow path must read it."""
 
 
@@ -132,14 +132,14 @@ def _plain(piece: bytes, table: PlainTable) -> tuple[bytes, int]:
 
     CR LF becomes LF and a decimal comma a point.
 
-    :raises _NotPlain: a quote, NUL, non-ASCII lead byte of the Unicode minus, lone CR, a row
+    :raises NotPlain: a quote, NUL, non-ASCII lead byte of the Unicode minus, lone CR, a row
         of another width, a blank line (counted as a row of no separators) or a long line.
     """
     if b'"' in piece or b'\x00' in piece or _MINUS_LEAD in piece:
-        raise _NotPlain
+        raise NotPlain
     if b'\r' in piece:
         if piece.count(b'\r') != piece.count(b'\r\n'):
-            raise _NotPlain
+            raise NotPlain
         piece = piece.replace(b'\r\n', b'\n')
     if table.decimal_comma:
         piece = piece.replace(b',', b'.')
@@ -147,7 +147,7 @@ def _plain(piece: bytes, table: PlainTable) -> tuple[bytes, int]:
     rows = int(np.count_nonzero(raw == 10)) + (0 if piece.endswith(b'\n') else 1)
     seps = int(np.count_nonzero(raw == ord(table.separator)))
     if seps != rows * (table.width - 1) or _long_line(piece):
-        raise _NotPlain
+        raise NotPlain
     return piece, rows
 
 
@@ -156,7 +156,7 @@ def _pieces(f: BinaryIO, table: PlainTable, advance: Callable[[int], None]
     """
     Yield the data of ``f`` in checked pieces of whole lines, with their row counts.
 
-    :raises _NotPlain: the file is not a plain table (see :func:`_plain`).
+    :raises NotPlain: the file is not a plain table (see :func:`_plain`).
     """
     blocks = _blocks(f, advance)
     first = next(blocks, b'')
@@ -164,7 +164,7 @@ def _pieces(f: BinaryIO, table: PlainTable, advance: Callable[[int], None]
         first = first[len(_BOM):]
     carry = _lines_before(first, blocks, table.first_line - 1)
     if carry is None:
-        raise _NotPlain
+        raise NotPlain
     # The newest complete lines wait for the next block: the last ones may be followed
     # only by blank lines, which the slow path skips.
     pending = b''
@@ -179,7 +179,7 @@ def _pieces(f: BinaryIO, table: PlainTable, advance: Callable[[int], None]
         pending, carry = buf[:cut], buf[cut:]
     last = _last_piece(pending + carry, table.final_break)
     if last is None:
-        raise _NotPlain
+        raise NotPlain
     if last:
         yield _plain(last, table)
 
@@ -189,21 +189,23 @@ def _load(text: io.BytesIO | str, rows: int, table: PlainTable, columns: tuple[C
     """
     Return ``rows`` rows parsed by numpy from a text stream or a file path.
 
-    :raises _NotPlain: a cell does not convert, or is not finite or beyond its limit.
+    :raises NotPlain: a cell does not convert, or is not finite or beyond its limit.
     """
     try:
         out = np.loadtxt(text, delimiter=table.separator, comments=None, quotechar=None,
                          dtype=_dtype(columns), usecols=[c.index for c in columns], ndmin=1,
-                         skiprows=skip, encoding='utf-8-sig')
+                         skiprows=skip,
+                         # A file starts with the BOM that _pieces drops from the first block.
+                         encoding='utf-8-sig' if isinstance(text, str) else 'utf-8')
     except (ValueError, UnicodeDecodeError, OverflowError) as err:
-        raise _NotPlain from err
+        raise NotPlain from err
     if out.shape != (rows,):
-        raise _NotPlain
+        raise NotPlain
     for c in columns:
         if not c.integer:
             v = out[f'c{c.index}']
             if not np.isfinite(v).all() or (c.limit is not None and (np.abs(v) > c.limit).any()):
-                raise _NotPlain
+                raise NotPlain
     return out
 
 
@@ -238,7 +240,7 @@ def read_plain(source: Source, table: PlainTable, columns: tuple[Column, ...],
             else:
                 for piece, rows in _pieces(f, table, advance):
                     parts.append(_load(io.BytesIO(piece), rows, table, columns))
-    except _NotPlain:
+    except NotPlain:
         return None
     n = sum(part.shape[0] for part in parts)
     if n == 0:
@@ -266,3 +268,36 @@ def _last_piece(text: bytes, final_break: bool) -> bytes | None:
     if end.count(b'\r') != end.count(b'\r\n'):
         return None
     return body + b'\n' if body else b''
+
+
+def iter_plain(source: Source, table: PlainTable, columns: tuple[Column, ...],
+               advance: Callable[[int], None]
+               ) -> Iterator[tuple[dict[int, np.ndarray], np.ndarray]]:
+    """
+    Yield the wanted columns of a plain table one block of text at a time.
+
+    The streaming form of :func:`read_plain`, for readers that must not hold the whole file:
+    each block is checked and parsed as it is read, so the file may turn out not to be plain
+    after blocks were yielded; the caller then drops what it made of them and reads the file
+    with the slow path.
+
+    :param source: the file.
+    :param table: its dialect and layout (from the probe).
+    :param columns: the wanted columns; they must include the last one.
+    :param advance: called with the bytes read, for progress.
+    :returns: an iterator of (column index -> int64 or float64 array, int64 1-based line of
+        each row), one per block of :data:`BLOCK_BYTES`.
+    :raises NotPlain: the file is not a plain table (see the module doc), or has no data row.
+    """
+    if table.first_line < 1 or not columns or table.width < 1 or \
+            max(c.index for c in columns) != table.width - 1:
+        raise NotPlain
+    line = table.first_line
+    with source.open_bytes() as f:
+        for piece, rows in _pieces(f, table, advance):
+            part = _load(io.BytesIO(piece), rows, table, columns)
+            yield ({c.index: part[f'c{c.index}'] for c in columns},
+                   line + np.arange(rows, dtype=np.int64))
+            line += rows
+    if line == table.first_line:
+        raise NotPlain

@@ -26,7 +26,8 @@ from dataclasses import dataclass
 
 from imu_planar_odom.io.errors import InputError
 from imu_planar_odom.io.phone_csv.timebase import format_utc
-from imu_planar_odom.io.recording import find_gaps, GAP_FACTOR, ImuRecording, MAX_STAMP_NS
+from imu_planar_odom.io.recording import (find_gaps, GAP_FACTOR, gap_stats, ImuRecording,
+                                          MAX_STAMP_NS)
 import numpy as np
 
 #: The ``time_base`` clause that states the merge choice.
@@ -69,6 +70,18 @@ class Stream:
         """Return the same stream with other values (e.g. a unit or sign change)."""
         return Stream(self.sensor, self.label, self.stamp_ns, values, self.duplicates,
                       self.notes)
+
+    def scaled(self, factor: float) -> Stream:
+        """Return the same stream with its values multiplied by ``factor``."""
+        return self.with_values(self.values * factor)
+
+    def norm_median_above(self, threshold: float) -> bool:
+        """Return True when the median of the per-sample norms (:func:`median_norm`) is above."""
+        return median_norm(self.values) > threshold
+
+    def norm_median_below(self, threshold: float) -> bool:
+        """Return True when the median of the per-sample norms is below ``threshold``."""
+        return median_norm(self.values) < threshold
 
 
 def _fmt(v: float | int) -> str:
@@ -232,18 +245,6 @@ def add_streams(base: Stream, other: Stream, sensor: str) -> tuple[Stream, str]:
                   base.notes + other.notes), note
 
 
-def _gap_note(stamp_ns: np.ndarray) -> str | None:
-    """Return a note about the gaps (:func:`find_gaps`), or ``None`` when there are none."""
-    gaps, med = find_gaps(stamp_ns)
-    if gaps.size == 0:
-        return None
-    dt = np.diff(stamp_ns)
-    worst = int(gaps[np.argmax(dt[gaps])])
-    t = (stamp_ns[worst] - stamp_ns[0]) * 1e-9
-    return (f'{gaps.size} gaps longer than {GAP_FACTOR:g}x the median period {med * 1e-6:.3g} '
-            f'ms; the longest is {dt[worst] * 1e-6:.1f} ms at t={t:.3f} s')
-
-
 def inside_holes(base_ns: np.ndarray, other: Stream,
                  period_ns: float | None = None) -> np.ndarray:
     """
@@ -323,7 +324,7 @@ def build_recording(fmt: str, accel: Stream, gyro: Stream, anchor: str,
     if holes.any():
         out.append(f'dropped {int(holes.sum())} gyroscope samples that fall in gaps of the '
                    f'accelerometer ({accel.label}) rather than interpolate across them')
-    gap = _gap_note(stamp)
+    gap = gap_stats(stamp).note()
     if gap:
         out.append(gap)
     time_base = f'{MERGE_CHOICE}; {anchor}.'

@@ -24,7 +24,8 @@ import csv
 from dataclasses import dataclass
 
 from imu_planar_odom.io.errors import InputError
-from imu_planar_odom.io.phone_csv.fast_table import Column, PlainTable, read_plain
+from imu_planar_odom.io.phone_csv.fast_table import (Column, iter_plain, NotPlain, PlainTable,
+                                                     read_plain)
 from imu_planar_odom.io.phone_csv.inputs import Source
 import numpy as np
 
@@ -343,6 +344,33 @@ def read_columns(p: Probe, wanted: Mapping[int, Converter],
     if fast is not None:
         return fast
     return _read_rows(p, wanted, meter, final_break)
+
+
+def iter_columns(p: Probe, wanted: Mapping[int, Converter], meter: ProgressMeter | None = None,
+                 final_break: bool = False) -> Iterator[Columns]:
+    """
+    Yield the converted ``wanted`` columns of a plain numeric table, a block at a time.
+
+    The streaming form of :func:`read_columns` for files too long to hold: only the fast
+    path, so the numbers and lines are those :func:`read_columns` gives for the same rows.
+
+    :param p: the file, probed.
+    :param wanted: column index -> converter; only the plain ones (:func:`to_float`,
+        :func:`to_reading`, :func:`to_int`, ...) stream.
+    :param meter: progress, or ``None``.
+    :param final_break: as for :func:`read_columns`.
+    :raises NotPlain: the file (or a converter) needs the slow path, which is what
+        :func:`read_columns` would have taken; it may come after blocks were yielded.
+    """
+    if not wanted or any(convert not in _PLAIN for convert in wanted.values()):
+        raise NotPlain
+    columns = tuple(Column(i, *_PLAIN[wanted[i]]) for i in sorted(wanted))
+    table = PlainTable(p.dialect.separator, p.dialect.decimal_comma, len(p.header),
+                       p.first_line, final_break)
+    for values, lines in iter_plain(p.source, table, columns,
+                                    meter.advance_steps if meter is not None
+                                    else lambda n: None):
+        yield Columns(values=values, lines=lines)
 
 
 def _read_plain(p: Probe, wanted: Mapping[int, Converter], meter: ProgressMeter | None,

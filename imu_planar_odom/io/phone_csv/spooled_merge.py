@@ -1,0 +1,210 @@
+"""
+:func:`~.merge.build_recording` and :func:`~.merge.add_streams` over streams kept on disk.
+
+The same rules, a chunk of the base stream (the gyroscope's, or the linear accelerometer's) at
+a time: the other stream is read alongside it, a window that covers the chunk's stamps plus
+the sample before and the one after, so each interpolation (:func:`numpy.interp`, times
+relative to the other stream's first stamp) and each hole test sees the same two neighbours
+it sees over the whole stream. The counts behind the notes are summed chunk by chunk and the
+median periods come from :func:`~imu_planar_odom.io.chunked_median.chunked_median`, so the
+result equals the in-memory merge, samples and notes, bit for bit.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+
+from imu_planar_odom.io.chunked_median import chunked_median
+from imu_planar_odom.io.errors import InputError
+from imu_planar_odom.io.phone_csv.merge import MERGE_CHOICE
+from imu_planar_odom.io.phone_csv.spooled_stream import SpooledStream, STREAM_ROW
+from imu_planar_odom.io.recording import GAP_FACTOR, GapStats, RecordingFacts
+from imu_planar_odom.io.spool import MERGED_ROW, Spool, SpoolArena, SpooledRecording
+import numpy as np
+
+
+class _Window:
+    """The other stream's samples around the base chunk now being merged, read in order."""
+
+    def __init__(self, stream: SpooledStream) -> None:
+        self._chunks = stream.chunks()
+        self._end = False
+        self.t = np.zeros(0, dtype=np.int64)
+        self.v = np.zeros((0, 3))
+
+    def cover(self, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Return the samples from the last one at or before ``lo`` past ``hi``.
+
+        The window ends with the first sample after ``hi``, or with the stream's last.
+        """
+        while not self._end and (self.t.size == 0 or self.t[-1] <= hi):
+            more = next(self._chunks, None)
+            if more is None:
+                self._end = True
+                break
+            self.t = np.concatenate([self.t, more[0]])
+            self.v = np.concatenate([self.v, more[1]])
+        k = max(int(np.searchsorted(self.t, lo, side='right')) - 1, 0)
+        self.t, self.v = self.t[k:], self.v[k:]
+        return self.t, self.v
+
+
+def _interpolate(other: SpooledStream, t: np.ndarray, v: np.ndarray,
+                 stamp: np.ndarray) -> np.ndarray:
+    """Return :func:`~.merge.interpolate` of ``other`` at ``stamp``, from its window t, v."""
+    if len(other) == 1:
+        return np.repeat(v[:1], stamp.shape[0], axis=0)
+    src = (t - other.first_ns).astype(np.float64)
+    dst = (stamp - other.first_ns).astype(np.float64)
+    return np.column_stack([np.interp(dst, src, v[:, k]) for k in range(3)])
+
+
+def _in_holes(t: np.ndarray, stamp: np.ndarray, period_ns: float | None) -> np.ndarray:
+    """Return :func:`~.merge.inside_holes` for ``stamp`` inside the window ``t``."""
+    if period_ns is None or t.shape[0] < 2:
+        return np.zeros(stamp.shape[0], dtype=bool)
+    in_hole = np.zeros(t.shape[0], dtype=bool)
+    in_hole[:-1] = np.diff(t) > GAP_FACTOR * period_ns
+    if not in_hole.any():
+        return np.zeros(stamp.shape[0], dtype=bool)
+    k = np.clip(np.searchsorted(t, stamp, side='right') - 1, 0, t.shape[0] - 1)
+    return in_hole[k] & (stamp != t[k])
+
+
+def _no_overlap(base: SpooledStream, other: SpooledStream) -> InputError:
+    """Return :func:`~.merge.overlap`'s error for streams that do not overlap."""
+    return InputError(base.label, f'the {base.sensor} ({base.first_ns}..{base.last_ns} ns) and '
+                      f'the {other.sensor} of {other.label} ({other.first_ns}..'
+                      f'{other.last_ns} ns) do not overlap in time: expected both sensors '
+                      'from the same recording')
+
+
+def _aligned(base: SpooledStream, other: SpooledStream, period_ns: float | None
+             ) -> Iterator[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """
+    Yield, per base chunk, its stamps and values, the span mask, the kept mask and ``other``.
+
+    ``other`` is interpolated at the kept stamps: inside its span and, with ``period_ns``,
+    not strictly inside one of its holes.
+    """
+    window = _Window(other)
+    for stamps, values in base.chunks():
+        span = (stamps >= other.first_ns) & (stamps <= other.last_ns)
+        inside = np.flatnonzero(span)
+        if inside.size == 0:
+            empty = np.zeros((0, 3))
+            yield stamps, values, span, span, empty
+            continue
+        t, v = window.cover(int(stamps[inside[0]]), int(stamps[inside[-1]]))
+        mask = span.copy()
+        mask[inside] = ~_in_holes(t, stamps[inside], period_ns)
+        yield stamps, values, span, mask, _interpolate(other, t, v, stamps[mask])
+
+
+def add_spooled(base: SpooledStream, other: SpooledStream, sensor: str,
+                spools: SpoolArena) -> tuple[SpooledStream, str]:
+    """
+    Return ``base + other`` on ``base``'s stamps, like :func:`~.merge.add_streams`.
+
+    :raises InputError: the streams do not overlap in time.
+    """
+    spool = spools.new(STREAM_ROW)
+    outside = 0
+    for stamps, values, span, _, interpolated in _aligned(base, other, None):
+        outside += int(span.size - np.count_nonzero(span))
+        rows = np.empty(interpolated.shape[0], dtype=STREAM_ROW)
+        rows['t'] = stamps[span]
+        rows['v'] = values[span] + interpolated
+        spool.append(rows)
+    if not len(spool):
+        raise _no_overlap(base, other)
+    note = (f"{sensor} = {base.label} + {other.label} (interpolated onto the first file's "
+            f'stamps; {outside} samples outside the overlap dropped)')
+    return SpooledStream(sensor, base.label, spool, base.duplicates,
+                         base.notes + other.notes), note
+
+
+def _gap_stats(stamps: Spool, n: int, median: float | None) -> GapStats:
+    """Return :func:`~imu_planar_odom.io.recording.gap_stats` of the spooled stamps."""
+    if n < 3 or median is None or median <= 0:
+        return GapStats(0, median if n >= 3 and median is not None else 0.0, 0, 0)
+    count, largest, at, first, prev = 0, -1, 0, None, None
+    for part in stamps.chunks():
+        dt = np.diff(part, prepend=prev) if prev is not None else np.diff(part)
+        offset = 0 if prev is not None else 1
+        first = int(part[0]) if first is None else first
+        count += int(np.count_nonzero(dt > GAP_FACTOR * median))
+        if dt.size:
+            k = int(np.argmax(dt))
+            if int(dt[k]) > largest:
+                # dt[k] is the interval that ends at part[k + offset].
+                start = int(prev[0]) if k == 0 and offset == 0 else int(part[k + offset - 1])
+                largest, at = int(dt[k]), start - first
+        prev = part[-1:]
+    if not count:
+        return GapStats(0, median, 0, 0)
+    return GapStats(count, median, largest, at)
+
+
+def build_spooled(fmt: str, accel: SpooledStream, gyro: SpooledStream, anchor: str,
+                  sources: Sequence[str], notes: Sequence[str] = (), *,
+                  spools: SpoolArena) -> SpooledRecording:
+    """
+    Merge two spooled streams into a :class:`SpooledRecording`, like ``build_recording``.
+
+    :param fmt: the ``source_format``.
+    :param accel: specific force, m/s², phone frame (+9.81 on z face-up).
+    :param gyro: angular rate, rad/s, phone frame.
+    :param anchor: how the stamps were made absolute, a clause for ``time_base``.
+    :param sources: the files read.
+    :param notes: reader notes; merge notes are appended.
+    :param spools: where the merged samples are spooled.
+    :raises InputError: the two streams do not overlap in time.
+    """
+    merged = spools.new(MERGED_ROW)
+    stamps = spools.new(np.int64)
+    before = after = holes = 0
+    for g_t, g_v, span, mask, acc in _aligned(gyro, accel, accel.median_period()):
+        before += int(np.count_nonzero(g_t < accel.first_ns))
+        after += int(np.count_nonzero(g_t > accel.last_ns))
+        holes += int(np.count_nonzero(span & ~mask))
+        rows = np.empty(acc.shape[0], dtype=MERGED_ROW)
+        rows['t'] = g_t[mask]
+        rows['a'] = acc
+        rows['g'] = g_v[mask]
+        merged.append(rows)
+        stamps.append(rows['t'])
+    if before + after == len(gyro):
+        raise _no_overlap(gyro, accel)
+    n = len(stamps)
+
+    def intervals() -> Iterator[np.ndarray]:
+        prev = None
+        for part in stamps.chunks():
+            yield np.diff(part, prepend=prev) if prev is not None else np.diff(part)
+            prev = part[-1:]
+
+    median = chunked_median(intervals) if n >= 2 else None
+    gaps = _gap_stats(stamps, n, median)
+    stamps.close()
+    out = list(dict.fromkeys([*notes, *accel.notes, *gyro.notes]))
+    for s in (accel, gyro):
+        if s.duplicates:
+            out.append(f'dropped {s.duplicates} {s.sensor} rows repeating the previous stamp '
+                       f'({s.label})')
+    if before or after:
+        out.append(f'kept the overlap of both sensors: dropped {before} gyroscope samples before '
+                   f'the first and {after} after the last accelerometer sample')
+    if holes:
+        out.append(f'dropped {holes} gyroscope samples that fall in gaps of the '
+                   f'accelerometer ({accel.label}) rather than interpolate across them')
+    gap = gaps.note()
+    if gap:
+        out.append(gap)
+    first = merged.read(0, 1)['t'] if n else np.zeros(1, dtype=np.int64)
+    last = merged.read(n - 1, n)['t'] if n else np.zeros(1, dtype=np.int64)
+    facts = RecordingFacts(samples=n, first_ns=int(first[0]), last_ns=int(last[0]), gaps=gaps,
+                           source_format=fmt, time_base=f'{MERGE_CHOICE}; {anchor}.',
+                           sources=tuple(dict.fromkeys(sources)), notes=tuple(out))
+    return SpooledRecording(merged, facts, median)
