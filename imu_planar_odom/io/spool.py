@@ -72,8 +72,9 @@ class Spool:
         self._file.seek(offset)
         return self._file.readinto(view) or 0
 
-    def chunks(self, rows: int = SPOOL_CHUNK_ROWS) -> Iterator[np.ndarray]:
-        """Yield the table in order, ``rows`` rows at a time."""
+    def chunks(self, rows: int | None = None) -> Iterator[np.ndarray]:
+        """Yield the table in order, ``rows`` (default :data:`SPOOL_CHUNK_ROWS`) at a time."""
+        rows = rows or SPOOL_CHUNK_ROWS
         for lo in range(0, self._rows, rows):
             yield self.read(lo, lo + rows)
 

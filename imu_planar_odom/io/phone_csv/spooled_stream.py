@@ -16,7 +16,7 @@ from collections.abc import Iterator, Sequence
 from imu_planar_odom.io.chunked_median import chunked_median, chunked_median_above
 from imu_planar_odom.io.phone_csv.merge import (check_increasing, check_stamp_range, Stream,
                                                 to_stamps)
-from imu_planar_odom.io.spool import Spool, SPOOL_CHUNK_ROWS, SpoolArena
+from imu_planar_odom.io.spool import Spool, SpoolArena
 import numpy as np
 
 #: One spooled sample: stamp (int64 UTC epoch ns) and the three values (m/s² or rad/s).
@@ -57,7 +57,7 @@ class SpooledStream:
         return SpooledStream(self.sensor, self.label, self.spool, self.duplicates, self.notes,
                              self.factors + (factor,))
 
-    def chunks(self, rows: int = SPOOL_CHUNK_ROWS) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    def chunks(self, rows: int | None = None) -> Iterator[tuple[np.ndarray, np.ndarray]]:
         """Yield ``(stamps, values)`` in order: int64 (K,) ns and float64 (K, 3)."""
         for part in self.spool.chunks(rows):
             values = np.ascontiguousarray(part['v'])
