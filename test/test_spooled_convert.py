@@ -236,6 +236,11 @@ def test_csv2bag_leaves_nothing_beside_the_bag(tmp_path: Path,
     assert main([str(folder), '-o', str(out / 'bag'), '--quiet']) == 0
     assert os.listdir(out) == ['bag']
     assert len(opened) >= 4 and all(d == out and f.closed for d, f in opened)
+    # An output in folders still to be made: the spools go to the nearest one that exists.
+    opened.clear()
+    assert main([str(folder), '-o', str(out / 'new' / 'sub' / 'bag'), '--quiet']) == 0
+    assert sorted(os.listdir(out)) == ['bag', 'new'] and os.listdir(out / 'new' / 'sub') == ['bag']
+    assert len(opened) >= 4 and all(d == out and f.closed for d, f in opened)
 
 
 def _spooled_recording(tmp_path: Path, rec: ImuRecording) -> SpooledRecording:

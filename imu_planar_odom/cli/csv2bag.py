@@ -112,7 +112,7 @@ def csv2bag(inputs: Sequence[Path | str], out: Path, *, fmt: str = 'auto',
         rec = read_recording(inputs, fmt=fmt, columns=columns, accel_unit=accel_unit,
                              gyro_unit=gyro_unit, time_unit=time_unit,
                              start_time_ns=start_time_ns, progress=read_progress,
-                             spools=SpoolArena(Path(out).absolute().parent))
+                             spools=SpoolArena(_spool_folder(Path(out))))
     try:
         summary = write_imu_bag(out, rec, topic=topic, frame_id=frame_id, accel_cov=accel_cov,
                                 gyro_cov=gyro_cov, force=force, progress=write_progress)
@@ -120,6 +120,14 @@ def csv2bag(inputs: Sequence[Path | str], out: Path, *, fmt: str = 'auto',
         if isinstance(rec, SpooledRecording):
             rec.close()
     return rec.facts(), summary
+
+
+def _spool_folder(out: Path) -> Path:
+    """Return the folder for the temporary files: the output's, or its nearest existing parent."""
+    folder = out.absolute().parent
+    while not folder.is_dir() and folder != folder.parent:
+        folder = folder.parent
+    return folder
 
 
 def _sigma_text(cov: np.ndarray, unit: str) -> str:
@@ -318,7 +326,10 @@ QoS:
 
 output:
   OUT_BAG is written atomically: into a hidden .OUT_BAG.partial-* directory beside it, renamed
-  into place only on success. An existing OUT_BAG is refused unless --force.
+  into place only on success. An existing OUT_BAG is refused unless --force. Sensor Logger
+  and phyphox exports are streamed in blocks, so memory does not grow with the recording:
+  the samples pass through anonymous temporary files in OUT_BAG's folder (at most about
+  190 bytes per sample, removed when csv2bag ends); other formats are read into memory.
   Exit codes: 0 ok, 2 bad input/options/existing output, 1 other failure, 130 on Ctrl-C
   (SIGINT), 143 on SIGTERM; an interrupted run removes its staging directory, keeps an
   existing OUT_BAG and says so in one error: line.

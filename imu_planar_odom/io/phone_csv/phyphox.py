@@ -164,15 +164,20 @@ def _anchor(metas: Sequence[Probe], opts: ReadOptions, fallback: Probe,
                       f'({format_utc(ns)})')
 
 
-def _read_file(p: Probe, blocks: Sequence[Block], anchor: Anchor,
-               meter: ProgressMeter) -> list[tuple[Block, Stream]]:
-    """Read all blocks of one file in one pass."""
+def _wanted(blocks: Sequence[Block]) -> dict[int, Converter]:
+    """Return the columns the blocks of one file read, with their converters."""
     wanted: dict[int, Converter] = {}
     for b in blocks:
         wanted[b.time] = to_float
         for i in b.xyz:
             wanted[i] = to_reading
-    cols = read_columns(p, wanted, meter)
+    return wanted
+
+
+def _read_file(p: Probe, blocks: Sequence[Block], anchor: Anchor,
+               meter: ProgressMeter) -> list[tuple[Block, Stream]]:
+    """Read all blocks of one file in one pass."""
+    cols = read_columns(p, _wanted(blocks), meter)
     out = []
     for b in blocks:
         t = cols.values[b.time]
@@ -187,15 +192,10 @@ def _read_file(p: Probe, blocks: Sequence[Block], anchor: Anchor,
 def _spool_file(p: Probe, blocks: Sequence[Block], anchor: Anchor, meter: ProgressMeter,
                 spools: SpoolArena) -> list[tuple[Block, SpooledStream]]:
     """Read all blocks of one file in one pass, a block of text at a time, onto spools."""
-    wanted: dict[int, Converter] = {}
-    for b in blocks:
-        wanted[b.time] = to_float
-        for i in b.xyz:
-            wanted[i] = to_reading
     builders = [StreamBuilder('gyroscope' if b.kind == 'gyro' else 'accelerometer', p.label,
                               p.header[b.time], 's', spools, anchor.ns, 1_000_000_000,
                               b.factor) for b in blocks]
-    for cols in iter_columns(p, wanted, meter):
+    for cols in iter_columns(p, _wanted(blocks), meter):
         for b, builder in zip(blocks, builders):
             builder.add(cols.values[b.time], [cols.values[i] for i in b.xyz], cols.lines)
     return [(b, builder.finish()) for b, builder in zip(blocks, builders)]
