@@ -360,3 +360,39 @@ def test_real_exports_stream_like_in_memory(tmp_path: Path, name: str,
     if isinstance(spooled, ImuRecording):
         pytest.fail(f'{name} was not streamed')
     assert_same(spooled, memory)
+
+
+def test_a_gyroscope_dropout_does_not_pull_the_accelerometer_into_memory(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """200 s without gyroscope samples: the merge window holds one spool chunk at most."""
+    from imu_planar_odom.io.phone_csv import spooled_merge
+    held: list[int] = []
+    real = spooled_merge._Window.cover
+
+    def spy(self: object, lo: int) -> tuple[np.ndarray, np.ndarray]:
+        t, v = real(self, lo)
+        held.append(t.size)
+        return t, v
+    monkeypatch.setattr(spooled_merge._Window, 'cover', spy)
+    n = 20000
+    accel_ns = START + 10_000_000 + np.arange(n) * 10_000_000
+    gyro_ns = np.concatenate([accel_ns[:10] + 1, accel_ns[-10:] - 1])
+    folder = _export(tmp_path / 'e', 'sensorlogger', 13, accel_ns=accel_ns, gyro_ns=gyro_ns)
+    spooled, memory = both([folder], tmp_path)
+    assert_same(spooled, memory)
+    assert len(memory) == 20 and max(held) <= 97 + 1
+
+
+def test_spools_that_cannot_be_written_fall_back_to_memory(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A folder where no temporary file can be written: the in-memory reading, the same."""
+    folder = _export(tmp_path / 'e', 'phyphox', 14)
+
+    def refuse(*args: object, **kw: object) -> object:
+        raise PermissionError(13, 'Permission denied', str(tmp_path))
+    monkeypatch.setattr(spool_module.tempfile, 'TemporaryFile', refuse)
+    arena = SpoolArena(tmp_path)
+    got = read_recording([folder], spools=arena)
+    memory = read_recording([folder])
+    assert isinstance(got, ImuRecording) and got.facts() == memory.facts()
+    assert got.accel.tobytes() == memory.accel.tobytes() and not arena._spools

@@ -102,7 +102,8 @@ def chunked_median_above(chunks: Chunks, threshold: float) -> bool:
     values are the largest value not above and the smallest value above, whose mean is
     computed as numpy computes it.
 
-    :param chunks: called once, it yields the values (finite float64) in chunks.
+    :param chunks: called once, it yields the values (finite float64, small enough that two
+        add up without overflow: below 8e307 in magnitude) in chunks.
     :param threshold: the value compared with.
     :raises ValueError: there are no values.
     """

@@ -24,29 +24,41 @@ import numpy as np
 
 
 class _Window:
-    """The other stream's samples around the base chunk now being merged, read in order."""
+    """
+    The other stream's samples around one base stamp, read in order.
+
+    It holds at most one chunk of the other stream and the row before it, whatever the gap
+    between two base stamps: rows are dropped as soon as a later base stamp is asked for.
+    """
 
     def __init__(self, stream: SpooledStream) -> None:
         self._chunks = stream.chunks()
-        self._end = False
+        self.end = False
         self.t = np.zeros(0, dtype=np.int64)
         self.v = np.zeros((0, 3))
 
-    def cover(self, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:
-        """
-        Return the samples from the last one at or before ``lo`` past ``hi``.
+    def _trim(self, lo: int) -> None:
+        """Drop the rows before the last one at or before ``lo``."""
+        k = max(int(np.searchsorted(self.t, lo, side='right')) - 1, 0)
+        if k:
+            self.t, self.v = self.t[k:], self.v[k:]
 
-        The window ends with the first sample after ``hi``, or with the stream's last.
+    def cover(self, lo: int) -> tuple[np.ndarray, np.ndarray]:
         """
-        while not self._end and (self.t.size == 0 or self.t[-1] <= hi):
+        Return the samples from the last one at or before ``lo`` on.
+
+        They end past ``lo`` (every stamp from ``lo`` up to the last sample but one lies
+        between two of them), or with the stream's last sample (:attr:`end`).
+        """
+        self._trim(lo)
+        while not self.end and (self.t.size == 0 or self.t[-1] <= lo):
             more = next(self._chunks, None)
             if more is None:
-                self._end = True
+                self.end = True
                 break
             self.t = np.concatenate([self.t, more[0]])
             self.v = np.concatenate([self.v, more[1]])
-        k = max(int(np.searchsorted(self.t, lo, side='right')) - 1, 0)
-        self.t, self.v = self.t[k:], self.v[k:]
+            self._trim(lo)
         return self.t, self.v
 
 
@@ -92,14 +104,22 @@ def _aligned(base: SpooledStream, other: SpooledStream, period_ns: float | None
     for stamps, values in base.chunks():
         span = (stamps >= other.first_ns) & (stamps <= other.last_ns)
         inside = np.flatnonzero(span)
-        if inside.size == 0:
-            empty = np.zeros((0, 3))
-            yield stamps, values, span, span, empty
-            continue
-        t, v = window.cover(int(stamps[inside[0]]), int(stamps[inside[-1]]))
         mask = span.copy()
-        mask[inside] = ~_in_holes(t, stamps[inside], period_ns)
-        yield stamps, values, span, mask, _interpolate(other, t, v, stamps[mask])
+        parts: list[np.ndarray] = []
+        j = 0
+        while j < inside.size:
+            # The window covers the stamps from inside[j] to just before its last sample.
+            t, v = window.cover(int(stamps[inside[j]]))
+            stop = inside.size if window.end else max(
+                j + 1, int(np.searchsorted(stamps[inside], t[-1], side='left')))
+            here = inside[j:stop]
+            kept = here[~_in_holes(t, stamps[here], period_ns)]
+            mask[here] = False
+            mask[kept] = True
+            parts.append(_interpolate(other, t, v, stamps[kept]))
+            j = stop
+        yield stamps, values, span, mask, (np.concatenate(parts) if parts
+                                           else np.zeros((0, 3)))
 
 
 def add_spooled(base: SpooledStream, other: SpooledStream, sensor: str,
