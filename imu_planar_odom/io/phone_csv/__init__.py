@@ -111,9 +111,9 @@ def _read_spooled(fmt: str, chosen: Sequence[Probe], opts: ReadOptions, meter: P
     Return the recording streamed onto ``spools``, or None when it must be read in memory.
 
     None for a file that is not a plain table, for a temporary file that cannot be written,
-    and for any bad input: reading again in memory raises the error at its file and line (the same rules decide, so a recording
-    the in-memory reader accepts is never refused here). Every spool but the result's is
-    removed.
+    and for any bad input: reading again in memory raises the error at its file and line
+    (the same rules decide, so a recording the in-memory reader accepts is never refused
+    here). Every spool but the result's is removed.
     """
     try:
         rec = SPOOLING_READERS[fmt](chosen, opts, meter, spools)
