@@ -4,6 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 OUT    ?= out
+PYTEST_ARGS ?=
 
 .PHONY: help venv test lint demo docs benchmark colcon-check aiohttp39-check clean
 
@@ -28,8 +29,9 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml
 	@for s in $(VENV)/lib/imu_planar_odom/*; do ln -sf ../lib/imu_planar_odom/$$(basename $$s) $(VENV)/bin/; done
 	@touch $@
 
+# PYTEST_ARGS: extra pytest arguments, e.g. PYTEST_ARGS='-m "not slow"'.
 test: $(STAMP)
-	$(PY) -m pytest -q test
+	$(PY) -m pytest -q test $(PYTEST_ARGS)
 
 lint: $(STAMP)
 	$(PY) -m pytest -q -m "linter" test

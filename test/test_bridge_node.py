@@ -189,6 +189,7 @@ def check_pose_equals_track(tmp_path: Path, inputs: list[Path], odom: Any) -> No
 
 @needs_real
 @pytest.mark.parametrize('name', ['sensorlogger_fullyaw', 'sensorlogger_table_igor/rec_bom'])
+@pytest.mark.slow
 def test_pushed_recording_equals_csv2bag_and_track(ros_context: object, tmp_path: Path,
                                                    name: str) -> None:
     folder = Path(REAL) / name
@@ -212,6 +213,7 @@ def test_pushed_recording_equals_csv2bag_and_track(ros_context: object, tmp_path
 
 @needs_real
 @pytest.mark.parametrize('platform', ['auto', 'ios'])
+@pytest.mark.slow
 def test_ios_signed_push_is_flipped_back(ros_context: object, tmp_path: Path,
                                          platform: str) -> None:
     # Un-standardised iOS sends accelerations with the opposite sign; the push carries no
@@ -264,6 +266,7 @@ def test_token_file_allows_any_address_and_a_busy_port_is_refused(
 @needs_real
 @pytest.mark.parametrize('name', ['phyphox_table_line_auschev', 'trobb20_L_path'])
 @pytest.mark.parametrize('stamps', ['offset', 'phone_raw'])
+@pytest.mark.slow
 def test_phyphox_standin_equals_csv2bag_and_track(ros_context: object, tmp_path: Path,
                                                   name: str, stamps: str) -> None:
     from phyphox_standin import PhyphoxStandin

@@ -476,6 +476,7 @@ def exact_once(standin: PhyphoxStandin, poll_period: float = 0.1) -> Harness:
 
 @pytest.mark.realdata
 @pytest.mark.parametrize('name', REAL_FOLDERS)
+@pytest.mark.slow
 def test_poller_real_export_every_sample_once(name: str) -> None:
     folder = real_folder(name)
     standin = PhyphoxStandin.from_export(folder, start_system_time=T0_S)

@@ -254,6 +254,7 @@ def test_synthetic_exports_convert_as_written(name: str) -> None:
 @pytest.mark.parametrize('name', SYNTHETIC)
 @settings(FUZZ, max_examples=60)
 @given(targets=st.lists(st.tuples(st.integers(0, 20), MUTATIONS), min_size=1, max_size=2))
+@pytest.mark.slow
 def test_fuzz_synthetic_exports(name: str, targets: list[tuple[int, list]]) -> None:
     """Damaged synthetic exports end in a good bag or in one clean error line."""
     convert_and_check(synthetic(name), targets)
@@ -276,6 +277,7 @@ def test_real_exports_convert_as_recorded(name: str) -> None:
 @pytest.mark.parametrize('name', sorted(REAL))
 @settings(FUZZ, max_examples=25)
 @given(targets=st.lists(st.tuples(st.integers(0, 20), MUTATIONS), min_size=1, max_size=2))
+@pytest.mark.slow
 def test_fuzz_real_exports(name: str, targets: list[tuple[int, list]]) -> None:
     """Damaged real recordings end in a good bag or in one clean error line."""
     convert_and_check(real(name), targets)

@@ -205,6 +205,7 @@ def offline_first_stamp(rec: object) -> int:
                             TrackerConfig()).trajectory.stamp_ns[0])
 
 
+@pytest.mark.slow
 def test_loopback_keeps_up_with_a_kilohertz_recording() -> None:
     # 8001 messages published from the thread that also spins the node: without flow control
     # the keep-all queues fill and messages are lost (this once timed out at 8001).

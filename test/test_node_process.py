@@ -13,6 +13,7 @@ from imu_planar_odom.ros.conversions import imu_messages, stamp_to_ns
 from imu_planar_odom.ros.loopback import Loopback
 from imu_planar_odom.sim.motion import loop, SensorErrors, simulate
 import numpy as np
+import pytest
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'tracker.yaml'
 ERRORS = SensorErrors(accel_bias=(0.05, -0.04, 0.1), gyro_bias=(0.001, -0.002, 0.006),
@@ -68,6 +69,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.slow
 def test_phone_bridge_process_publishes_a_push_and_exits_0_on_sigint(
         ros_context: object) -> None:
     import signal
@@ -119,6 +121,7 @@ def test_phone_bridge_process_publishes_a_push_and_exits_0_on_sigint(
     assert 'Traceback' not in out and 'listening on http://127.0.0.1:' in out
 
 
+@pytest.mark.slow
 def test_phone_bridge_process_exits_with_one_line_on_bad_parameters(tmp_path: Path) -> None:
     for args, what in ([('-p', 'bind_address:=0.0.0.0'), 'token'],
                        [('-p', 'source:=bluetooth'), 'source'],

@@ -63,6 +63,7 @@ def sim_bag(tmp_path: Path) -> tuple[Path, int]:
 
 
 @pytest.mark.parametrize('algorithm', ['1', '2'])
+@pytest.mark.slow
 def test_replay_rate0_node_pose_equals_track(ros_context: object, tmp_path: Path,
                                              sim_bag: tuple[Path, int], algorithm: str) -> None:
     bag, n = sim_bag
@@ -84,6 +85,7 @@ def test_replay_rate0_node_pose_equals_track(ros_context: object, tmp_path: Path
         node.destroy_node()
 
 
+@pytest.mark.slow
 def test_replay_timed_delivers_in_order(ros_context: object, tmp_path: Path) -> None:
     rec, _ = simulate(loop(), errors=ERRORS, seed=2, rest_s=1.2, rest_after_s=0.0)
     short = type(rec)(stamp_ns=rec.stamp_ns[:200], accel=rec.accel[:200],
@@ -116,6 +118,7 @@ def test_replay_rate0_without_subscriber_fails(tmp_path: Path,
     assert proc.returncode == 1 and 'no subscriber on /nobody' in out
 
 
+@pytest.mark.slow
 def test_replay_rate0_refuses_a_best_effort_subscriber(ros_context: object,
                                                        sim_bag: tuple[Path, int]) -> None:
     # The tracker's default imu_qos (sensor_data) would silently lose most of a fast replay.

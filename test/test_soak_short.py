@@ -8,8 +8,10 @@ times on shared machines are noise, so this test asserts what does not depend on
 from __future__ import annotations
 
 from imu_planar_odom.ros.soak import FLAT_MEMORY_MAX, run_soak
+import pytest
 
 
+@pytest.mark.slow
 def test_six_minutes_lose_nothing_and_memory_stays_flat_once_the_path_is_capped() -> None:
     r = run_soak(6.0, params={'path_max_poses': 300})
     assert r.sent == r.received == 36_300  # imu_qos reliable: nothing lost

@@ -58,6 +58,7 @@ def test_track_plot_draws_figures_5_to_7(tmp_path: Path) -> None:
                      'trajectory.png']
 
 
+@pytest.mark.slow
 def test_demo_runs_the_node_scores_and_draws(tmp_path: Path,
                                              capsys: pytest.CaptureFixture) -> None:
     assert demo_main(['--bags', str(ROOT / 'bags'), '--out', str(tmp_path)]) == 0
