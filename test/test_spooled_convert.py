@@ -26,7 +26,8 @@ from imu_planar_odom.io.errors import InputError, OutputError
 from imu_planar_odom.io.phone_csv import fast_table, read_recording
 from imu_planar_odom.io.phone_export import write_phone_export
 from imu_planar_odom.io.recording import GapStats, ImuRecording, RecordingFacts
-from imu_planar_odom.io.spool import MERGED_ROW, Spool, SpoolArena, SpooledRecording
+from imu_planar_odom.io.spool import (intervals, MERGED_ROW, Spool, SpoolArena,
+                                      SpooledRecording)
 import numpy as np
 import pytest
 
@@ -235,12 +236,14 @@ def test_csv2bag_leaves_nothing_beside_the_bag(tmp_path: Path,
     out.mkdir()
     assert main([str(folder), '-o', str(out / 'bag'), '--quiet']) == 0
     assert os.listdir(out) == ['bag']
-    assert len(opened) >= 4 and all(d == out and f.closed for d, f in opened)
+    # One spool per sensor and one for the merged samples.
+    assert len(opened) == 3 and all(d == out and f.closed for d, f in opened)
     # An output in folders still to be made: the spools go to the nearest one that exists.
     opened.clear()
     assert main([str(folder), '-o', str(out / 'new' / 'sub' / 'bag'), '--quiet']) == 0
     assert sorted(os.listdir(out)) == ['bag', 'new'] and os.listdir(out / 'new' / 'sub') == ['bag']
-    assert len(opened) >= 4 and all(d == out and f.closed for d, f in opened)
+    # One spool per sensor and one for the merged samples.
+    assert len(opened) == 3 and all(d == out and f.closed for d, f in opened)
 
 
 def _spooled_recording(tmp_path: Path, rec: ImuRecording) -> SpooledRecording:
@@ -301,6 +304,12 @@ def test_spool_round_trip_and_close(tmp_path: Path) -> None:
         assert spool.read(10, 5).size == 0
         assert np.array_equal(np.concatenate(list(spool.chunks(64))), np.arange(1000) * 3)
     assert spool._file.closed
+    stamps = np.cumsum(np.arange(1, 40, dtype=np.int64) ** 2)
+    for size in (1, 2, 5, 39, 50):
+        parts = list(intervals(stamps[i:i + size] for i in range(0, stamps.size, size)))
+        assert np.array_equal(np.concatenate([a for a, _ in parts]), stamps[:-1])
+        assert np.array_equal(np.concatenate([d for _, d in parts]), np.diff(stamps))
+        assert all(d.size for _, d in parts)  # no empty chunk: its max is undefined
     with pytest.raises(ValueError):
         Spool(np.int64, tmp_path).append(np.zeros((2, 2), dtype=np.int64))
 

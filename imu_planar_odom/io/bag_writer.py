@@ -28,7 +28,7 @@ from imu_planar_odom.io.atomic import atomic_output_dir
 from imu_planar_odom.io.errors import OptionError, OutputError
 from imu_planar_odom.io.imu_cdr_pack import pack_imu_payloads
 from imu_planar_odom.io.noise import estimate_rest_covariance_rows
-from imu_planar_odom.io.recording import ImuRecording, ImuRows, MAX_STAMP_NS
+from imu_planar_odom.io.recording import ImuRows, MAX_STAMP_NS
 import numpy as np
 from rosbags.interfaces import (
     Qos,
@@ -140,15 +140,6 @@ def _check_stamps(stamp_ns: np.ndarray) -> None:
                           '(UTC epoch ns that fit builtin_interfaces/Time)')
 
 
-def _check_finite(name: str, arr: np.ndarray, stamp_ns: np.ndarray, unit: str) -> None:
-    """Raise OutputError naming the first non-finite sample of ``arr``."""
-    bad = ~np.isfinite(arr)
-    if bad.any():
-        i = int(np.argwhere(bad)[0][0])
-        raise OutputError(f'{name}: sample {i} (stamp {int(stamp_ns[i])} ns) is not finite: '
-                          f'{arr[i].tolist()} {unit}')
-
-
 def _as_cov3(cov: np.ndarray, name: str, unit: str) -> np.ndarray:
     """Return ``cov`` as a 3x3 float64 covariance (a (3,) input is the diagonal)."""
     arr = np.asarray(cov, dtype=np.float64)
@@ -233,8 +224,8 @@ def write_imu_bag(out: Path, rec: ImuRows, topic: str = '/imu', frame_id: str = 
     ``serialize_cdr`` of the message objects), and handed to rosbags' Writer one by one.
 
     :param out: the rosbag2 directory to create (its MCAP file is ``<out>/<out name>.mcap``).
-    :param rec: the samples: an :class:`ImuRecording`, or one kept on disk
-        (:class:`~imu_planar_odom.io.spool.SpooledRecording`), read
+    :param rec: the samples: an :class:`~imu_planar_odom.io.recording.ImuRecording`, or one
+        kept on disk (:class:`~imu_planar_odom.io.spool.SpooledRecording`), read
         :data:`WRITE_CHUNK` samples at a time.
     :param topic: fully qualified topic name.
     :param frame_id: tf2 frame of the IMU.
@@ -307,12 +298,8 @@ def _check_rows(rec: ImuRows) -> tuple[int, int]:
         builtin_interfaces/Time cannot hold, or a non-finite value (the first one named).
     """
     n = len(rec)
-    if isinstance(rec, ImuRecording) or n == 0:
-        stamps, accel, gyro = rec.rows(0, n)
-        _check_stamps(stamps)
-        _check_finite('accel', accel, stamps, 'm/s²')
-        _check_finite('gyro', gyro, stamps, 'rad/s')
-        return int(stamps.min()), int(stamps.max())
+    if n == 0:
+        _check_stamps(rec.rows(0, 0)[0])
     lo = hi = None
     bad: dict[str, tuple[int, np.ndarray, int]] = {}
     for start in range(0, n, CHECK_ROWS):

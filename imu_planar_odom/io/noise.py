@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from imu_planar_odom.io.recording import median_interval_ns
 import numpy as np
 
 #: ``rows(lo, hi)`` -> stamps (int64 ns), accel (K, 3) m/s², gyro (K, 3) rad/s.
@@ -119,11 +120,9 @@ def estimate_rest_covariance(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.n
     if accel.shape != (n, 3) or gyro.shape != (n, 3):
         raise ValueError(f'accel and gyro must have shape ({n}, 3), got {accel.shape} and '
                          f'{gyro.shape}')
-    dt = np.diff(stamp_ns)
-    dt = dt[dt > 0]
-    median = float(np.median(dt)) if dt.size else None
     return estimate_rest_covariance_rows(
-        n, lambda lo, hi: (stamp_ns[lo:hi], accel[lo:hi], gyro[lo:hi]), median, window_s)
+        n, lambda lo, hi: (stamp_ns[lo:hi], accel[lo:hi], gyro[lo:hi]),
+        median_interval_ns(stamp_ns), window_s)
 
 
 def estimate_rest_covariance_rows(n: int, rows: Rows, median_dt_ns: float | None,

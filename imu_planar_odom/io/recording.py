@@ -41,6 +41,13 @@ def find_gaps(stamp_ns: np.ndarray, factor: float = GAP_FACTOR) -> tuple[np.ndar
     return np.flatnonzero(dt > factor * median), median
 
 
+def median_interval_ns(stamp_ns: np.ndarray) -> float | None:
+    """Return the median of the positive intervals of ``stamp_ns`` (ns), None without any."""
+    dt = np.diff(stamp_ns)
+    dt = dt[dt > 0]
+    return float(np.median(dt)) if dt.size else None
+
+
 @dataclass(frozen=True)
 class ImuRecording:
     """
@@ -106,9 +113,7 @@ class ImuRecording:
 
     def median_interval_ns(self) -> float | None:
         """Return the median of the positive sample intervals, ns (None without any)."""
-        dt = np.diff(self.stamp_ns)
-        dt = dt[dt > 0]
-        return float(np.median(dt)) if dt.size else None
+        return median_interval_ns(self.stamp_ns)
 
     def facts(self) -> RecordingFacts:
         """Return what a summary says of this recording (:class:`RecordingFacts`)."""

@@ -10,7 +10,7 @@ an interrupt.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 import dataclasses
 import os
 from pathlib import Path
@@ -23,6 +23,24 @@ import numpy as np
 
 #: Rows read back per chunk by default.
 SPOOL_CHUNK_ROWS = 1 << 16
+
+
+def intervals(stamp_chunks: Iterable[np.ndarray]) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """
+    Yield the intervals between consecutive stamps read in chunks, across the chunk edges.
+
+    :param stamp_chunks: increasing int64 stamps, ns, in chunks.
+    :returns: an iterator of (the stamp each interval starts at, the interval), int64 ns;
+        one fewer interval than stamps in all.
+    """
+    prev = None
+    for part in stamp_chunks:
+        if part.size == 0:
+            continue
+        joined = part if prev is None else np.concatenate([prev, part])
+        if joined.size > 1:
+            yield joined[:-1], np.diff(joined)
+        prev = part[-1:]
 
 
 class Spool:
@@ -139,10 +157,26 @@ class SpooledRecording:
         self._spool = spool
         self._facts = facts
         self._median = median_interval_ns
-        self.source_format = facts.source_format
-        self.time_base = facts.time_base
-        self.sources = facts.sources
-        self.notes = facts.notes
+
+    @property
+    def source_format(self) -> str:
+        """Return the app the data came from."""
+        return self._facts.source_format
+
+    @property
+    def time_base(self) -> str:
+        """Return the sentence on the clock and the anchor of the stamps."""
+        return self._facts.time_base
+
+    @property
+    def sources(self) -> tuple[str, ...]:
+        """Return the files that were read."""
+        return self._facts.sources
+
+    @property
+    def notes(self) -> tuple[str, ...]:
+        """Return the facts worth printing in a summary."""
+        return self._facts.notes
 
     def __len__(self) -> int:
         """Return the number of samples."""

@@ -209,6 +209,12 @@ def _load(text: io.BytesIO | str, rows: int, table: PlainTable, columns: tuple[C
     return out
 
 
+def _fits(table: PlainTable, columns: tuple[Column, ...]) -> bool:
+    """Return True when the layout is one the fast path reads: the columns run to the last."""
+    return table.first_line >= 1 and bool(columns) and table.width >= 1 and \
+        max(c.index for c in columns) == table.width - 1
+
+
 def read_plain(source: Source, table: PlainTable, columns: tuple[Column, ...],
                advance: Callable[[int], None]) -> tuple[dict[int, np.ndarray], np.ndarray] | None:
     """
@@ -225,8 +231,7 @@ def read_plain(source: Source, table: PlainTable, columns: tuple[Column, ...],
     :returns: (column index -> int64 or float64 array, int64 1-based line of each row), or
         None when the file is not a plain table (see the module doc).
     """
-    if table.first_line < 1 or not columns or table.width < 1 or \
-            max(c.index for c in columns) != table.width - 1:
+    if not _fits(table, columns):
         return None
     direct = source.member is None and not table.decimal_comma
     parts: list[np.ndarray] = []
@@ -289,8 +294,7 @@ def iter_plain(source: Source, table: PlainTable, columns: tuple[Column, ...],
         each row), one per block of :data:`BLOCK_BYTES`.
     :raises NotPlain: the file is not a plain table (see the module doc), or has no data row.
     """
-    if table.first_line < 1 or not columns or table.width < 1 or \
-            max(c.index for c in columns) != table.width - 1:
+    if not _fits(table, columns):
         raise NotPlain
     line = table.first_line
     with source.open_bytes() as f:

@@ -19,7 +19,7 @@ from imu_planar_odom.io.errors import InputError
 from imu_planar_odom.io.phone_csv.merge import MERGE_CHOICE
 from imu_planar_odom.io.phone_csv.spooled_stream import SpooledStream, STREAM_ROW
 from imu_planar_odom.io.recording import GAP_FACTOR, GapStats, RecordingFacts
-from imu_planar_odom.io.spool import MERGED_ROW, Spool, SpoolArena, SpooledRecording
+from imu_planar_odom.io.spool import intervals, MERGED_ROW, Spool, SpoolArena, SpooledRecording
 import numpy as np
 
 
@@ -145,23 +145,23 @@ def add_spooled(base: SpooledStream, other: SpooledStream, sensor: str,
                          base.notes + other.notes), note
 
 
-def _gap_stats(stamps: Spool, n: int, median: float | None) -> GapStats:
-    """Return :func:`~imu_planar_odom.io.recording.gap_stats` of the spooled stamps."""
+def _stamps(merged: Spool) -> Iterator[np.ndarray]:
+    """Yield the stamps of the merged samples in chunks, int64 ns."""
+    for part in merged.chunks():
+        yield np.ascontiguousarray(part['t'])
+
+
+def _gap_stats(merged: Spool, first_ns: int, median: float | None) -> GapStats:
+    """Return :func:`~imu_planar_odom.io.recording.gap_stats` of the merged samples."""
+    n = len(merged)
     if n < 3 or median is None or median <= 0:
         return GapStats(0, median if n >= 3 and median is not None else 0.0, 0, 0)
-    count, largest, at, first, prev = 0, -1, 0, None, None
-    for part in stamps.chunks():
-        dt = np.diff(part, prepend=prev) if prev is not None else np.diff(part)
-        offset = 0 if prev is not None else 1
-        first = int(part[0]) if first is None else first
+    count, largest, at = 0, -1, 0
+    for starts, dt in intervals(_stamps(merged)):
         count += int(np.count_nonzero(dt > GAP_FACTOR * median))
-        if dt.size:
-            k = int(np.argmax(dt))
-            if int(dt[k]) > largest:
-                # dt[k] is the interval that ends at part[k + offset].
-                start = int(prev[0]) if k == 0 and offset == 0 else int(part[k + offset - 1])
-                largest, at = int(dt[k]), start - first
-        prev = part[-1:]
+        k = int(np.argmax(dt))
+        if int(dt[k]) > largest:
+            largest, at = int(dt[k]), int(starts[k]) - first_ns
     if not count:
         return GapStats(0, median, 0, 0)
     return GapStats(count, median, largest, at)
@@ -183,7 +183,6 @@ def build_spooled(fmt: str, accel: SpooledStream, gyro: SpooledStream, anchor: s
     :raises InputError: the two streams do not overlap in time.
     """
     merged = spools.new(MERGED_ROW)
-    stamps = spools.new(np.int64)
     before = after = holes = 0
     for g_t, g_v, span, mask, acc in _aligned(gyro, accel, accel.median_period()):
         before += int(np.count_nonzero(g_t < accel.first_ns))
@@ -194,20 +193,14 @@ def build_spooled(fmt: str, accel: SpooledStream, gyro: SpooledStream, anchor: s
         rows['a'] = acc
         rows['g'] = g_v[mask]
         merged.append(rows)
-        stamps.append(rows['t'])
     if before + after == len(gyro):
         raise _no_overlap(gyro, accel)
-    n = len(stamps)
-
-    def intervals() -> Iterator[np.ndarray]:
-        prev = None
-        for part in stamps.chunks():
-            yield np.diff(part, prepend=prev) if prev is not None else np.diff(part)
-            prev = part[-1:]
-
-    median = chunked_median(intervals) if n >= 2 else None
-    gaps = _gap_stats(stamps, n, median)
-    stamps.close()
+    n = len(merged)
+    first = merged.read(0, 1)['t'] if n else np.zeros(1, dtype=np.int64)
+    last = merged.read(n - 1, n)['t'] if n else np.zeros(1, dtype=np.int64)
+    median = chunked_median(lambda: (dt for _, dt in intervals(_stamps(merged)))) \
+        if n >= 2 else None
+    gaps = _gap_stats(merged, int(first[0]), median)
     out = list(dict.fromkeys([*notes, *accel.notes, *gyro.notes]))
     for s in (accel, gyro):
         if s.duplicates:
@@ -222,8 +215,6 @@ def build_spooled(fmt: str, accel: SpooledStream, gyro: SpooledStream, anchor: s
     gap = gaps.note()
     if gap:
         out.append(gap)
-    first = merged.read(0, 1)['t'] if n else np.zeros(1, dtype=np.int64)
-    last = merged.read(n - 1, n)['t'] if n else np.zeros(1, dtype=np.int64)
     facts = RecordingFacts(samples=n, first_ns=int(first[0]), last_ns=int(last[0]), gaps=gaps,
                            source_format=fmt, time_base=f'{MERGE_CHOICE}; {anchor}.',
                            sources=tuple(dict.fromkeys(sources)), notes=tuple(out))

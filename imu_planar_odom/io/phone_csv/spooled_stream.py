@@ -16,7 +16,7 @@ from collections.abc import Iterator, Sequence
 from imu_planar_odom.io.chunked_median import chunked_median, chunked_median_above
 from imu_planar_odom.io.phone_csv.merge import (check_increasing, check_stamp_range, Stream,
                                                 to_stamps)
-from imu_planar_odom.io.spool import Spool, SpoolArena
+from imu_planar_odom.io.spool import intervals, Spool, SpoolArena
 import numpy as np
 
 #: One spooled sample: stamp (int64 UTC epoch ns) and the three values (m/s² or rad/s).
@@ -67,13 +67,8 @@ class SpooledStream:
 
     def intervals(self) -> Iterator[np.ndarray]:
         """Yield the sample intervals in order, int64 ns (one fewer than the samples)."""
-        prev = None
-        for stamps, _ in self.chunks():
-            if prev is not None:
-                yield np.diff(stamps, prepend=prev)
-            else:
-                yield np.diff(stamps)
-            prev = stamps[-1]
+        for _, dt in intervals(part['t'] for part in self.spool.chunks()):
+            yield dt
 
     def norm_median_above(self, threshold: float) -> bool:
         """Return True when the median of the per-sample norms is above ``threshold``."""

@@ -346,6 +346,17 @@ def read_columns(p: Probe, wanted: Mapping[int, Converter],
     return _read_rows(p, wanted, meter, final_break)
 
 
+def _plain_layout(p: Probe, wanted: Mapping[int, Converter], final_break: bool
+                  ) -> tuple[PlainTable, tuple[Column, ...]] | None:
+    """Return the fast path's table and columns of a file, or None for a converter it lacks."""
+    if not wanted or any(convert not in _PLAIN for convert in wanted.values()):
+        return None
+    columns = tuple(Column(i, *_PLAIN[wanted[i]]) for i in sorted(wanted))
+    table = PlainTable(p.dialect.separator, p.dialect.decimal_comma, len(p.header),
+                       p.first_line, final_break)
+    return table, columns
+
+
 def iter_columns(p: Probe, wanted: Mapping[int, Converter], meter: ProgressMeter | None = None,
                  final_break: bool = False) -> Iterator[Columns]:
     """
@@ -362,11 +373,10 @@ def iter_columns(p: Probe, wanted: Mapping[int, Converter], meter: ProgressMeter
     :raises NotPlain: the file (or a converter) needs the slow path, which is what
         :func:`read_columns` would have taken; it may come after blocks were yielded.
     """
-    if not wanted or any(convert not in _PLAIN for convert in wanted.values()):
+    layout = _plain_layout(p, wanted, final_break)
+    if layout is None:
         raise NotPlain
-    columns = tuple(Column(i, *_PLAIN[wanted[i]]) for i in sorted(wanted))
-    table = PlainTable(p.dialect.separator, p.dialect.decimal_comma, len(p.header),
-                       p.first_line, final_break)
+    table, columns = layout
     for values, lines in iter_plain(p.source, table, columns,
                                     meter.advance_steps if meter is not None
                                     else lambda n: None):
@@ -376,11 +386,10 @@ def iter_columns(p: Probe, wanted: Mapping[int, Converter], meter: ProgressMeter
 def _read_plain(p: Probe, wanted: Mapping[int, Converter], meter: ProgressMeter | None,
                 final_break: bool) -> Columns | None:
     """Return the columns read by the fast path, or None (progress rewound) for the slow one."""
-    if not wanted or any(convert not in _PLAIN for convert in wanted.values()):
+    layout = _plain_layout(p, wanted, final_break)
+    if layout is None:
         return None
-    columns = tuple(Column(i, *_PLAIN[wanted[i]]) for i in sorted(wanted))
-    table = PlainTable(p.dialect.separator, p.dialect.decimal_comma, len(p.header),
-                       p.first_line, final_break)
+    table, columns = layout
     start = meter.done if meter is not None else 0
     got = read_plain(p.source, table, columns,
                      meter.advance_steps if meter is not None else lambda n: None)
