@@ -93,10 +93,10 @@ def test_phone_bridge_process_publishes_a_push_and_exits_0_on_sigint(
         sent: list[int] = []
 
         def push_until_heard() -> bool:
-            # The bridge may not have matched our subscription yet: push a new batch every
-            # 0.3 s until samples come back.
-            if got:
-                return len(got) >= 19
+            # The bridge may not have matched our subscription yet, or matched it in the
+            # middle of a batch: push a new batch every 0.3 s until 19 samples came back.
+            if len(got) >= 19:
+                return True
             if not sent or time.monotonic() - sent[-1] > 0.3:
                 k, t0 = len(sent), time.time_ns()
                 sent.append(time.monotonic())
