@@ -234,3 +234,31 @@ def test_replay(sig: int) -> None:
     sent = int(tool.out[0].split()[-4])
     assert 0 <= sent < 2099 and tool.out[0].endswith(f'{sent} of 2099 messages')
     assert tool.err == [f'warning: no subscriber on {topic} after 0 s; publishing anyway']
+
+
+class _SignalsInItsFinalizer:
+    """An object whose finalizer raises ``sig`` and runs on, so its handler fires inside it."""
+
+    def __init__(self, sig: int) -> None:
+        self.sig = sig
+
+    def __del__(self) -> None:
+        signal.raise_signal(self.sig)
+        for _ in range(1000):
+            pass
+
+
+@pytest.mark.parametrize('sig', SIGNALS)
+def test_a_signal_in_a_finalizer_is_not_lost(sig: int,
+                                             capfd: pytest.CaptureFixture[str]) -> None:
+    """An interrupt raised in a finalizer, which CPython swallows, is raised again after it."""
+    from imu_planar_odom.cli.interrupt import sigterm_raises
+    from imu_planar_odom.io.errors import TerminatedError
+    with pytest.raises(TerminatedError if sig == signal.SIGTERM else KeyboardInterrupt):
+        with sigterm_raises():
+            obj = _SignalsInItsFinalizer(sig)
+            del obj
+            deadline = time.monotonic() + 10
+            while time.monotonic() < deadline:
+                pass
+    assert 'Exception ignored' not in capfd.readouterr().err

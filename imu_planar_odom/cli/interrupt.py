@@ -150,9 +150,33 @@ def sigterm_raises() -> Iterator[None]:
     saved = {sig: signal.getsignal(sig) for sig in SIGNALS}
     if saved[signal.SIGTERM] is not signal.SIG_IGN:
         signal.signal(signal.SIGTERM, _raise_terminated)
+    # A signal handler runs in whatever Python code is executing, a finalizer or a weakref
+    # callback too, and CPython only prints ("Exception ignored in ...") what those raise:
+    # the interrupt would be lost and the run would go on. Such an interrupt is raised again
+    # a millisecond later from SIGALRM, in the code the finalizer interrupted.
+    swallowed: list[BaseException] = []
+    previous_hook = sys.unraisablehook
+
+    def raise_again_soon(unraisable: Any) -> None:
+        if isinstance(unraisable.exc_value, (KeyboardInterrupt, TerminatedError)):
+            swallowed[:] = [unraisable.exc_value]
+            signal.setitimer(signal.ITIMER_REAL, 0.001)
+        else:
+            previous_hook(unraisable)
+
+    def raise_swallowed(signum: int, frame: FrameType | None) -> None:
+        del signum, frame
+        if swallowed:
+            raise swallowed.pop().with_traceback(None)
+
+    saved_alarm = signal.signal(signal.SIGALRM, raise_swallowed)
+    sys.unraisablehook = raise_again_soon
     try:
         yield
     finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        sys.unraisablehook = previous_hook
+        signal.signal(signal.SIGALRM, saved_alarm if saved_alarm is not None else signal.SIG_DFL)
         _restore(saved)
 
 
