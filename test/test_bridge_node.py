@@ -4,9 +4,11 @@ The phone bridge node in-process: real Sensor Logger recordings pushed over HTTP
 Each recording of ``$IMU_PLANAR_ODOM_REAL_DATA`` is cut into 200 ms batches (the documented
 schema, foreign sensors mixed in), POSTed in real time to a bridge listening on loopback, some
 batches late (after the next one) and some twice. The Imu messages must equal ``csv2bag``'s
-on the same export (count, values, covariances, sample spacing to the ns; stamps up to the
-clock offset), and a tracker fed by the bridge must end on the pose ``track`` gives for the
-export, within 1e-6 m. Start-up refusals run without the recordings.
+on the same export (count, values, covariances; stamps up to the clock offset, sample spacing
+to the ns, or within the clock's slew limit where it followed a moved arrival floor), and a
+tracker fed by the bridge must end on the pose the offline tracker gives for the same
+messages and, with the spacing exact, on the pose ``track`` gives for the export, within
+1e-6 m. Start-up refusals run without the recordings.
 """
 
 from __future__ import annotations
@@ -20,9 +22,13 @@ from pathlib import Path
 import threading
 import time
 from typing import Any
+import warnings
 
+from imu_planar_odom.bridge.clock import MAX_SLEW
 from imu_planar_odom.cli.csv2bag import main as csv2bag_main
 from imu_planar_odom.cli.track import main as track_main
+from imu_planar_odom.core.config import TrackerConfig
+from imu_planar_odom.core.offline import track_arrays
 from imu_planar_odom.io.trajectory_csv import read_trajectory_csv
 from imu_planar_odom.ros.bridge_node import PhoneBridgeNode
 from imu_planar_odom.ros.conversions import imu_values, quaternion_to_yaw, stamp_to_ns
@@ -160,13 +166,30 @@ def run_replay(ctx: object, batches: list, expected: int, **params: object) -> t
     return out
 
 
-def check_equal_to_csv2bag(got: list[Imu], ref: list[Imu]) -> None:
-    """Check count, values, covariances and spacing; stamps shifted by one offset."""
+def check_equal_to_csv2bag(got: list[Imu], ref: list[Imu]) -> bool:
+    """
+    Check count, values, covariances and spacing; return whether the spacing is exact.
+
+    The stamps are the phone's plus the clock's applied offset. That offset holds still
+    (spacing exactly the phone's, to the ns) while the arrival floor stays within the
+    clock's deadband; when the floor moves further, as it does on a loaded machine where this
+    process's threads wait for the GIL, the offset slews toward it, and each step then
+    differs from the phone's by at most ``MAX_SLEW`` of it (plus 2 ns of rounding): the
+    documented contract, held here. A CI run saw such a slew near the end of a recording.
+    """
     assert len(got) == len(ref)
     a = np.array([imu_values(m) for m in got], dtype=object)
     b = np.array([imu_values(m) for m in ref], dtype=object)
     ta, tb = a[:, 0].astype(np.int64), b[:, 0].astype(np.int64)
-    assert np.array_equal(np.diff(ta), np.diff(tb))  # spacing exactly the phone's
+    step_error = np.abs(np.diff(ta) - np.diff(tb))
+    assert np.all(step_error <= MAX_SLEW * np.diff(tb) + 2), step_error.max()
+    offset_s = (ta - tb) * 1e-9
+    assert np.ptp(offset_s) < 0.1  # the offset followed the floor, not the late batches
+    if step_error.any():
+        warnings.warn(f'the clock offset slewed over {np.count_nonzero(step_error)} of '
+                      f'{step_error.size} steps (largest step error {step_error.max()} ns, '
+                      f'offset range {np.ptp(offset_s) * 1e3:.3f} ms): the arrival floor moved '
+                      'beyond the deadband, so the pose is checked on the published stamps only')
     assert np.allclose(a[:, 1:4].astype(float), b[:, 1:4].astype(float), rtol=0, atol=1e-12)
     assert np.array_equal(a[:, 4:].astype(float), b[:, 4:].astype(float))
     for m, r in ((got[0], ref[0]), (got[-1], ref[-1])):
@@ -174,17 +197,35 @@ def check_equal_to_csv2bag(got: list[Imu], ref: list[Imu]) -> None:
         assert list(m.angular_velocity_covariance) == list(r.angular_velocity_covariance)
         assert list(m.orientation_covariance) == list(r.orientation_covariance)
         assert m.header.frame_id == r.header.frame_id == 'imu_link'
+    return not step_error.any()
 
 
-def check_pose_equals_track(tmp_path: Path, inputs: list[Path], odom: Any) -> None:
-    """Check that the tracker fed by the bridge ends where ``track`` ends on the export."""
-    out = tmp_path / 'traj.csv'
-    assert track_main([*map(str, inputs), '-o', str(out), '--quiet']) == 0
-    traj = read_trajectory_csv(out)
+def check_pose(odom: Any, x: float, y: float, yaw: float) -> None:
+    """Check that ``odom`` ends at (x, y) m and ``yaw`` rad, within 1e-6."""
     p = odom.pose.pose
-    assert math.hypot(p.position.x - traj['x'][-1], p.position.y - traj['y'][-1]) < 1e-6
-    assert abs(math.remainder(quaternion_to_yaw(p.orientation) - traj['yaw'][-1],
-                              2 * math.pi)) < 1e-6
+    assert math.hypot(p.position.x - x, p.position.y - y) < 1e-6
+    assert abs(math.remainder(quaternion_to_yaw(p.orientation) - yaw, 2 * math.pi)) < 1e-6
+
+
+def check_pose_equals_track(tmp_path: Path, inputs: list[Path], odom: Any, got: list[Imu],
+                            exact: bool) -> None:
+    """
+    Check that the tracker fed by the bridge ends where the offline tracker ends.
+
+    Always on the messages the bridge published (the node equals ``track_arrays`` on its own
+    input); and, when their spacing was exactly the phone's (``exact``), on the export
+    through ``track``: a slewed offset changes the time steps by up to 0.1 % and so the pose.
+    """
+    values = np.array([imu_values(m) for m in got], dtype=object)
+    result = track_arrays(values[:, 0].astype(np.int64), values[:, 1:4].astype(float),
+                          values[:, 4:7].astype(float), TrackerConfig())
+    tr = result.trajectory
+    check_pose(odom, float(tr.x[-1]), float(tr.y[-1]), float(tr.yaw[-1]))
+    if exact:
+        out = tmp_path / 'traj.csv'
+        assert track_main([*map(str, inputs), '-o', str(out), '--quiet']) == 0
+        traj = read_trajectory_csv(out)
+        check_pose(odom, traj['x'][-1], traj['y'][-1], traj['yaw'][-1])
 
 
 @needs_real
@@ -198,8 +239,8 @@ def test_pushed_recording_equals_csv2bag_and_track(ros_context: object, tmp_path
               folder / 'Metadata.csv']
     ref = csv2bag_messages(tmp_path, inputs)
     got, odom, node = run_replay(ros_context, recording_batches(streams), len(ref))
-    check_equal_to_csv2bag(got, ref)
-    check_pose_equals_track(tmp_path, inputs, odom)
+    exact = check_equal_to_csv2bag(got, ref)
+    check_pose_equals_track(tmp_path, inputs, odom, got, exact)
     counts = node.server.counts()
     assert counts['duplicate'] > 0 and counts['reordered'] > 0 and counts['missing'] == 0
     assert counts['foreign'] == {'location': counts['accepted'], 'battery': counts['accepted'],
@@ -225,8 +266,8 @@ def test_ios_signed_push_is_flipped_back(ros_context: object, tmp_path: Path,
     ref = csv2bag_messages(tmp_path, inputs)
     got, odom, node = run_replay(ros_context, recording_batches(streams, flip=True), len(ref),
                                  platform=platform)
-    check_equal_to_csv2bag(got, ref)
-    check_pose_equals_track(tmp_path, inputs, odom)
+    exact = check_equal_to_csv2bag(got, ref)
+    check_pose_equals_track(tmp_path, inputs, odom, got, exact)
     assert node.server.parser.platform_decision == 'ios'
 
 
@@ -285,12 +326,12 @@ def test_phyphox_standin_equals_csv2bag_and_track(ros_context: object, tmp_path:
         got, odom, node = run_bridge(ros_context, len(ref),
                                      lambda node: standin.start() or (lambda: True),
                                      source='phyphox', phyphox_url=url, stamps=stamps)
-    check_equal_to_csv2bag(got, ref)
+    exact = check_equal_to_csv2bag(got, ref)
     if stamps == 'phone_raw':
         # The phone's own UTC: the START event's systemTime is a float of epoch seconds
         # (float64 resolves 0.24 us there), csv2bag's --start-time is parsed exactly.
         shift = {stamp_to_ns(m.header.stamp) - stamp_to_ns(r.header.stamp)
                  for m, r in zip(got, ref)}
         assert len(shift) == 1 and abs(shift.pop()) < 1000
-    check_pose_equals_track(tmp_path, inputs, odom)
+    check_pose_equals_track(tmp_path, inputs, odom, got, exact)
     assert node.pipeline.counters.not_after_last == 0 and node.clock_mapper.resets == 0
