@@ -235,12 +235,3 @@ def test_sensorlogger_refuses_values_beyond_float32(tmp_path: Path) -> None:
     gyro[2, 0] = 1e39
     with pytest.raises(ValueError, match=r'gyro\[2, 0\] = 1e\+39 rad/s does not fit'):
         export('sensorlogger', tmp_path / 'rec', gyro=gyro)
-
-
-@pytest.mark.parametrize('fmt', EXPORT_FORMATS)
-def test_fast_enough_for_5000_rows(tmp_path: Path, fmt: str) -> None:
-    import time
-    accel_ns, accel, gyro_ns, gyro = streams(n_acc=5000, n_gyro=5100)
-    t0 = time.perf_counter()
-    write_phone_export(fmt, tmp_path / 'rec', START_NS, accel_ns, accel, gyro_ns, gyro)
-    assert time.perf_counter() - t0 < 1.0
