@@ -12,7 +12,8 @@ Issue 10, goal 2. In one run (these machines are shared and noisy: compare the r
   (:func:`~imu_planar_odom.io.phone_csv.table.read_columns` with the phyphox converters);
 - the peak resident memory of ``csv2bag`` in a fresh process, on the 1 h and a 2 h export.
 
-Each time is the best of :data:`RUNS`. Exits with 1 when a goal is missed. Run with
+Each time is the best of :data:`RUNS` rounds, the contenders of a ratio interleaved
+(:func:`timing.best_interleaved`). Exits with 1 when a goal is missed. Run with
 ``.venv/bin/python benchmarks/bench_convert.py`` (the exports are cached in ``out/bench``).
 """
 
@@ -23,8 +24,6 @@ from pathlib import Path
 import shutil
 import subprocess
 import sys
-import time
-from typing import Callable
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -37,6 +36,7 @@ from imu_planar_odom.io.phone_csv.table import (  # noqa: E402
     probe, read_columns, to_float, to_reading)
 import numpy as np  # noqa: E402
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer  # noqa: E402
+from timing import best_interleaved  # noqa: E402
 
 CACHE = Path('out/bench')
 RUNS = 3
@@ -134,16 +134,6 @@ def naive_convert(export: Path, out: Path) -> int:
     return int(stamps.shape[0])
 
 
-def _best(fn: Callable[[], object], runs: int = RUNS) -> float:
-    """Return the best wall time of ``runs`` calls of ``fn``, s."""
-    times = []
-    for _ in range(runs):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
-
-
 def _payloads(bag: Path) -> list[tuple[int, bytes]]:
     """Return (log time, payload) of every message of a bag, in order."""
     with Reader(bag) as reader:
@@ -168,8 +158,9 @@ def main() -> int:
     """Run the benchmarks, print the ratios and return 1 if a goal is missed."""
     export = hour_export(CACHE)
     naive_bag, our_bag = CACHE / 'convert_naive', CACHE / 'convert_csv2bag'
-    t_naive = _best(lambda: naive_convert(export, naive_bag))
-    t_ours = _best(lambda: csv2bag([export], our_bag, force=True))
+    times = best_interleaved({'naive': lambda: naive_convert(export, naive_bag),
+                              'csv2bag': lambda: csv2bag([export], our_bag, force=True)}, RUNS)
+    t_naive, t_ours = times['naive'], times['csv2bag']
     same = _payloads(naive_bag) == _payloads(our_bag)
     for bag in (naive_bag, our_bag):
         shutil.rmtree(bag)
@@ -178,9 +169,11 @@ def main() -> int:
     sources = [s for s in expand_inputs([export]) if s.name in names]
     probes = [probe(s) for s in sources]
     wanted = {0: to_float, 1: to_reading, 2: to_reading, 3: to_reading}
-    t_loadtxt = _best(lambda: [np.loadtxt(s.path, delimiter=',', skiprows=1,
-                                          usecols=(0, 1, 2, 3)) for s in sources])
-    t_reader = _best(lambda: [read_columns(p, wanted) for p in probes])
+    times = best_interleaved({
+        'loadtxt': lambda: [np.loadtxt(s.path, delimiter=',', skiprows=1, usecols=(0, 1, 2, 3))
+                            for s in sources],
+        'reader': lambda: [read_columns(p, wanted) for p in probes]}, RUNS)
+    t_loadtxt, t_reader = times['loadtxt'], times['reader']
     rows = sum(len(read_columns(p, wanted)) for p in probes)
 
     rss = {m: _peak_rss_mb(hour_export(CACHE, m), CACHE / f'convert_rss_{m:g}min')

@@ -2,17 +2,17 @@
 ``track`` on the one-hour bag against rosbags' own reading loop, measured in one run.
 
 Each is a fresh process (interpreter start and imports included), timed on the wall clock;
-the best of ``--repeat`` runs is kept, so a neighbour's burst on a shared machine does not
-count. Printed, with the ratios against the issue's goal (``track`` <= 0.4 x the deserialise
-loop):
+the best of ``--repeat`` rounds is kept, so a neighbour's burst on a shared machine does not
+count, and each round runs all four in turn (:func:`timing.best_interleaved`), so a drift of
+the machine's speed reaches them alike. Printed, with the ratios against the issue's goal
+(``track`` <= 0.4 x the deserialise loop):
 
 - the rosbags deserialise loop: ``Reader`` + ``deserialize_cdr`` on every message;
 - rosbags' raw iteration (``Reader.messages()``, no decoding): the floor of that loop;
 - ``track --no-zupt`` (the paper's rest-window biases; the vectorised batch core) writing
   ``traj.csv``;
 - ``track`` with its defaults (zero-velocity updates: the node's streaming pipeline, sample by
-  sample, so that it ends on the node's pose exactly): held to the same goal, and missing it
-  (see the README's performance table).
+  sample, so that it ends on the node's pose exactly): held to the same goal.
 
 The bag is :mod:`hour_data`'s (``csv2bag`` of the simulated one-hour phyphox export).
 """
@@ -20,15 +20,16 @@ The bag is :mod:`hour_data`'s (``csv2bag`` of the simulated one-hour phyphox exp
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
 import subprocess
 import sys
 import tempfile
-import time
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from hour_data import hour_bag  # noqa: E402
+from timing import best_interleaved  # noqa: E402
 
 GOAL = 0.4
 
@@ -56,14 +57,9 @@ print(n)
 """
 
 
-def best_of(cmd: list[str], repeat: int) -> float:
-    """Return the shortest wall time of ``repeat`` runs of ``cmd``, s (it must succeed)."""
-    best = float('inf')
-    for _ in range(repeat):
-        start = time.perf_counter()
-        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
-        best = min(best, time.perf_counter() - start)
-    return best
+def run(cmd: list[str]) -> Callable[[], object]:
+    """Return a call that runs ``cmd`` (it must succeed), its output dropped."""
+    return lambda: subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -79,11 +75,12 @@ def main(argv: list[str] | None = None) -> int:
     track = str(Path(py).with_name('track'))
     with tempfile.TemporaryDirectory() as tmp:
         out = str(Path(tmp) / 'traj.csv')
-        deser = best_of([py, '-c', _DESERIALISE, str(bag)], args.repeat)
-        raw = best_of([py, '-c', _RAW, str(bag)], args.repeat)
-        rest = best_of([track, str(bag), '-o', out, '--force', '--quiet', '--no-zupt'],
-                       args.repeat)
-        zupt = best_of([track, str(bag), '-o', out, '--force', '--quiet'], args.repeat)
+        times = best_interleaved({
+            'deser': run([py, '-c', _DESERIALISE, str(bag)]),
+            'raw': run([py, '-c', _RAW, str(bag)]),
+            'rest': run([track, str(bag), '-o', out, '--force', '--quiet', '--no-zupt']),
+            'zupt': run([track, str(bag), '-o', out, '--force', '--quiet'])}, args.repeat)
+        deser, raw, rest, zupt = (times[k] for k in ('deser', 'raw', 'rest', 'zupt'))
     print(f'track on a {args.minutes:g}-minute 100 Hz bag ({bag}), best of {args.repeat}, '
           'each a fresh process:')
     print(f'  rosbags Reader + deserialize_cdr loop  {deser:6.2f} s')
