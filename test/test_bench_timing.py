@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 import sys
 
@@ -13,21 +14,20 @@ from timing import best_interleaved  # noqa: E402
 
 
 def test_rounds_rotate_the_order_and_keep_each_best(monkeypatch: pytest.MonkeyPatch) -> None:
-    clock = iter(range(1000))
-    monkeypatch.setattr('timing.time.perf_counter', lambda: float(next(clock)))
+    now = [0.0]  # a fake clock, s: only the calls advance it, each by its cost
+    monkeypatch.setattr('timing.time.perf_counter', lambda: now[0])
     calls: list[str] = []
-    cost = {'a': [5, 1, 3], 'b': [2, 4, 6], 'c': [7, 7, 0]}
+    cost = {'a': [5.0, 1.0, 3.0], 'b': [2.0, 4.0, 6.0], 'c': [7.0, 7.0, 0.5]}
 
-    def contender(name: str) -> object:
+    def contender(name: str) -> Callable[[], None]:
         def call() -> None:
             calls.append(name)
-            for _ in range(cost[name][sum(c == name for c in calls) - 1] - 1):
-                next(clock)  # each tick spent inside the call is one second of its time
+            now[0] += cost[name].pop(0)
         return call
 
     best = best_interleaved({k: contender(k) for k in 'abc'}, runs=3)
     assert calls == ['a', 'b', 'c', 'b', 'c', 'a', 'c', 'a', 'b']
-    assert best == {'a': 1.0, 'b': 2.0, 'c': 1.0}  # c's 0 ticks still take one clock step
+    assert best == {'a': 1.0, 'b': 2.0, 'c': 0.5}
 
 
 def test_runs_must_be_positive() -> None:

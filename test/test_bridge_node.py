@@ -166,6 +166,12 @@ def run_replay(ctx: object, batches: list, expected: int, **params: object) -> t
     return out
 
 
+def imu_arrays(msgs: list[Imu]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return the stamps (ns), specific forces (N, 3; m/s²) and rates (N, 3; rad/s) of msgs."""
+    v = np.array([imu_values(m) for m in msgs], dtype=object)
+    return v[:, 0].astype(np.int64), v[:, 1:4].astype(float), v[:, 4:7].astype(float)
+
+
 def check_equal_to_csv2bag(got: list[Imu], ref: list[Imu]) -> bool:
     """
     Check count, values, covariances and spacing; return whether the spacing is exact.
@@ -178,9 +184,7 @@ def check_equal_to_csv2bag(got: list[Imu], ref: list[Imu]) -> bool:
     documented contract, held here. A CI run saw such a slew near the end of a recording.
     """
     assert len(got) == len(ref)
-    a = np.array([imu_values(m) for m in got], dtype=object)
-    b = np.array([imu_values(m) for m in ref], dtype=object)
-    ta, tb = a[:, 0].astype(np.int64), b[:, 0].astype(np.int64)
+    (ta, accel_a, gyro_a), (tb, accel_b, gyro_b) = imu_arrays(got), imu_arrays(ref)
     step_error = np.abs(np.diff(ta) - np.diff(tb))
     assert np.all(step_error <= MAX_SLEW * np.diff(tb) + 2), step_error.max()
     offset_s = (ta - tb) * 1e-9
@@ -190,8 +194,8 @@ def check_equal_to_csv2bag(got: list[Imu], ref: list[Imu]) -> bool:
                       f'{step_error.size} steps (largest step error {step_error.max()} ns, '
                       f'offset range {np.ptp(offset_s) * 1e3:.3f} ms): the arrival floor moved '
                       'beyond the deadband, so the pose is checked on the published stamps only')
-    assert np.allclose(a[:, 1:4].astype(float), b[:, 1:4].astype(float), rtol=0, atol=1e-12)
-    assert np.array_equal(a[:, 4:].astype(float), b[:, 4:].astype(float))
+    assert np.allclose(accel_a, accel_b, rtol=0, atol=1e-12)
+    assert np.array_equal(gyro_a, gyro_b)
     for m, r in ((got[0], ref[0]), (got[-1], ref[-1])):
         assert list(m.linear_acceleration_covariance) == list(r.linear_acceleration_covariance)
         assert list(m.angular_velocity_covariance) == list(r.angular_velocity_covariance)
@@ -216,10 +220,7 @@ def check_pose_equals_track(tmp_path: Path, inputs: list[Path], odom: Any, got: 
     input); and, when their spacing was exactly the phone's (``exact``), on the export
     through ``track``: a slewed offset changes the time steps by up to 0.1 % and so the pose.
     """
-    values = np.array([imu_values(m) for m in got], dtype=object)
-    result = track_arrays(values[:, 0].astype(np.int64), values[:, 1:4].astype(float),
-                          values[:, 4:7].astype(float), TrackerConfig())
-    tr = result.trajectory
+    tr = track_arrays(*imu_arrays(got), TrackerConfig()).trajectory
     check_pose(odom, float(tr.x[-1]), float(tr.y[-1]), float(tr.yaw[-1]))
     if exact:
         out = tmp_path / 'traj.csv'
