@@ -4,6 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 OUT    ?= out
+TESTS  ?= test
 PYTEST_ARGS ?=
 
 .PHONY: help venv test lint demo docs benchmark colcon-check aiohttp39-check clean
@@ -29,9 +30,10 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml
 	@for s in $(VENV)/lib/imu_planar_odom/*; do ln -sf ../lib/imu_planar_odom/$$(basename $$s) $(VENV)/bin/; done
 	@touch $@
 
-# PYTEST_ARGS: extra pytest arguments, e.g. PYTEST_ARGS='-m "not slow"'.
+# TESTS: what to run (default the whole suite), e.g. TESTS=test/test_bag_io.py; PYTEST_ARGS:
+# extra pytest arguments, e.g. PYTEST_ARGS='-m "not slow"'.
 test: $(STAMP)
-	$(PY) -m pytest -q test $(PYTEST_ARGS)
+	$(PY) -m pytest -q $(TESTS) $(PYTEST_ARGS)
 
 lint: $(STAMP)
 	$(PY) -m pytest -q -m "linter" test

@@ -3,7 +3,7 @@
 # Publishes sensor_msgs/Imu on `imu` in the phone frame (x right edge, y top edge, z out of
 # the screen; m/s^2 with gravity, +9.81 on z face-up; rad/s), as csv2bag writes them.
 # test/test_params_yaml.py keeps this file equal to the declared parameters
-# (regenerate it with: python -m imu_planar_odom.ros.bridge_params > config/phone_bridge.yaml).
+# (regenerate it with: python -m imu_planar_odom.params.bridge > config/phone_bridge.yaml).
 /**:
   ros__parameters:
     # Where the samples come from. sensorlogger: serve Sensor Logger's HTTP Push; phyphox: poll

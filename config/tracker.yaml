@@ -3,7 +3,7 @@
 # Units in brackets. Frames: phone (imu_link) x right edge, y top edge, z out of the
 # screen; base_link x forward, y left, z up; odom = base_link when integration starts.
 # test/test_params_yaml.py keeps this file equal to the declared parameters
-# (regenerate it with: python -m imu_planar_odom.ros.params > config/tracker.yaml).
+# (regenerate it with: python -m imu_planar_odom.params.tracker > config/tracker.yaml).
 /**:
   ros__parameters:
     # 1 = accelerometer a_fwd + gyroscope w_z (eqs. 2-3); 2 = accelerometer only, heading from the

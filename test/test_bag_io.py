@@ -11,12 +11,12 @@ import threading
 
 from hypothesis import given, HealthCheck, settings
 from hypothesis import strategies as st
-from imu_planar_odom.io.atomic import atomic_output_dir
 from imu_planar_odom.io.bag_reader import list_topics, read_imu_bag
 from imu_planar_odom.io.bag_writer import OFFERED_QOS, write_imu_bag, write_odometry_bag
 from imu_planar_odom.io.errors import BagError, OptionError, OutputError, TerminatedError
 from imu_planar_odom.io.noise import estimate_rest_covariance
 from imu_planar_odom.io.recording import ImuRecording
+from imu_planar_odom.io.signals_and_staging import atomic_output_dir
 from mcap.reader import make_reader
 from mcap_decode import read_ros2_messages
 import numpy as np
@@ -407,6 +407,7 @@ def test_failed_forced_write_keeps_the_old_output(tmp_path: Path) -> None:
     assert sorted(p.name for p in tmp_path.iterdir()) == ['bag']
 
 
+@pytest.mark.usefixtures('sigint_not_ignored')
 @pytest.mark.parametrize('sig, exc', [(signal.SIGTERM, TerminatedError),
                                       (signal.SIGINT, KeyboardInterrupt)])
 def test_signal_mid_write_leaves_nothing(tmp_path: Path, sig: int,

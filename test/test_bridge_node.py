@@ -9,6 +9,11 @@ to the ns, or within the clock's slew limit where it followed a moved arrival fl
 tracker fed by the bridge must end on the pose the offline tracker gives for the same
 messages and, with the spacing exact, on the pose ``track`` gives for the export, within
 1e-6 m. Start-up refusals run without the recordings.
+
+Real time is what the clock sees, so the pushes cannot go faster; CI pushes the first
+:data:`LONG_S` of the 50 s recording (longer than every window of the clock but the drift's,
+which neither length reaches) and the first :data:`IOS_S` for the sign flip, and one stamps
+mode per phyphox recording; ``$IMU_PLANAR_ODOM_FULL_TESTS`` pushes them whole, every pair.
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ import time
 from typing import Any
 import warnings
 
-from imu_planar_odom.bridge.clock import MAX_SLEW
+from imu_planar_odom.bridge.clock import HISTORY_S, MAX_SLEW, SETTLE_S, WINDOW_S
 from imu_planar_odom.cli.csv2bag import main as csv2bag_main
 from imu_planar_odom.cli.track import main as track_main
 from imu_planar_odom.core.config import TrackerConfig
@@ -46,6 +51,15 @@ REAL = os.environ.get('IMU_PLANAR_ODOM_REAL_DATA')
 needs_real = pytest.mark.skipif(not REAL, reason='IMU_PLANAR_ODOM_REAL_DATA is not set')
 
 ACCEL_VAR, GYRO_VAR = 1.5e-4, 4e-6
+
+#: Push whole recordings and every pair (benchmarks/full_tests.py sets it).
+FULL = bool(os.environ.get('IMU_PLANAR_ODOM_FULL_TESTS'))
+#: Seconds of the long Sensor Logger recording pushed otherwise: beyond the settling plus the
+#: clock's minimum window, and beyond its history; and of the sign-flip pushes: twice the
+#: 2.5 s the pushes settle. None: the whole recording.
+LONG_S = None if FULL else 32.0
+IOS_S = None if FULL else 5.0
+assert LONG_S is None or LONG_S > max(SETTLE_S + WINDOW_S, HISTORY_S)
 
 
 def bridge(ctx: object, **params: object) -> PhoneBridgeNode:
@@ -112,6 +126,28 @@ def push_in_real_time(port: int, batches: list[tuple[int, list[dict[str, Any]]]]
         return statuses
 
     return asyncio.run(run())
+
+
+def sensorlogger_prefix(folder: Path, tmp_path: Path, seconds: float | None) -> Path:
+    """
+    Return a copy of the Sensor Logger export's first ``seconds`` (``folder`` itself if None).
+
+    Its TotalAcceleration and Gyroscope keep the rows less than ``seconds`` after the first
+    stamp of either, byte for byte; Metadata.csv is copied.
+    """
+    if seconds is None:
+        return folder
+    names = ('TotalAcceleration.csv', 'Gyroscope.csv')
+    lines = {n: (folder / n).read_text().splitlines(keepends=True) for n in names}
+    end = min(int(v[1].split(',', 1)[0]) for v in lines.values()) + int(seconds * 1e9)
+    out = tmp_path / f'{folder.name}_first_{seconds:g}s'
+    out.mkdir()
+    for n, rows in lines.items():
+        kept = [r for r in rows[1:] if r.strip() and int(r.split(',', 1)[0]) < end]
+        assert 0 < len(kept) < len(rows) - 1
+        (out / n).write_text(rows[0] + ''.join(kept))
+    (out / 'Metadata.csv').write_bytes((folder / 'Metadata.csv').read_bytes())
+    return out
 
 
 def csv2bag_messages(tmp_path: Path, inputs: list[Path]) -> list[Imu]:
@@ -234,7 +270,8 @@ def check_pose_equals_track(tmp_path: Path, inputs: list[Path], odom: Any, got: 
 @pytest.mark.slow
 def test_pushed_recording_equals_csv2bag_and_track(ros_context: object, tmp_path: Path,
                                                    name: str) -> None:
-    folder = Path(REAL) / name
+    folder = sensorlogger_prefix(Path(REAL) / name, tmp_path,
+                                 LONG_S if name == 'sensorlogger_fullyaw' else None)
     streams = read_sensorlogger(folder, ['totalacceleration', 'gyroscope'])
     inputs = [folder / 'TotalAcceleration.csv', folder / 'Gyroscope.csv',
               folder / 'Metadata.csv']
@@ -260,7 +297,8 @@ def test_ios_signed_push_is_flipped_back(ros_context: object, tmp_path: Path,
                                          platform: str) -> None:
     # Un-standardised iOS sends accelerations with the opposite sign; the push carries no
     # platform, so `auto` tells it from the sign of gravity and `ios` is told.
-    folder = Path(REAL) / 'sensorlogger_table_igor/rec_bom'
+    folder = sensorlogger_prefix(Path(REAL) / 'sensorlogger_table_igor/rec_bom', tmp_path,
+                                 IOS_S)
     streams = read_sensorlogger(folder, ['totalacceleration', 'gyroscope'])
     inputs = [folder / 'TotalAcceleration.csv', folder / 'Gyroscope.csv',
               folder / 'Metadata.csv']
@@ -306,8 +344,10 @@ def test_token_file_allows_any_address_and_a_busy_port_is_refused(
 
 
 @needs_real
-@pytest.mark.parametrize('name', ['phyphox_table_line_auschev', 'trobb20_L_path'])
-@pytest.mark.parametrize('stamps', ['offset', 'phone_raw'])
+@pytest.mark.parametrize('name, stamps', [
+    ('phyphox_table_line_auschev', 'offset'), ('trobb20_L_path', 'phone_raw'),
+    pytest.param('phyphox_table_line_auschev', 'phone_raw', marks=pytest.mark.full),
+    pytest.param('trobb20_L_path', 'offset', marks=pytest.mark.full)])
 @pytest.mark.slow
 def test_phyphox_standin_equals_csv2bag_and_track(ros_context: object, tmp_path: Path,
                                                   name: str, stamps: str) -> None:

@@ -2,9 +2,10 @@
 phyphox's remote access: the parsers, the experiment file, and the poller against a stand-in.
 
 The poller runs against :class:`phyphox_standin.PhyphoxStandin` on a real loopback socket,
-which releases a recording as the app would measure it. The exact-once tests run in real time;
-the fault scenarios (pause, clear, new session, old app without ``/time``, outages, garbage,
-wrong experiment) run faster than real time, which only the stand-in's clocks see. The
+which releases a recording as the app would measure it. The synthetic exact-once test runs in
+real time; the real exports (every sample once: the same whatever the pace) and the fault
+scenarios (pause, clear, new session, old app without ``/time``, outages, garbage, wrong
+experiment) run faster than real time, which only the stand-in's clocks see. The
 recordings in ``$IMU_PLANAR_ODOM_REAL_DATA`` (phyphox exports with no license) are read in
 place and those tests are skipped when it is unset; synthetic arrays stand in otherwise.
 """
@@ -42,6 +43,7 @@ REAL_FOLDERS = ('phyphox_table_line_auschev', 'trobb20_L_path')
 ACC = SensorBuffers('accelerometer', 'acc_time', 'accX', 'accY', 'accZ')
 GYR = SensorBuffers('gyroscope', 'gyr_time', 'gyrX', 'gyrY', 'gyrZ')
 FAST = 10.0  # stand-in speed of the fault scenarios
+REAL_PACE = 4.0  # stand-in speed of the real exports: 0.4 s of samples per 0.1 s poll
 
 
 def anchor_of(system_s: float, experiment_s: float) -> int:
@@ -479,7 +481,7 @@ def exact_once(standin: PhyphoxStandin, poll_period: float = 0.1) -> Harness:
 @pytest.mark.slow
 def test_poller_real_export_every_sample_once(name: str) -> None:
     folder = real_folder(name)
-    standin = PhyphoxStandin.from_export(folder, start_system_time=T0_S)
+    standin = PhyphoxStandin.from_export(folder, start_system_time=T0_S, speed=REAL_PACE)
     h = exact_once(standin)
     # The same stamps and values as the project's reader with --start-time at the START.
     rec = read_recording([folder / 'Accelerometer.csv', folder / 'Gyroscope.csv'],

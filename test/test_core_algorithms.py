@@ -1,63 +1,12 @@
-"""Algorithms 1 and 2: step and batch agree; the worked example's signs; the axis map."""
+"""Algorithms 1 and 2: the worked example's signs, reversing, and the axis map."""
 
 from __future__ import annotations
 
 import math
 
-from hypothesis import given, settings
-from hypothesis import strategies as st
 from imu_planar_odom.core.algorithms import Algorithm1, Algorithm2, PlanarState
 from imu_planar_odom.core.frames import axis_map
-import numpy as np
 import pytest
-
-ALGOS = (Algorithm1, Algorithm2)
-
-
-def _random_stream(n: int, seed: int) -> tuple[np.ndarray, ...]:
-    """Return dt (s), a_fwd, a_left (m/s²), w_z (rad/s) of a wandering random motion."""
-    rng = np.random.default_rng(seed)
-    dt = rng.uniform(0.005, 0.02, n)
-    dt[rng.integers(0, n, 20)] = 0.0  # gaps integrate nothing
-    a_fwd = np.cumsum(rng.normal(0, 0.05, n)) * 0.1 + rng.normal(0, 0.2, n)
-    a_left = rng.normal(0, 0.3, n)
-    w_z = np.sin(np.arange(n) * 0.001) + rng.normal(0, 0.05, n)
-    return dt, a_fwd, a_left, w_z
-
-
-def _stepped(cls: type, start: PlanarState, dt: np.ndarray, a_fwd: np.ndarray,
-             a_left: np.ndarray, w_z: np.ndarray) -> np.ndarray:
-    """Run ``step`` over the stream; return rows (x, y, yaw, v, d)."""
-    algo = cls(start) if cls is Algorithm1 else cls(start, min_speed=0.01)
-    rows = [algo.step(h, af, al, w) for h, af, al, w in zip(dt.tolist(), a_fwd.tolist(),
-                                                            a_left.tolist(), w_z.tolist())]
-    return np.array([(s.x, s.y, s.yaw, s.v, s.d) for s in rows])
-
-
-@pytest.mark.parametrize('cls', ALGOS)
-def test_step_and_batch_agree_on_long_random_stream(cls: type) -> None:
-    dt, a_fwd, a_left, w_z = _random_stream(50_000, seed=7)
-    start = PlanarState(x=0.3, y=-0.2, yaw=0.5, v=0.2)
-    stepped = _stepped(cls, start, dt, a_fwd, a_left, w_z)
-    b = cls.batch(dt, a_fwd, a_left, w_z, start, 0.01)
-    batch = np.stack([b.x, b.y, b.yaw, b.v, b.d], axis=1)
-    scale = np.maximum(np.abs(stepped), 1.0)
-    assert np.max(np.abs(stepped - batch) / scale) < 1e-9
-    assert np.ptp(stepped[:, 0]) > 1.0  # the stream actually moves
-
-
-@settings(deadline=None, max_examples=40)
-@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 400),
-       yaw0=st.floats(-math.pi, math.pi), v0=st.floats(-2.0, 2.0))
-def test_step_and_batch_agree_property(seed: int, n: int, yaw0: float, v0: float) -> None:
-    dt, a_fwd, a_left, w_z = _random_stream(n, seed)
-    start = PlanarState(yaw=yaw0, v=v0)
-    for cls in ALGOS:
-        s = start if cls is Algorithm1 else PlanarState(yaw=yaw0, v=abs(v0))
-        stepped = _stepped(cls, s, dt, a_fwd, a_left, w_z)
-        b = cls.batch(dt, a_fwd, a_left, w_z, s, 0.01)
-        batch = np.stack([b.x, b.y, b.yaw, b.v, b.d], axis=1)
-        assert np.allclose(stepped, batch, rtol=1e-9, atol=1e-9)
 
 
 def test_worked_example_phone_reads_negative_ax_when_turning_left() -> None:

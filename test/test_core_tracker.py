@@ -7,7 +7,7 @@ import math
 
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from imu_planar_odom.core.bias import find_rest_window, MIN_REST_SAMPLES
+from imu_planar_odom.core.bias import MIN_REST_SAMPLES
 from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.errors import ConfigError
 from imu_planar_odom.core.offline import track_arrays
@@ -173,8 +173,6 @@ def test_rest_window_never_bridges_a_gap() -> None:
     _run(tracker, t, rec.accel, rec.gyro)
     b = tracker.bias
     assert b.start_ns >= t[50] and b.samples >= 100  # calibrated after the hole, on 1 s
-    c, batch_bias, _ = find_rest_window(t, rec.accel, rec.gyro, cfg)
-    assert batch_bias == b
 
 
 def test_rest_window_needs_ten_samples() -> None:
@@ -186,9 +184,10 @@ def test_rest_window_needs_ten_samples() -> None:
 
 @settings(deadline=None, max_examples=25)
 @given(seed=st.integers(0, 2**31 - 1), algorithm=st.sampled_from([1, 2, 3]))
-def test_streaming_equals_batch_on_random_faulty_streams(seed: int, algorithm: int) -> None:
-    # Without ZUPT the offline tools run the vectorised batch form: it must equal the stream.
-    # Repeated and backward stamps, big jumps back, gaps, NaNs, face-down stretches, motion.
+def test_random_faulty_streams_give_finite_ordered_poses(seed: int, algorithm: int) -> None:
+    # Repeated and backward stamps, big jumps back, gaps, NaNs, face-down stretches, motion:
+    # every pose is finite, one per calibration or integrated sample, and within a
+    # calibration the stamps only go forward.
     rng = np.random.default_rng(seed)
     n = int(rng.integers(50, 2000))
     dt = rng.choice([10_000_000, 0, -5_000_000, 700_000_000, -3_000_000_000, 20_000_000], n,
@@ -204,13 +203,13 @@ def test_streaming_equals_batch_on_random_faulty_streams(seed: int, algorithm: i
     g[m:m + 200, 2] += 0.3
     a[rng.random(n) < 0.01, int(rng.integers(0, 3))] = np.nan
     cfg = TrackerConfig(algorithm=algorithm, rest_duration=0.3, zupt=False)
-    tracker = PlanarTracker(cfg)
-    streamed = _poses(_run(tracker, t, a, g))
     result = track_arrays(t, a, g, cfg)
-    tr = result.trajectory
-    assert result.counters.as_dict() == tracker.counters.as_dict()
-    assert len(tr) == len(streamed)
-    if len(tr):
-        batch = np.stack([tr.stamp_ns, tr.x, tr.y, tr.yaw, tr.v, tr.d], axis=1)
-        assert np.array_equal(batch[:, 0], streamed[:, 0])
-        assert np.allclose(batch[:, 1:], streamed[:, 1:], rtol=1e-7, atol=1e-9)
+    tr, c = result.trajectory, result.counters
+    assert c.received == n and len(result.biases) == c.calibrations
+    assert len(tr) == c.calibrations + c.integrated
+    for column in (tr.x, tr.y, tr.yaw, tr.v, tr.d, tr.var_xy, tr.var_yaw, tr.var_v):
+        assert np.isfinite(column).all()
+    assert np.all(tr.var_xy >= 0.0) and np.all(tr.var_v >= 0.0)
+    same = np.diff(tr.segment) == 0
+    assert np.all(np.diff(tr.stamp_ns)[same] > 0)
+    assert np.all(np.diff(tr.segment) >= 0)

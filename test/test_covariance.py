@@ -1,10 +1,11 @@
 """
 The propagated Odometry covariance: exact, consistent, and the right size on the simulator.
 
-- the closed forms equal a dense error-state recursion, and streaming equals batch;
+- the recursion equals a dense error-state reference written from the equations;
 - zero-velocity updates collapse the velocity and carry the pose (and the bias correlation);
 - a Monte-Carlo of the algorithm recursion itself matches the predicted covariance;
-- the NEES of the position on seeded simulations lies in the chi-square band.
+- the NEES of the position on seeded simulations lies in the chi-square band, with and
+  without zero-velocity updates.
 """
 
 from __future__ import annotations
@@ -14,16 +15,12 @@ import math
 from statistics import NormalDist
 from types import SimpleNamespace
 
-from imu_planar_odom.core.algorithms import ALGORITHMS, BatchResult, PlanarState
+from imu_planar_odom.core.algorithms import ALGORITHMS, integrate, PlanarState
 from imu_planar_odom.core.config import TrackerConfig
-from imu_planar_odom.core.covariance import (CarriedCovariance, covariance_batch,
-                                             error_covariance_batch, ErrorCovariance,
-                                             fill_odometry_covariance, NoiseModel,
-                                             odometry_covariances, odometry_diagonals,
-                                             OdometryCovariance, UNOBSERVED_VARIANCE,
-                                             yaw_rate_variance)
+from imu_planar_odom.core.covariance import (ErrorCovariance, NoiseModel, OdometryCovariance,
+                                             UNOBSERVED_VARIANCE, yaw_rate_variance)
 from imu_planar_odom.core.frames import axis_map
-from imu_planar_odom.core.noise import long_run_std
+from imu_planar_odom.core.noise import long_run_std, predictive_factor
 from imu_planar_odom.core.offline import track_arrays
 from imu_planar_odom.sim.motion import truth_at
 from imu_planar_odom.sim.phone import PhoneModel, read_motion, Sampling
@@ -34,11 +31,43 @@ import pytest
 J = np.array([[0.0, -1.0], [1.0, 0.0]])  # multiplication by i
 
 
+def from_variances(sigma_fwd: float, sigma_left: float, sigma_w: float, var_b_fwd: float,
+                   var_b_left: float, var_b_w: float, algorithm: int) -> NoiseModel:
+    """
+    Return the model of explicit values.
+
+    :param sigma_fwd: white noise of a_fwd per sample, m/s²; ``sigma_left`` of a_left.
+    :param sigma_w: white noise of w_z per sample, rad/s.
+    :param var_b_fwd: variance of the a_fwd bias error, (m/s²)²; ``var_b_left`` of a_left.
+    :param var_b_w: variance of the w_z bias error, (rad/s)².
+    """
+    return NoiseModel(sigma_a=sigma_fwd, sigma_w=sigma_w, se_a=math.sqrt(var_b_fwd),
+                      se_w=math.sqrt(var_b_w), algorithm=algorithm, min_speed=0.01,
+                      sigma_a_left=sigma_left, se_a_left=math.sqrt(var_b_left))
+
+
+def from_samples(a_fwd: np.ndarray, a_left: np.ndarray, w_z: np.ndarray,
+                 algorithm: int) -> NoiseModel:
+    """
+    Return the model of the samples of the still window whose means are the biases.
+
+    Each noise is the long-run standard deviation of its samples, raised by the predictive
+    factor (the level is itself estimated from the window), and each bias standard error that
+    over √n (the variance of a mean of correlated noise).
+    """
+    n = len(a_fwd)
+    scale = math.sqrt(predictive_factor(n))
+    s_f, s_l, s_w = (scale * long_run_std(x) for x in (a_fwd, a_left, w_z))
+    root = math.sqrt(n)
+    return NoiseModel(sigma_a=s_f, sigma_w=s_w, se_a=s_f / root, se_w=s_w / root,
+                      algorithm=algorithm, min_speed=0.01, sigma_a_left=s_l,
+                      se_a_left=s_l / root)
+
+
 def _model(algorithm: int, timing: float = 0.0) -> NoiseModel:
     """Return a model with unequal axes (so a swapped sum would show), m/s², rad/s."""
-    m = NoiseModel.from_variances(sigma_fwd=0.012, sigma_left=0.02, sigma_w=0.002,
-                                  var_b_fwd=1.2e-6, var_b_left=2.5e-6, var_b_w=4e-8,
-                                  algorithm=algorithm)
+    m = from_variances(sigma_fwd=0.012, sigma_left=0.02, sigma_w=0.002, var_b_fwd=1.2e-6,
+                       var_b_left=2.5e-6, var_b_w=4e-8, algorithm=algorithm)
     return replace(m, timing_samples=timing)
 
 
@@ -59,18 +88,23 @@ def _stream(model: NoiseModel, dt: np.ndarray, a_fwd: np.ndarray, a_left: np.nda
             start: PlanarState | None = None) -> tuple[list[OdometryCovariance], PlanarState]:
     """Run the algorithm and :meth:`ErrorCovariance.step` sample by sample."""
     algo = ALGORITHMS[model.algorithm](start)
-    cov = cov or ErrorCovariance(model)
+    cov = cov or ErrorCovariance(model, start)
     out, s = [], start
     for h, af, al, w in zip(dt.tolist(), a_fwd.tolist(), a_left.tolist(), w_z.tolist()):
         s = algo.step(h, af, al, w)
-        out.append(cov.step(h, s))
+        out.append(cov.step(h, s, af, al))
     return out, s
+
+
+def _covariances(model: NoiseModel, dt: np.ndarray, a_fwd: np.ndarray, a_left: np.ndarray,
+                 w_z: np.ndarray, start: PlanarState | None = None) -> OdometryCovariance:
+    """Return the covariance after each sample, as arrays."""
+    return _as_arrays(_stream(model, dt, a_fwd, a_left, w_z, start=start)[0])
 
 
 def _as_arrays(rows: list[OdometryCovariance]) -> OdometryCovariance:
     """Stack per-sample covariances into one with array fields."""
-    return OdometryCovariance(*(np.array([getattr(r, f.name) for r in rows])
-                                for f in fields(OdometryCovariance)))
+    return OdometryCovariance(*np.array(rows, dtype=np.float64).reshape(-1, 12).T)
 
 
 def _dense(model: NoiseModel, dt: np.ndarray, a_fwd: np.ndarray, a_left: np.ndarray,
@@ -80,7 +114,7 @@ def _dense(model: NoiseModel, dt: np.ndarray, a_fwd: np.ndarray, a_left: np.ndar
     Propagate the linearised error state densely: P <- F·P·Fᵀ + G·Q·Gᵀ per sample.
 
     State (x, y, yaw, vx, vy, b_f, b_l, b_w): Algorithm 1 keeps its speed error in vx,
-    Algorithm 3 the world velocity error. ``joint0`` is the initial 8x8 covariance.
+    Algorithms 2 and 3 the world velocity error. ``joint0`` is the initial 8x8 covariance.
 
     :returns: per sample (pose 3x3, twist 3x3 over v, v_left, yaw rate in base_link), and the
         final 8x8 covariance.
@@ -90,12 +124,37 @@ def _dense(model: NoiseModel, dt: np.ndarray, a_fwd: np.ndarray, a_left: np.ndar
     p = joint0.copy()
     q = np.diag([model.sigma_fwd ** 2, model.sigma_left ** 2, model.sigma_w ** 2])
     out = []
+    prev_yaw = (start or PlanarState()).yaw
     for h, af, al, w in zip(dt, a_fwd, a_left, w_z):
         s = algo.step(h, af, al, w)
         c, sn = math.cos(s.yaw), math.sin(s.yaw)
         rot = np.array([[c, -sn], [sn, c]])
         f = np.eye(8)
         g = np.zeros((8, 3))
+        if alg == 2:
+            # V_n = V_{n-1} + h·(a_fwd + i·a_left)·u_{n-1}; alpha_n = arg V_n; r_n += h·V_n.
+            c0, s0 = math.cos(prev_yaw), math.sin(prev_yaw)
+            rot0 = np.array([[c0, -s0], [s0, c0]])
+            ja = J @ (rot0 @ np.array([af, al]))
+            for k in range(2):
+                f[3 + k, 5:7] -= h * rot0[k]
+                g[3 + k, 0:2] += h * rot0[k]
+                f[3 + k, 2] += h * ja[k]
+            vel = np.array([s.v * c, s.v * sn])
+            if vel @ vel > model.min_speed ** 2:
+                d_arg = np.array([-vel[1], vel[0]]) / (vel @ vel)
+                f[2] = d_arg @ f[3:5]
+                g[2] = d_arg @ g[3:5]
+            for k in range(2):
+                f[k] += h * f[3 + k]
+                g[k] += h * g[3 + k]
+            p = f @ p @ f.T + g @ q @ g.T
+            e = vel / np.linalg.norm(vel) if vel @ vel > 0 else rot[:, 0]
+            twist = np.array([[e @ p[3:5, 3:5] @ e, 0.0, 0.0], [0.0, UNOBSERVED_VARIANCE, 0.0],
+                              [0.0, 0.0, UNOBSERVED_VARIANCE]])
+            out.append((p[:3, :3].copy(), twist))
+            prev_yaw = s.yaw
+            continue
         f[2, 7], g[2, 2] = -h, h
         if alg == 1:
             f[3, 5], g[3, 0] = -h, h
@@ -172,9 +231,9 @@ def _assert_close(got: np.ndarray, want: np.ndarray, rel: float) -> None:
 
 # -- exactness ------------------------------------------------------------------------------
 
-@pytest.mark.parametrize('algorithm', [1, 3])
+@pytest.mark.parametrize('algorithm', [1, 2, 3])
 @pytest.mark.parametrize('carried', ['none', 'pose', 'pose+bias'])
-def test_closed_form_equals_dense_linearised_recursion(algorithm: int, carried: str) -> None:
+def test_recursion_equals_dense_reference(algorithm: int, carried: str) -> None:
     model = _model(algorithm)
     dt, a_fwd, a_left, w_z = _inputs(400, seed=algorithm)
     pose = cross = None
@@ -182,31 +241,12 @@ def test_closed_form_equals_dense_linearised_recursion(algorithm: int, carried: 
         pose, cross = _random_carried(4)
         cross = cross if carried == 'pose+bias' else None
     ref, _ = _dense(model, dt, a_fwd, a_left, w_z, _joint0(model, pose, cross))
-    start = CarriedCovariance.from_matrix(pose, cross) if pose is not None else None
-    got, _ = _stream(model, dt, a_fwd, a_left, w_z, ErrorCovariance(model, carried=start))
+    cov = ErrorCovariance(model)
+    cov.p[:] = _joint0(model, pose, cross)  # what a stop carries
+    got, _ = _stream(model, dt, a_fwd, a_left, w_z, cov)
     for cov, (ref_pose, ref_twist) in zip(got, ref):
         _assert_close(cov.pose_matrix(), ref_pose, 1e-10)
         _assert_close(cov.twist_matrix(), ref_twist, 1e-10)
-
-
-@pytest.mark.parametrize('algorithm', [1, 2, 3])
-def test_streaming_equals_batch(algorithm: int) -> None:
-    model = _model(algorithm, timing=1.0)
-    dt, a_fwd, a_left, w_z = _inputs(20_000, seed=11)
-    start = PlanarState(yaw=0.4)
-    pose, cross = _random_carried(5)
-    carried = CarriedCovariance.from_matrix(pose, cross if algorithm != 2 else None)
-    streamed = ErrorCovariance(model, start, carried)
-    rows, _ = _stream(model, dt, a_fwd, a_left, w_z, streamed, start)
-    stream = _as_arrays(rows)
-    out = ALGORITHMS[algorithm].batch(dt, a_fwd, a_left, w_z, start, model.min_speed)
-    batch, end = error_covariance_batch(model, dt, out, start, carried)
-    for f in fields(OdometryCovariance):
-        got, want = getattr(batch, f.name), getattr(stream, f.name)
-        assert got.shape == dt.shape
-        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * np.abs(want).max())
-    np.testing.assert_allclose(end.pose, streamed.carried().pose, rtol=1e-9)
-    np.testing.assert_allclose(end.pose_bias, streamed.carried().pose_bias, rtol=1e-9)
 
 
 @pytest.mark.parametrize('algorithm', [1, 3])
@@ -221,7 +261,7 @@ def test_zupt_collapses_velocity_and_carries_pose(algorithm: int, new_biases: bo
     rows1, s = _stream(model, dt[first], a_fwd[first], a_left[first], w_z[first], cov)
     before = cov.current
     assert before.v_v > 0.0
-    rest = cov.zupt(after if new_biases else None)
+    rest = cov.restart(after) if new_biases else cov.zupt()
     assert rest is cov.current
     assert rest.v_v == rest.v_vl == rest.v_w == rest.vl_w == 0.0
     if algorithm == 3:
@@ -242,22 +282,13 @@ def test_zupt_collapses_velocity_and_carries_pose(algorithm: int, new_biases: bo
     for c, (rp, rt) in zip(rows1 + rows2, ref1 + ref2):
         _assert_close(c.pose_matrix(), rp, 1e-10)
         _assert_close(c.twist_matrix(), rt, 1e-10)
-    # The batch form continues from the carried covariance alike.
-    if new_biases:
-        out = ALGORITHMS[algorithm].batch(dt[second], a_fwd[second], a_left[second],
-                                          w_z[second], held)
-        carried = CarriedCovariance.from_matrix(before.pose_matrix())
-        batch, _ = error_covariance_batch(after, dt[second], out, held, carried)
-        np.testing.assert_allclose(batch.pose_matrix(), _as_arrays(rows2).pose_matrix(),
-                                   rtol=1e-9, atol=1e-15)
 
 
 @pytest.mark.parametrize('algorithm', [1, 3])
 def test_covariance_is_psd_and_grows_driving_straight(algorithm: int) -> None:
     model = _model(algorithm, timing=1.0)
     dt, a_fwd, a_left, w_z = _inputs(20_000, seed=31)
-    out = ALGORITHMS[algorithm].batch(dt, a_fwd, a_left, w_z)
-    cov, _ = error_covariance_batch(model, dt, out)
+    cov = _covariances(model, dt, a_fwd, a_left, w_z)
     for m in (cov.pose_matrix(), cov.twist_matrix()[:, ::2, ::2] if algorithm == 1
               else cov.twist_matrix()):
         eig = np.linalg.eigvalsh(m)
@@ -268,8 +299,9 @@ def test_covariance_is_psd_and_grows_driving_straight(algorithm: int) -> None:
     dt = np.full(n, 0.01)
     a_fwd = np.where(np.arange(n) < 500, 0.4, 0.0)
     zero = np.zeros(n)
-    out = ALGORITHMS[algorithm].batch(dt, a_fwd, zero, zero, PlanarState(yaw=0.7))
-    cov, _ = error_covariance_batch(model, dt, out)
+    start = PlanarState(yaw=0.7)
+    out = integrate(algorithm, dt, a_fwd, zero, zero, start)
+    cov = _covariances(model, dt, a_fwd, zero, zero, start)
     trace = cov.x_x + cov.y_y
     assert np.all(np.diff(trace) > 0.0)
     assert np.all(np.diff(cov.v_v) > 0.0)
@@ -292,9 +324,9 @@ def test_covariance_is_psd_and_grows_driving_straight(algorithm: int) -> None:
 @pytest.mark.parametrize('algorithm', [1, 3])
 def test_monte_carlo_of_the_recursion_matches(algorithm: int) -> None:
     """Perturb the inputs of the algorithm's own recursion; compare the error spread."""
-    model = NoiseModel.from_variances(sigma_fwd=0.05, sigma_left=0.08, sigma_w=0.01,
-                                      var_b_fwd=0.004 ** 2, var_b_left=0.006 ** 2,
-                                      var_b_w=0.002 ** 2, algorithm=algorithm)
+    model = from_variances(sigma_fwd=0.05, sigma_left=0.08, sigma_w=0.01,
+                           var_b_fwd=0.004 ** 2, var_b_left=0.006 ** 2, var_b_w=0.002 ** 2,
+                           algorithm=algorithm)
     model = replace(model, timing_samples=0.0)
     n, runs = 1500, 400
     dt = np.full(n, 0.01)
@@ -303,22 +335,21 @@ def test_monte_carlo_of_the_recursion_matches(algorithm: int) -> None:
     v = np.cumsum(dt * a_fwd) + 0.2
     w_z = 0.6 * np.sin(0.3 * t + 0.5)
     a_left = v * w_z  # the centripetal acceleration of the motion
-    cls = ALGORITHMS[algorithm]
     start = PlanarState(v=0.2)
-    truth = cls.batch(dt, a_fwd, a_left, w_z, start)
+    truth = integrate(algorithm, dt, a_fwd, a_left, w_z, start)
     rng = np.random.default_rng(41)
     checks = np.array([n // 4, n // 2, 3 * n // 4, n - 1])
     errors = np.empty((runs, checks.size, 4))
     sd_b = np.sqrt([model.var_b_fwd, model.var_b_left, model.var_b_w])
     for r in range(runs):
         b = rng.normal(0.0, sd_b)
-        est = cls.batch(dt, a_fwd + rng.normal(0.0, model.sigma_fwd, n) - b[0],
+        est = integrate(algorithm, dt, a_fwd + rng.normal(0.0, model.sigma_fwd, n) - b[0],
                         a_left + rng.normal(0.0, model.sigma_left, n) - b[1],
                         w_z + rng.normal(0.0, model.sigma_w, n) - b[2], start)
         errors[r] = np.stack([est.x - truth.x, est.y - truth.y, est.yaw - truth.yaw,
                               est.v - truth.v], -1)[checks]
     # Algorithm 3's velocity is known exactly at the start (Algorithm 1's too: v0 given).
-    pred, _ = error_covariance_batch(model, dt, truth, start)
+    pred = _covariances(model, dt, a_fwd, a_left, w_z, start)
     for j, k in enumerate(checks):
         want = np.zeros((4, 4))
         want[:3, :3] = pred.pose_matrix()[k]
@@ -367,7 +398,7 @@ def test_merged_simulator_noise_is_correlated() -> None:
     assert long_run_std(g) == pytest.approx(np.std(g), rel=0.08)  # not interpolated
 
 
-# -- the model from a RestBias, and the Odometry layout ----------------------------------
+# -- the model from a RestBias --------------------------------------------------------
 
 def _rest_bias(**extra: object) -> SimpleNamespace:
     """Return a stand-in for :class:`RestBias` with the fields ``from_bias`` reads."""
@@ -380,52 +411,14 @@ def _rest_bias(**extra: object) -> SimpleNamespace:
 def test_noise_model_from_bias_with_and_without_long_run_fields() -> None:
     old = NoiseModel.from_bias(_rest_bias(), 1, 0.01)
     assert old.sigma_a == pytest.approx(math.hypot(0.009, 0.008) / math.sqrt(2.0))
-    assert old.sigma_w == 0.0021 and old.se_a == 0.0009 and old.se_a_max == 0.0011
+    assert old.sigma_w == 0.0021 and old.se_a == 0.0009
     assert old.var_b_left == pytest.approx(0.0011 ** 2) and old.var_b_w == 0.0002 ** 2
     new = NoiseModel.from_bias(_rest_bias(accel_lr_std=(0.012, 0.012, 0.013),
                                           gyro_lr_std=(0.002, 0.002, 0.0022)), 3, 0.01)
     assert new.sigma_fwd == pytest.approx(0.012) and new.sigma_left == pytest.approx(0.012)
     assert new.sigma_w == 0.0022
-    # The heuristic keeps its old numbers (se_a = the larger of the two standard errors).
-    dt = np.full(500, 0.01)
-    v = np.linspace(0.0, 0.5, 500)
-    var_xy, var_yaw, var_v = covariance_batch(old, dt, v)
-    t = np.cumsum(dt)
-    np.testing.assert_allclose(var_v, old.sigma_a ** 2 * np.cumsum(dt * dt)
-                               + (0.0011 * t) ** 2)
     assert yaw_rate_variance(old) == pytest.approx(0.0021 ** 2 + 0.0002 ** 2)
     assert yaw_rate_variance(replace(old, algorithm=2)) == UNOBSERVED_VARIANCE
-
-
-@pytest.mark.parametrize('algorithm', [1, 2, 3])
-def test_odometry_layout(algorithm: int) -> None:
-    model = _model(algorithm, timing=1.0)
-    dt, a_fwd, a_left, w_z = _inputs(300, seed=61)
-    rows, _ = _stream(model, dt, a_fwd, a_left, w_z)
-    pose, twist = odometry_covariances(rows[-1])
-    assert pose.shape == twist.shape == (36,)
-    for m in (pose.reshape(6, 6), twist.reshape(6, 6)):
-        np.testing.assert_array_equal(m, m.T)
-        assert np.linalg.eigvalsh(m).min() > -1e-12
-    p, tw = pose.reshape(6, 6), twist.reshape(6, 6)
-    assert p[2, 2] == p[3, 3] == p[4, 4] == UNOBSERVED_VARIANCE
-    assert tw[2, 2] == tw[3, 3] == tw[4, 4] == UNOBSERVED_VARIANCE
-    assert (tw[1, 1] == UNOBSERVED_VARIANCE) == (algorithm != 3)
-    assert (tw[5, 5] == UNOBSERVED_VARIANCE) == (algorithm == 2)
-    np.testing.assert_allclose(p[np.ix_([0, 1, 5], [0, 1, 5])], rows[-1].pose_matrix())
-    # In place, on a message prepared with the constant slots (what new_odometry sets).
-    d_pose, d_twist = odometry_diagonals(0.0, 0.0, 0.0, 0.0)
-    msg_pose, msg_twist = [0.0] * 36, [0.0] * 36
-    msg_pose[::7], msg_twist[::7] = d_pose.tolist(), d_twist.tolist()
-    fill_odometry_covariance(rows[-1], msg_pose, msg_twist)
-    np.testing.assert_array_equal(msg_pose, pose)
-    np.testing.assert_array_equal(msg_twist, twist)
-    arrays = _as_arrays(rows)
-    many_pose, many_twist = odometry_covariances(arrays)
-    assert many_pose.shape == (300, 36)
-    np.testing.assert_array_equal(many_pose[-1], pose)
-    np.testing.assert_array_equal(many_twist[-1], twist)
-    assert rows[-1].var_xy >= max(rows[-1].x_x, rows[-1].y_y)
 
 
 # -- the NEES on the simulator --------------------------------------------------------
@@ -451,6 +444,8 @@ def test_nees_band_for_fifty_runs() -> None:
 
 SEEDS = range(50)
 MOMENTS = 10
+#: The stop-and-go check is of the mean over all moments and runs: fewer runs suffice.
+STOP_AND_GO_SEEDS = range(20)
 
 
 def _plain_config(algorithm: int) -> TrackerConfig:
@@ -468,20 +463,42 @@ def _noise_free_error(name: str, sampling: Sampling, first: int, algorithm: int,
                          gyro_digit=1e-12)
     rec = merge_streams(read_motion(motion, perfect, sampling), 'perfect')
     np.testing.assert_array_equal(rec.stamp_ns, stamps)
-    out = _integrate(rec, first, algorithm, (0.0, 0.0, 0.0))[1]
+    out = integrate(algorithm, *_body_inputs(rec, first, algorithm, (0.0, 0.0, 0.0)))
     truth = truth_at(motion, rec.stamp_ns[first + 1:], sampling.motion_start_ns)
     return np.stack([out.x - truth.x, out.y - truth.y], -1)
 
 
-def _integrate(rec: object, first: int, algorithm: int, bias: tuple[float, float, float]
-               ) -> tuple[np.ndarray, BatchResult]:
-    """Integrate the recording after sample ``first`` as ``track_arrays`` does (no gaps)."""
+def _body_inputs(rec: object, first: int, algorithm: int, bias: tuple[float, float, float]
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Return dt (s), a_fwd, a_left (m/s²), w_z (rad/s) after sample ``first``, less ``bias``."""
     m = axis_map(_plain_config(algorithm).forward_axis)
     dt = np.diff(rec.stamp_ns[first:]) * 1e-9
     a_fwd, a_left = m.to_body_arrays(rec.accel[first + 1:, 0], rec.accel[first + 1:, 1])
-    out = ALGORITHMS[algorithm].batch(dt, a_fwd - bias[0], a_left - bias[1],
-                                      rec.gyro[first + 1:, 2] - bias[2], PlanarState())
-    return dt, out
+    return dt, a_fwd - bias[0], a_left - bias[1], rec.gyro[first + 1:, 2] - bias[2]
+
+
+def _propagate(model: NoiseModel, dt: np.ndarray, a_fwd: np.ndarray, a_left: np.ndarray,
+               w_z: np.ndarray) -> tuple[np.ndarray, OdometryCovariance, np.ndarray]:
+    """
+    Return after each sample: the position (N, 2), the published covariance, and P's pose block.
+
+    P holds no timing term (it is added on publishing), so its block is the covariance of the
+    model without it: the stochastic part alone.
+    """
+    algo = ALGORITHMS[model.algorithm]()
+    cov = ErrorCovariance(model)
+    xy, published, blocks = [], [], []
+    for h, af, al, w in zip(dt.tolist(), a_fwd.tolist(), a_left.tolist(), w_z.tolist()):
+        s = algo.step(h, af, al, w)
+        published.append(cov.step(h, s, af, al))
+        blocks.append(cov.p[:3, :3].copy())
+        xy.append((s.x, s.y))
+    return np.array(xy), _as_arrays(published), np.array(blocks)
+
+
+def _nees(err: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """Return eᵀ·P⁻¹·e per row of ``err`` (N, 2) and ``cov`` (N, 2, 2)."""
+    return np.einsum('ni,nij,nj->n', err, np.linalg.inv(cov), err)
 
 
 def _simulated_nees(name: str, algorithms: tuple[int, ...]) -> dict[str, np.ndarray]:
@@ -506,33 +523,26 @@ def _simulated_nees(name: str, algorithms: tuple[int, ...]) -> dict[str, np.ndar
             window = slice(int(np.searchsorted(rec.stamp_ns, b.start_ns)), first + 1)
             m = axis_map(_plain_config(alg).forward_axis)
             a_fwd, a_left = m.to_body_arrays(rec.accel[window, 0], rec.accel[window, 1])
-            model = NoiseModel.from_samples(a_fwd, a_left, rec.gyro[window, 2], alg)
-            dt, est = _integrate(rec, first, alg, (b.a_fwd, b.a_left, b.w_z))
+            model = from_samples(a_fwd, a_left, rec.gyro[window, 2], alg)
+            inputs = _body_inputs(rec, first, alg, (b.a_fwd, b.a_left, b.w_z))
+            est, cov, random = _propagate(model, *inputs)
             tr = result.trajectory
-            np.testing.assert_allclose(tr.x[1:], est.x, atol=1e-9)  # the pipeline's own
-            cov, _ = error_covariance_batch(model, dt, est)
-            random, _ = error_covariance_batch(replace(model, timing_samples=0.0), dt, est)
+            np.testing.assert_allclose(tr.x[1:], est[:, 0], atol=1e-9)  # the pipeline's own
             stamps = rec.stamp_ns[first + 1:]
             truth = run.truth
             idx = np.searchsorted(truth.stamp_ns, stamps)
             np.testing.assert_array_equal(truth.stamp_ns[idx], stamps)
-            err = np.stack([est.x - truth.x[idx], est.y - truth.y[idx]], -1)
+            err = np.stack([est[:, 0] - truth.x[idx], est[:, 1] - truth.y[idx]], -1)
             if (alg, first) not in det:
                 det[alg, first] = _noise_free_error(name, sampling, first, alg, rec.stamp_ns)
             when = sampling.motion_start_ns + np.round(
                 np.arange(1, MOMENTS + 1) / MOMENTS * dur * 1e9).astype(np.int64)
             k = np.minimum(np.searchsorted(stamps, when), stamps.shape[0] - 1)
-            published = OdometryCovariance(*(np.asarray(getattr(tr.cov, f))[1:]
-                                             for f in OdometryCovariance.__dataclass_fields__))
-            for key, c, e in ((f'raw {alg}', cov, err[k]),
+            published = OdometryCovariance(*(np.asarray(v)[1:] for v in tr.cov))
+            for key, p, e in ((f'raw {alg}', cov.pose_matrix(), err[k]),
                               (f'random {alg}', random, err[k] - det[alg, first][k]),
-                              (f'pipeline {alg}', published, err[k])):
-                p = c.pose_matrix()[k, :2, :2]
-                out.setdefault(key, []).append(np.einsum('ni,nij,nj->n', e, np.linalg.inv(p),
-                                                         e))
-            heuristic = covariance_batch(NoiseModel.from_bias(b, alg, 0.01), dt, est.v)[0]
-            out.setdefault(f'heuristic {alg}', []).append(
-                (err[k] ** 2).sum(axis=1) / heuristic[k])
+                              (f'pipeline {alg}', published.pose_matrix(), err[k])):
+                out.setdefault(key, []).append(_nees(e, p[k, :2, :2]))
     return {key: np.array(v) for key, v in out.items()}
 
 
@@ -593,8 +603,38 @@ def test_nees_of_the_random_part_on_the_lego_track(lego_nees: dict, algorithm: i
     assert np.all(_report(lego_nees, f'raw {algorithm}') >= low)
 
 
-def test_the_old_heuristic_was_needlessly_wide(loop_nees: dict, lego_nees: dict) -> None:
-    low, _ = nees_band(len(SEEDS))
-    for nees in (loop_nees, lego_nees):
-        mean = _report(nees, 'heuristic 1')
-        assert np.all(mean[MOMENTS // 2:] < low)
+def _stop_and_go_nees(algorithm: int) -> np.ndarray:
+    """
+    Return the NEES (runs x moments) of the published position on ``stopgo``, zupt on.
+
+    The node's defaults: stops are detected, the velocity zeroed, the biases refined and the
+    pose corrected at each; the covariance collapses its velocity there and restarts its
+    biases when a stop ends. Moments are spread over the whole motion, stops included.
+    """
+    dur = SCENARIOS['stopgo'].motion().duration
+    cfg = TrackerConfig(algorithm=algorithm)
+    assert cfg.zupt
+    rows = []
+    for seed in STOP_AND_GO_SEEDS:
+        sampling = Sampling(seed=seed)
+        run = simulate_scenario('stopgo', sampling)
+        rec = run.recording
+        result = track_arrays(rec.stamp_ns, rec.accel, rec.gyro, cfg)
+        assert result.counters.stops >= 3, result.stops
+        tr = result.trajectory
+        when = sampling.motion_start_ns + np.round(
+            np.arange(1, MOMENTS + 1) / MOMENTS * dur * 1e9).astype(np.int64)
+        k = np.minimum(np.searchsorted(tr.stamp_ns, when), len(tr) - 1)
+        idx = np.searchsorted(run.truth.stamp_ns, tr.stamp_ns[k])
+        np.testing.assert_array_equal(run.truth.stamp_ns[idx], tr.stamp_ns[k])
+        err = np.stack([tr.x[k] - run.truth.x[idx], tr.y[k] - run.truth.y[idx]], -1)
+        rows.append(_nees(err, tr.cov.pose_matrix()[k, :2, :2]))
+    return np.array(rows)
+
+
+@pytest.mark.parametrize('algorithm', [1, 3])
+def test_nees_stop_and_go_with_zupt(algorithm: int) -> None:
+    """With stops detected and applied, the published covariance stays consistent: 1 to 4."""
+    mean = _stop_and_go_nees(algorithm).mean(axis=0)
+    print(f'mean NEES stop-and-go {algorithm}: ' + ' '.join(f'{v:.2f}' for v in mean))
+    assert 1.0 <= mean.mean() <= 4.0

@@ -15,6 +15,10 @@ Every input ends in exit 0 and a bag that passes
 ``error:`` line that names a file or folder of the input (and, with ``:LINE``, a line inside
 that file), with nothing left at the output. An exception escaping ``main``, a RuntimeWarning
 (which would print on stderr), a traceback or a partial output fails the test.
+
+CI draws :data:`SYNTHETIC_EXAMPLES` and :data:`REAL_EXAMPLES` examples of each export
+(derandomized: the same ones every run); ``$IMU_PLANAR_ODOM_FULL_TESTS`` draws the full
+set (``benchmarks/full_tests.py``).
 """
 
 from __future__ import annotations
@@ -63,6 +67,11 @@ _ERROR = re.compile(r'^error: (?P<path>[^:]+?)(?::(?P<line>\d+))?: ')
 
 FUZZ = settings(deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+
+#: Examples per synthetic and per real export: the full set, or CI's sample of it.
+FULL = bool(os.environ.get('IMU_PLANAR_ODOM_FULL_TESTS'))
+SYNTHETIC_EXAMPLES = 60 if FULL else 15
+REAL_EXAMPLES = 25 if FULL else 6
 
 
 @dataclass(frozen=True)
@@ -252,7 +261,7 @@ def test_synthetic_exports_convert_as_written(name: str) -> None:
 
 
 @pytest.mark.parametrize('name', SYNTHETIC)
-@settings(FUZZ, max_examples=60)
+@settings(FUZZ, max_examples=SYNTHETIC_EXAMPLES)
 @given(targets=st.lists(st.tuples(st.integers(0, 20), MUTATIONS), min_size=1, max_size=2))
 @pytest.mark.slow
 def test_fuzz_synthetic_exports(name: str, targets: list[tuple[int, list]]) -> None:
@@ -275,7 +284,7 @@ def test_real_exports_convert_as_recorded(name: str) -> None:
 @pytest.mark.realdata
 @needs_real_data
 @pytest.mark.parametrize('name', sorted(REAL))
-@settings(FUZZ, max_examples=25)
+@settings(FUZZ, max_examples=REAL_EXAMPLES)
 @given(targets=st.lists(st.tuples(st.integers(0, 20), MUTATIONS), min_size=1, max_size=2))
 @pytest.mark.slow
 def test_fuzz_real_exports(name: str, targets: list[tuple[int, list]]) -> None:

@@ -65,7 +65,7 @@ def test_odometry_matches_truth_and_offline(ros_context: object, algorithm: int,
         else:
             assert err < (0.3 if scenario == 'straight' else 1.5)
         # The node publishes the covariance the offline pipeline computes, full x-y-yaw block.
-        from imu_planar_odom.core.covariance import odometry_covariances
+        from imu_planar_odom.ros.odometry_layout import odometry_covariances
         pose_cov, twist_cov = odometry_covariances(offline.cov)
         assert np.allclose(np.array(last.pose.covariance), pose_cov[-1], rtol=1e-9, atol=0)
         assert np.allclose(np.array(last.twist.covariance), twist_cov[-1], rtol=1e-9, atol=0)
@@ -168,6 +168,15 @@ def test_bad_algorithm_refused_at_start_and_live(ros_context: object) -> None:
         assert result.successful and node.tracker.cfg.algorithm == 2
     finally:
         node.destroy_node()
+
+
+def test_status_is_hashed_by_identity() -> None:
+    # The node counts every message by status in a dict keyed by Status.
+    counts = dict.fromkeys(Status, 0)
+    for s in (Status.GAP, Status.GAP, Status.INTEGRATED):
+        counts[s] += 1
+    assert counts[Status.GAP] == 2 and counts[Status('integrated')] == 1
+    assert all(hash(s) == object.__hash__(s) for s in Status)
 
 
 def test_path_cap_keeps_the_start_and_the_newest() -> None:
@@ -280,3 +289,18 @@ def test_live_node_with_zupt_ends_the_stop_and_go_line_within_2_cm() -> None:
     run = run_node_on_recording(read_imu_bag(bag).recording)
     assert math.hypot(run.x[-1] - 5.0, run.y[-1]) < 0.02
     assert run.counters['stops'] == 5
+
+
+class _Log:
+    """A stand-in logger that keeps the warnings."""
+
+    def __init__(self) -> None:
+        self.warnings: list[str] = []
+
+    def warning(self, text: str, **_: object) -> None:
+        self.warnings.append(text)
+
+    def info(self, text: str, **_: object) -> None:
+        pass
+
+    error = info

@@ -46,13 +46,29 @@ def test_tracker_process_turns_imu_stream_into_odometry(ros_context: object) -> 
     assert 'calibrated: bias' in out
 
 
+def run_side_by_side(commands: list[list[str]]) -> list[subprocess.CompletedProcess]:
+    """Run ``commands`` as processes at the same time; return each one's outcome, in order."""
+    procs = [subprocess.Popen(c, env=dict(os.environ), stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for c in commands]
+    done = []
+    try:
+        for c, proc in zip(commands, procs):
+            out, err = proc.communicate(timeout=60)
+            done.append(subprocess.CompletedProcess(c, proc.returncode, out, err))
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+    return done
+
+
 def test_tracker_process_exits_with_one_line_on_bad_parameters() -> None:
-    for args, what in ([('-p', 'algorithm:=4'), 'algorithm'],
-                       [('-p', 'forward_axis:=z'), 'forward_axis'],
-                       [('-p', 'publish_tf:=true'), 'tf2_ros']):
-        out = subprocess.run([sys.executable, '-m', 'imu_planar_odom.cli.tracker', '--ros-args',
-                              '--params-file', str(CONFIG), *args], capture_output=True,
-                             text=True, timeout=60, check=False)
+    cases = [(('-p', 'algorithm:=4'), 'algorithm'), (('-p', 'forward_axis:=z'), 'forward_axis'),
+             (('-p', 'publish_tf:=true'), 'tf2_ros')]
+    outs = run_side_by_side([[sys.executable, '-m', 'imu_planar_odom.cli.tracker', '--ros-args',
+                              '--params-file', str(CONFIG), *args] for args, _ in cases])
+    for (_, what), out in zip(cases, outs):
         assert out.returncode == 2, out
         lines = out.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith('error: ') and what in lines[0]
@@ -123,12 +139,12 @@ def test_phone_bridge_process_publishes_a_push_and_exits_0_on_sigint(
 
 @pytest.mark.slow
 def test_phone_bridge_process_exits_with_one_line_on_bad_parameters(tmp_path: Path) -> None:
-    for args, what in ([('-p', 'bind_address:=0.0.0.0'), 'token'],
-                       [('-p', 'source:=bluetooth'), 'source'],
-                       [('-p', 'token_file:=' + str(tmp_path / 'none')), 'token_file']):
-        out = subprocess.run([sys.executable, '-m', 'imu_planar_odom.cli.phone_bridge',
-                              '--ros-args', '--params-file', str(BRIDGE_CONFIG), *args],
-                             capture_output=True, text=True, timeout=60, check=False)
+    cases = [(('-p', 'bind_address:=0.0.0.0'), 'token'), (('-p', 'source:=bluetooth'), 'source'),
+             (('-p', 'token_file:=' + str(tmp_path / 'none')), 'token_file')]
+    outs = run_side_by_side([[sys.executable, '-m', 'imu_planar_odom.cli.phone_bridge',
+                              '--ros-args', '--params-file', str(BRIDGE_CONFIG), *args]
+                             for args, _ in cases])
+    for (_, what), out in zip(cases, outs):
         assert out.returncode == 2, out
         lines = out.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith('error: ') and what in lines[0], lines

@@ -8,10 +8,10 @@ import signal
 import subprocess
 import sys
 
+from imu_planar_odom.params.guard import check_overrides, ParamSources
 from imu_planar_odom.ros.bridge_node import PhoneBridgeNode
 from imu_planar_odom.ros.errors import StartupError
 from imu_planar_odom.ros.node import TrackerNode
-from imu_planar_odom.ros.param_guard import check_overrides, ParamSources
 import pytest
 from rclpy.parameter import Parameter
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from imu_planar_odom.core.config import TrackerConfig
-from imu_planar_odom.ros.params import check_param, PARAMS
+from imu_planar_odom.params.tracker import check_param, PARAMS
 import yaml
 
 YAML = Path(__file__).resolve().parents[1] / 'config' / 'tracker.yaml'
@@ -45,7 +45,7 @@ def test_readme_documents_every_parameter() -> None:
 
 
 def test_yaml_is_the_table_rendered() -> None:
-    from imu_planar_odom.ros.params import yaml_text
+    from imu_planar_odom.params.tracker import yaml_text
     assert YAML.read_text() == yaml_text()
 
 
@@ -53,17 +53,17 @@ BRIDGE_YAML = YAML.parent / 'phone_bridge.yaml'
 
 
 def test_bridge_yaml_is_the_table_rendered_and_parses_to_the_defaults() -> None:
-    from imu_planar_odom.ros import bridge_params
-    assert BRIDGE_YAML.read_text() == bridge_params.bridge_yaml_text()
+    from imu_planar_odom.params import bridge
+    assert BRIDGE_YAML.read_text() == bridge.bridge_yaml_text()
     values = yaml.safe_load(BRIDGE_YAML.read_text())['/**']['ros__parameters']
-    assert list(values) == [p.name for p in bridge_params.PARAMS]
-    for p in bridge_params.PARAMS:
+    assert list(values) == [p.name for p in bridge.PARAMS]
+    for p in bridge.PARAMS:
         assert values[p.name] == p.default and type(values[p.name]) is type(p.default), p.name
-        assert bridge_params.check_param(p.name, values[p.name]) is None
+        assert bridge.check_param(p.name, values[p.name]) is None
 
 
 def test_bridge_parameters_are_in_the_readme_and_the_help() -> None:
-    from imu_planar_odom.ros.bridge_params import bridge_help_table, PARAMS as BRIDGE
+    from imu_planar_odom.params.bridge import bridge_help_table, PARAMS as BRIDGE
     readme = (YAML.parents[1] / 'README.md').read_text()
     table = bridge_help_table()
     for p in BRIDGE:
@@ -73,7 +73,7 @@ def test_bridge_parameters_are_in_the_readme_and_the_help() -> None:
 
 def test_bridge_declares_exactly_the_table(ros_context: object) -> None:
     from imu_planar_odom.ros.bridge_node import PhoneBridgeNode
-    from imu_planar_odom.ros.bridge_params import PARAMS as BRIDGE
+    from imu_planar_odom.params.bridge import PARAMS as BRIDGE
     from rclpy.parameter import Parameter
     node = PhoneBridgeNode(context=ros_context, parameter_overrides=[Parameter('port', value=0)])
     try:

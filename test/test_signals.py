@@ -10,7 +10,7 @@ staging file it made, polled against a deadline.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 import os
 from pathlib import Path
 import signal
@@ -32,16 +32,7 @@ VERBS = {signal.SIGINT: 'interrupted by SIGINT', signal.SIGTERM: 'terminated by 
 LONG = ('--rest', '600', '--rest-after', '600')
 
 
-@pytest.fixture(autouse=True, scope='module')
-def sigint_not_ignored() -> Iterator[None]:
-    """Let the children start with the default SIGINT even if this process ignores it."""
-    old = signal.getsignal(signal.SIGINT)
-    if old is signal.SIG_IGN:  # e.g. pytest started as a background job of a script
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, old)
+pytestmark = pytest.mark.usefixtures('sigint_not_ignored')
 
 
 class Tool:
@@ -252,10 +243,10 @@ class _SignalsInItsFinalizer:
 def test_a_signal_in_a_finalizer_is_not_lost(sig: int,
                                              capfd: pytest.CaptureFixture[str]) -> None:
     """An interrupt raised in a finalizer, which CPython swallows, is raised again after it."""
-    from imu_planar_odom.cli.interrupt import sigterm_raises
     from imu_planar_odom.io.errors import TerminatedError
+    from imu_planar_odom.io.signals_and_staging import signals_raise
     with pytest.raises(TerminatedError if sig == signal.SIGTERM else KeyboardInterrupt):
-        with sigterm_raises():
+        with signals_raise():
             obj = _SignalsInItsFinalizer(sig)
             del obj
             deadline = time.monotonic() + 10

@@ -139,8 +139,9 @@ def test_track_bag_out_has_the_node_covariance_layout(tmp_path: Path) -> None:
     assert np.array_equal(full, full.T) and full[0, 1] != 0.0  # x and y correlated
     pose, twist = full.diagonal(), np.array(moving.twist.covariance)[::7]
     assert pose[0] > 0 and pose[1] > 0 and pose[5] > 0 and twist[0] > 0 and twist[5] > 0
-    # Held by a zero-velocity update at the end: the speed is known to be zero.
-    assert odom[-1].twist.covariance[0] == 0.0 and odom[-1].pose.covariance[0] >= pose[0]
+    # Held by a zero-velocity update at the end: the speed is known to be zero, and the pose
+    # covariance, conditioned on that where the stop corrected the pose, stays positive.
+    assert odom[-1].twist.covariance[0] == 0.0 and odom[-1].pose.covariance[0] > 0.0
     # The unobserved slots are those the node publishes as unobserved.
     for got, node in ((pose, node_msg.pose.covariance), (twist, node_msg.twist.covariance)):
         constant = np.array(node)[::7] > 0

@@ -8,6 +8,7 @@ not integrated across, or calibration again; never a crash, never a corrupted po
 
 from __future__ import annotations
 
+from dataclasses import replace
 import math
 
 from imu_planar_odom.core.config import TrackerConfig
@@ -41,10 +42,19 @@ def run(ctx: object, msgs: list[Imu]) -> tuple[TrackerNode, Loopback]:
     return node, h
 
 
+#: Samples of the clean stream: its rest and the first seconds of the loop, past every place a
+#: case damages (up to 800) by 200 samples.
+CLEAN_SAMPLES = 1000
+
+
 @pytest.fixture(scope='module')
 def clean() -> tuple:
-    rec, _ = simulate(loop(), errors=ERRORS, seed=11)
+    full, _ = simulate(loop(), errors=ERRORS, seed=11)
+    n = CLEAN_SAMPLES
+    rec = replace(full, stamp_ns=full.stamp_ns[:n], accel=full.accel[:n], gyro=full.gyro[:n])
+    assert rec.stamp_ns[700] > full.stamp_ns[0] + 3_000_000_000  # k = 700 lies in the motion
     ref = track_arrays(rec.stamp_ns, rec.accel, rec.gyro, TrackerConfig()).trajectory
+    assert ref.v[700] > 0.05
     return rec, list(imu_messages(rec)), ref
 
 

@@ -20,15 +20,15 @@ from typing import TextIO
 from imu_planar_odom.cli.arguments import (
     ACCEL_UNITS, argtype, FORMAT_CHOICES, GYRO_UNITS, parse_columns, parse_start_time,
     TIME_UNITS)
-from imu_planar_odom.cli.interrupt import exits_on_signals, INTERRUPTS, outputs_text, report
 from imu_planar_odom.cli.progress import Progress
-from imu_planar_odom.io.atomic import check_output
 from imu_planar_odom.io.bag_writer import (
     BagSummary, OFFERED_QOS, validate_frame_id, validate_topic, write_imu_bag)
 from imu_planar_odom.io.errors import IoError
 from imu_planar_odom.io.noise import REST_WINDOW_S
 from imu_planar_odom.io.phone_csv import read_recording
 from imu_planar_odom.io.recording import GAP_FACTOR, ImuRecording, RecordingFacts
+from imu_planar_odom.io.signals_and_staging import (
+    check_output, exits_on_signals, INTERRUPTS, outputs_text, report)
 from imu_planar_odom.io.spool import SpoolArena, SpooledRecording
 import numpy as np
 

@@ -20,9 +20,9 @@ import sys
 import time
 from typing import TYPE_CHECKING
 
-from imu_planar_odom.cli.interrupt import (
-    exits_on_signals, INTERRUPTS, outputs_text, report, StagedFiles)
 from imu_planar_odom.core.config import TrackerConfig
+from imu_planar_odom.io.signals_and_staging import (
+    exits_on_signals, INTERRUPTS, outputs_text, report, StagedFiles)
 from imu_planar_odom.sim.experiments import Experiment, EXPERIMENTS
 
 if TYPE_CHECKING:

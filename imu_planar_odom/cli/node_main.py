@@ -15,7 +15,7 @@ import sys
 from typing import Any, TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from imu_planar_odom.ros.param_guard import ParamSources
+    from imu_planar_odom.params.guard import ParamSources
 
 
 def run_node(argv: list[str] | None, prog: str, description: str, epilog: str,
@@ -41,8 +41,8 @@ def run_node(argv: list[str] | None, prog: str, description: str, epilog: str,
         print(f'error: bad --ros-args: {" ".join(str(err).split())}', file=sys.stderr)
         return 2
 
+    from imu_planar_odom.params.guard import ParamSources
     from imu_planar_odom.ros.errors import StartupError
-    from imu_planar_odom.ros.param_guard import ParamSources
 
     rclpy.init(args=args)
     node = None

@@ -10,7 +10,7 @@ from __future__ import annotations
 import sys
 
 from imu_planar_odom.cli.node_main import run_node
-from imu_planar_odom.ros.bridge_params import bridge_help_table
+from imu_planar_odom.params.bridge import bridge_help_table
 
 DESCRIPTION = """\
 Live IMU from a phone: Sensor Logger's HTTP Push (this node is the HTTP server the app posts

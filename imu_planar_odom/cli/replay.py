@@ -11,7 +11,7 @@ Like a node, it ends cleanly on Ctrl-C (SIGINT) or SIGTERM: playback stops, rclp
 one line says how many messages were published, and the exit code is 0. rclpy's own signal
 handlers are left out (they would invalidate the context under a running ``publish``); the
 signals arrive as KeyboardInterrupt and :class:`~imu_planar_odom.io.errors.TerminatedError`
-instead (:func:`~imu_planar_odom.cli.interrupt.sigterm_raises`).
+instead (:func:`~imu_planar_odom.io.signals_and_staging.signals_raise`).
 """
 
 from __future__ import annotations
@@ -23,10 +23,10 @@ from pathlib import Path
 import sys
 import time
 
-from imu_planar_odom.cli.interrupt import (
-    forget_unhandled_interrupt, ignore_signals, INTERRUPTS, signal_name, signals_deferred,
-    sigterm_raises)
 from imu_planar_odom.cli.progress import Progress
+from imu_planar_odom.io.signals_and_staging import (
+    forget_unhandled_interrupt, ignore_signals, INTERRUPTS, signal_name, signals_deferred,
+    signals_raise)
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE = 0, 1, 2
 
@@ -223,7 +223,7 @@ def main(argv: list[str] | None = None) -> int:
     shut down, and 0, as for a node.
     """
     played = Played()
-    with sigterm_raises():
+    with signals_raise():
         try:
             return _main(argv, played)
         except INTERRUPTS as exc:

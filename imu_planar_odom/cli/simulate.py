@@ -18,7 +18,7 @@ from pathlib import Path
 import shutil
 import sys
 
-from imu_planar_odom.cli.interrupt import (
+from imu_planar_odom.io.signals_and_staging import (
     exits_on_signals, INTERRUPTS, outputs_text, report, signals_deferred)
 from imu_planar_odom.sim.phone import PhoneModel, Sampling
 from imu_planar_odom.sim.scenarios import SCENARIOS
@@ -76,8 +76,8 @@ def command(name: str, out: Path, sampling: Sampling, fmt: str = 'bag',
     naming what was not written and returns 130 or 143; a recording whose truth was not
     written is removed, so either both outputs are new or neither is.
     """
-    from imu_planar_odom.io.atomic import check_output
     from imu_planar_odom.io.errors import IoError
+    from imu_planar_odom.io.signals_and_staging import check_output
     from imu_planar_odom.io.trajectory_csv import write_pose_csv
     from imu_planar_odom.sim.scenarios import simulate_scenario
 

@@ -17,13 +17,13 @@ from typing import Callable, Sequence, TYPE_CHECKING
 from imu_planar_odom.cli.arguments import (
     ACCEL_UNITS, argtype, FORMAT_CHOICES, GYRO_UNITS, parse_columns, parse_start_time,
     TIME_UNITS)
-from imu_planar_odom.cli.interrupt import (
-    exits_on_signals, INTERRUPTS, outputs_text, report, StagedFiles)
 from imu_planar_odom.cli.progress import Progress
 from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.errors import ConfigError
 from imu_planar_odom.io.errors import InputError, IoError
-from imu_planar_odom.ros.params import BY_NAME
+from imu_planar_odom.io.signals_and_staging import (
+    exits_on_signals, INTERRUPTS, outputs_text, report, StagedFiles)
+from imu_planar_odom.params.tracker import BY_NAME
 
 if TYPE_CHECKING:
     from imu_planar_odom.core.offline import Trajectory
@@ -92,7 +92,7 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
         naming the outputs not written (each output is written whole or not at all).
     """
     from imu_planar_odom.core.offline import track_arrays, track_zero_drift
-    from imu_planar_odom.io.atomic import check_output
+    from imu_planar_odom.io.signals_and_staging import check_output
     from imu_planar_odom.io.sources import load_recording
     from imu_planar_odom.io.trajectory_csv import write_trajectory_csv
 
@@ -140,11 +140,10 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
             start_bias = read_bias_file(bias_file, cfg.forward_axis, cfg.max_tilt_deg)
             say(f'starting from the biases in {bias_file}')
         if start_bias is not None:
-            from imu_planar_odom.core.offline import track_streaming
             if bias_mode == 'zero-drift':
                 raise InputError('--use-bias-file', 'zero-drift fits its own offsets: it '
                                  'needs the rest window, not a bias file')
-            result = track_streaming(rec.stamp_ns, rec.accel, rec.gyro, cfg, start_bias)
+            result = track_arrays(rec.stamp_ns, rec.accel, rec.gyro, cfg, start_bias)
         elif bias_mode == 'zero-drift':
             zd = track_zero_drift(rec.stamp_ns, rec.accel, rec.gyro, cfg)
             result, fit = zd.result, zd.fit
@@ -208,7 +207,7 @@ def command(inputs: Sequence[Path], out: Path, cfg: TrackerConfig, *, topic: str
         say(f'wrote {out}')
         if bag_out is not None:
             from imu_planar_odom.io.bag_writer import write_odometry_bag
-            from imu_planar_odom.core.covariance import odometry_covariances
+            from imu_planar_odom.ros.odometry_layout import odometry_covariances
             pose_cov, twist_cov = odometry_covariances(tr.cov)
             summary = write_odometry_bag(bag_out, tr.stamp_ns, tr.x, tr.y, tr.yaw, tr.v,
                                          tr.yaw_rate, pose_cov_diag=pose_cov,

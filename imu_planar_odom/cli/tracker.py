@@ -9,7 +9,7 @@ from __future__ import annotations
 import sys
 
 from imu_planar_odom.cli.node_main import run_node
-from imu_planar_odom.ros.params import help_table
+from imu_planar_odom.params.tracker import help_table
 
 DESCRIPTION = """\
 Planar odometry from a smartphone IMU lying face-up (Umek & Kos, Algorithms 1 and 2, and the

@@ -1,5 +1,5 @@
 """
-The two planar dead-reckoning algorithms of Umek and Kos, per sample and over arrays.
+The planar dead-reckoning algorithms: Umek and Kos's two, and a planar strapdown, per sample.
 
 Inputs are bias-corrected body quantities (base_link: x forward, y left, z up): forward and
 leftward specific force a_fwd, a_left in m/s², and yaw rate w_z in rad/s about +z. Time steps
@@ -41,72 +41,11 @@ import cmath
 import dataclasses
 from dataclasses import dataclass
 import math
-from typing import TypeVar
+from operator import attrgetter
 
 import numpy as np
 
-_T = TypeVar('_T')
 
-
-def fast_frozen_init(cls: type[_T]) -> type[_T]:
-    """
-    Give a frozen dataclass an ``__init__`` that stores into the instance ``__dict__``.
-
-    The ``__init__`` that ``dataclass`` writes for a frozen class calls ``object.__setattr__``
-    once per field, about 0.15 µs each: 1 to 2 µs for the per-sample :class:`PlanarState`,
-    ``OdometryCovariance`` and ``Update``, a third of the tracker's step. This one has the
-    same signature (names, order, defaults) and leaves the same instance (the same fields, in
-    order, in its ``__dict__``), 3x faster; the class stays frozen and keeps its ``__eq__``,
-    ``__hash__`` and ``__repr__``. Apply it above ``@dataclass(frozen=True)``, to a class
-    without ``__post_init__``, default factories, ``init=False`` fields or slots (checked).
-    """
-    params = getattr(cls, '__dataclass_params__', None)
-    fields = dataclasses.fields(cls)
-    if (params is None or not params.frozen or hasattr(cls, '__post_init__')
-            or '__slots__' in cls.__dict__
-            or any(not f.init or f.kw_only or f.default_factory is not dataclasses.MISSING
-                   for f in fields)):
-        raise TypeError(f'{cls.__name__}: fast_frozen_init needs a plain frozen dataclass')
-    namespace: dict[str, object] = {}
-    args = []
-    for f in fields:
-        if f.default is dataclasses.MISSING:
-            args.append(f.name)
-        else:
-            namespace[f'_default_{f.name}'] = f.default
-            args.append(f'{f.name}=_default_{f.name}')
-    if any(f.name in ('self', '_instance_dict') for f in fields):
-        raise TypeError(f'{cls.__name__}: a field name clashes with fast_frozen_init')
-    body = ''.join(f'    _instance_dict[{f.name!r}] = {f.name}\n' for f in fields)
-    exec(f'def __init__(self, {", ".join(args)}):\n    _instance_dict = self.__dict__\n{body}',
-         namespace)
-    init = namespace['__init__']
-    init.__qualname__ = f'{cls.__qualname__}.__init__'
-    init.__module__ = cls.__module__
-    init.__doc__ = f'Create a {cls.__name__} (see the class docstring).'
-    init.__annotations__ = {**{f.name: f.type for f in fields}, 'return': None}
-    cls.__init__ = init
-    return cls
-
-
-def running(initial: float, steps: np.ndarray) -> np.ndarray:
-    """
-    Return ``initial + steps[0]``, ``(initial + steps[0]) + steps[1]``, ...: a running sum.
-
-    The same additions in the same order as a loop of ``value += step`` (``np.cumsum`` adds
-    one element at a time), so a streaming sum and its batch twin agree bit for bit.
-    """
-    return np.cumsum(np.concatenate([[initial], steps]))[1:]
-
-
-def cos_sin(angle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Return ``math.cos`` and ``math.sin`` of each angle (numpy's may differ in the last bit)."""
-    values = angle.tolist()
-    return (np.fromiter(map(math.cos, values), dtype=np.float64, count=len(values)),
-            np.fromiter(map(math.sin, values), dtype=np.float64, count=len(values)))
-
-
-@fast_frozen_init
 @dataclass(frozen=True)
 class PlanarState:
     """
@@ -137,17 +76,15 @@ STATE_FIELDS = tuple(f.name for f in dataclasses.fields(PlanarState))
 
 
 @dataclass(frozen=True)
-class BatchResult:
+class StateArrays:
     """
-    Arrays of :class:`PlanarState` fields, one row per input sample (same units).
+    The fields of :class:`PlanarState` after each of N samples, as (N,) arrays (same units).
 
-    :param x: (N,) m, odom.
-    :param y: (N,) m, odom.
-    :param yaw: (N,) rad, unwrapped.
-    :param v: (N,) m/s.
-    :param yaw_rate: (N,) rad/s.
-    :param d: (N,) m.
-    :param v_left: (N,) m/s, or ``None`` for the algorithms without sideways motion.
+    :param x: m, odom; ``y`` likewise.
+    :param yaw: rad, unwrapped.
+    :param v: m/s; ``v_left`` m/s.
+    :param yaw_rate: rad/s about +z.
+    :param d: m.
     """
 
     x: np.ndarray
@@ -156,7 +93,7 @@ class BatchResult:
     v: np.ndarray
     yaw_rate: np.ndarray
     d: np.ndarray
-    v_left: np.ndarray | None = None
+    v_left: np.ndarray
 
 
 class Algorithm1:
@@ -188,57 +125,6 @@ class Algorithm1:
         d = self._d + dt * abs(v)
         self._x, self._y, self._yaw, self._v, self._d, self._rate = x, y, yaw, v, d, w_z
         return PlanarState(x=x, y=y, yaw=yaw, v=v, yaw_rate=w_z, d=d)
-
-    def preview(self, dt: np.ndarray, a_fwd: np.ndarray, w_z: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray]:
-        """
-        Return the speed and heading :meth:`step` would give after each of several samples.
-
-        Nothing is taken: :meth:`step_many` then integrates a prefix of them. Bit for bit
-        :meth:`step`'s: each running value is a cumulative sum started at the current one (the
-        same additions in the same order).
-
-        :returns: v (m/s) and yaw (rad) after each sample.
-        """
-        return running(self._v, dt * a_fwd), running(self._yaw, dt * w_z)
-
-    def step_many(self, dt: np.ndarray, v: np.ndarray, yaw: np.ndarray, w_z: np.ndarray
-                  ) -> tuple[BatchResult, np.ndarray, np.ndarray]:
-        """
-        Integrate several samples, :meth:`step` for each, bit for bit.
-
-        :param dt: (K,) time steps, s.
-        :param v: (K,) and ``yaw``: :meth:`preview` of these samples (or a prefix of it).
-        :param w_z: (K,) bias-corrected yaw rates, rad/s.
-        :returns: the states after each sample, and cos(yaw), sin(yaw) of each (from
-            :mod:`math`, as :meth:`step` takes them).
-        """
-        step = dt * v
-        c, sn = cos_sin(yaw)
-        x = running(self._x, step * c)
-        y = running(self._y, step * sn)
-        d = running(self._d, dt * np.abs(v))
-        self._x, self._y, self._yaw = float(x[-1]), float(y[-1]), float(yaw[-1])
-        self._v, self._d, self._rate = float(v[-1]), float(d[-1]), float(w_z[-1])
-        return BatchResult(x=x, y=y, yaw=yaw, v=v, yaw_rate=np.array(w_z, dtype=np.float64),
-                           d=d), c, sn
-
-    @staticmethod
-    def batch(dt: np.ndarray, a_fwd: np.ndarray, a_left: np.ndarray, w_z: np.ndarray,
-              start: PlanarState | None = None, min_speed: float = 0.0) -> BatchResult:
-        """
-        Vectorised twin of :meth:`step` over arrays (same units; ``a_left`` unused).
-
-        ``dt[k] = 0`` integrates nothing at row k (a gap). ``min_speed`` is unused.
-        """
-        s = start or PlanarState()
-        v = s.v + np.cumsum(dt * a_fwd)
-        yaw = s.yaw + np.cumsum(dt * w_z)
-        step = dt * v
-        x = s.x + np.cumsum(step * np.cos(yaw))
-        y = s.y + np.cumsum(step * np.sin(yaw))
-        d = s.d + np.cumsum(dt * np.abs(v))
-        return BatchResult(x=x, y=y, yaw=yaw, v=v, yaw_rate=np.asarray(w_z, float).copy(), d=d)
 
 
 class Algorithm2:
@@ -280,39 +166,6 @@ class Algorithm2:
         self._vel, self._yaw, self._r, self._d = vel, yaw, r, d
         return PlanarState(x=r.real, y=r.imag, yaw=yaw, v=speed, yaw_rate=rate, d=d)
 
-    @staticmethod
-    def batch(dt: np.ndarray, a_fwd: np.ndarray, a_left: np.ndarray, w_z: np.ndarray,
-              start: PlanarState | None = None, min_speed: float = 0.01) -> BatchResult:
-        """
-        Twin of :meth:`step` over arrays (same units; ``w_z`` unused).
-
-        The heading feeds back into the next rotation, so the recursion runs as a loop over
-        plain floats; positions and path length are then cumulative sums.
-        """
-        s = start or PlanarState()
-        n = dt.shape[0]
-        vel_re = np.empty(n)
-        vel_im = np.empty(n)
-        yaw = np.empty(n)
-        vr, vi = s.v * math.cos(s.yaw), s.v * math.sin(s.yaw)
-        alpha = s.yaw
-        cos, sin, atan2, hypot = math.cos, math.sin, math.atan2, math.hypot
-        for k, (h, af, al) in enumerate(zip(dt.tolist(), a_fwd.tolist(), a_left.tolist())):
-            c, sn = cos(alpha), sin(alpha)
-            vr += h * (af * c - al * sn)
-            vi += h * (af * sn + al * c)
-            if hypot(vr, vi) > min_speed:
-                alpha += _wrap(atan2(vi, vr) - alpha)
-            vel_re[k], vel_im[k], yaw[k] = vr, vi, alpha
-        speed = np.hypot(vel_re, vel_im)
-        x = s.x + np.cumsum(dt * vel_re)
-        y = s.y + np.cumsum(dt * vel_im)
-        d = s.d + np.cumsum(dt * speed)
-        prev = np.concatenate([[s.yaw], yaw[:-1]])
-        with np.errstate(invalid='ignore', divide='ignore'):
-            rate = np.where(dt > 0, (yaw - prev) / np.where(dt > 0, dt, 1.0), 0.0)
-        return BatchResult(x=x, y=y, yaw=yaw, v=speed, yaw_rate=rate, d=d)
-
 
 class Algorithm3:
     """Planar strapdown: heading from the gyro, 2-D velocity from both accelerometer axes."""
@@ -347,23 +200,6 @@ class Algorithm3:
         v_left = -vel.real * sn + vel.imag * c
         return PlanarState(x=r.real, y=r.imag, yaw=yaw, v=v, yaw_rate=w_z, d=d, v_left=v_left)
 
-    @staticmethod
-    def batch(dt: np.ndarray, a_fwd: np.ndarray, a_left: np.ndarray, w_z: np.ndarray,
-              start: PlanarState | None = None, min_speed: float = 0.0) -> BatchResult:
-        """Vectorised twin of :meth:`step` (same units; ``min_speed`` unused)."""
-        s = start or PlanarState()
-        yaw = s.yaw + np.cumsum(dt * w_z)
-        c, sn = np.cos(yaw), np.sin(yaw)
-        v0 = complex(s.v, s.v_left) * cmath.exp(1j * s.yaw)
-        vel_re = v0.real + np.cumsum(dt * (a_fwd * c - a_left * sn))
-        vel_im = v0.imag + np.cumsum(dt * (a_fwd * sn + a_left * c))
-        x = s.x + np.cumsum(dt * vel_re)
-        y = s.y + np.cumsum(dt * vel_im)
-        d = s.d + np.cumsum(dt * np.hypot(vel_re, vel_im))
-        return BatchResult(x=x, y=y, yaw=yaw, v=vel_re * c + vel_im * sn,
-                           yaw_rate=np.asarray(w_z, float).copy(), d=d,
-                           v_left=-vel_re * sn + vel_im * c)
-
 
 ALGORITHMS = {1: Algorithm1, 2: Algorithm2, 3: Algorithm3}
 
@@ -378,6 +214,26 @@ def make_algorithm(number: int, start: PlanarState | None = None,
     if number == 3:
         return Algorithm3(start)
     raise ValueError(f'algorithm must be 1, 2 or 3, got {number!r}')
+
+
+def integrate(number: int, dt: np.ndarray, a_fwd: np.ndarray, a_left: np.ndarray,
+              w_z: np.ndarray, start: PlanarState | None = None,
+              min_speed: float = 0.01) -> StateArrays:
+    """
+    Run algorithm ``number``'s :meth:`step` over arrays of bias-corrected samples.
+
+    :param dt: (N,) time steps, s; ``a_fwd``, ``a_left`` (N,) m/s², base_link; ``w_z`` (N,)
+        rad/s about +z.
+    :param start: the state before the first sample (default: origin, at rest).
+    :returns: the state after each sample.
+    """
+    step = make_algorithm(number, start, min_speed).step
+    values = attrgetter(*STATE_FIELDS)
+    rows = [values(step(h, f, lft, w)) for h, f, lft, w in zip(
+        np.asarray(dt, np.float64).tolist(), np.asarray(a_fwd, np.float64).tolist(),
+        np.asarray(a_left, np.float64).tolist(), np.asarray(w_z, np.float64).tolist())]
+    cols = np.array(rows, dtype=np.float64).reshape(len(rows), len(STATE_FIELDS)).T
+    return StateArrays(**dict(zip(STATE_FIELDS, cols)))
 
 
 def _wrap(angle: float) -> float:

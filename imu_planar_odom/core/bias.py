@@ -8,9 +8,9 @@ deviation <= ``rest_gyro_std_max`` and a mean magnitude <= ``rest_gyro_bias_max`
 a constant rate reads steady, but it is not rest; a constant velocity cannot be told from rest).
 A window that is not still slides on sample by sample; calibration never averages motion.
 
-The same decision is available streaming (:class:`RestWindowEstimator`, used by the node) and
-over arrays (:func:`find_rest_window`, used offline); both report a :class:`RestBias`.
-This module is one replaceable piece: the pipeline only needs a :class:`RestBias`.
+:class:`RestWindowEstimator` decides sample by sample (the node, and the offline tools through
+the same pipeline) and reports a :class:`RestBias`. This module is one replaceable piece: the
+pipeline only needs a :class:`RestBias`.
 """
 
 from __future__ import annotations
@@ -215,109 +215,3 @@ class RestWindowEstimator:
         except FaceDownError:
             self.reset()
             raise
-
-
-#: Samples :func:`find_rest_window` looks at first; it looks at four times more each time it
-#: finds no window there (the rest usually comes first: an hour is not summed for 3 s of rest).
-FIRST_LOOK = 16384
-
-
-def find_rest_window(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
-                     cfg: TrackerConfig) -> tuple[int, RestBias | None, list[str]]:
-    """
-    Find the first still window: the batch twin of the estimator inside the pipeline.
-
-    Decides like :class:`RestWindowEstimator` fed the same samples with a reset at every stamp
-    gap longer than ``max_dt`` and after every face-down refusal, using cumulative sums over
-    the array (computed once: a long face-down stretch costs linear time).
-
-    A window's decision depends only on the samples up to its end, so the search runs on a
-    prefix of :data:`FIRST_LOOK` samples first, then on four times longer ones: a window found
-    in a prefix is the one the whole array gives (the same sums, bit for bit).
-
-    :param stamp_ns: (N,) int64 strictly increasing stamps, ns.
-    :param accel: (N, 3) m/s², phone frame.
-    :param gyro: (N, 3) rad/s, phone frame.
-    :returns: (index of the window's last sample, its biases, face-down refusal messages);
-        (N, None, refusals) when no still window exists.
-    """
-    n = stamp_ns.shape[0]
-    look = FIRST_LOOK
-    while True:
-        end = min(look, n)
-        found, bias, refusals = _first_rest_window(stamp_ns[:end], accel[:end], gyro[:end],
-                                                   cfg)
-        if bias is not None:
-            return found, bias, refusals
-        if end == n:
-            return n, None, refusals
-        look *= 4
-
-
-def _first_rest_window(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
-                       cfg: TrackerConfig) -> tuple[int, RestBias | None, list[str]]:
-    """Return :func:`find_rest_window` over all of the given samples."""
-    t = stamp_ns
-    n_all = t.shape[0]
-    refusals: list[str] = []
-    if n_all == 0:
-        return 0, None, refusals
-    span = cfg.rest_duration_ns
-    data = np.concatenate([accel, gyro], axis=1)
-    shift = data[0]
-    shifted = data - shift
-    zero = np.zeros((1, 6))
-    c1 = np.concatenate([zero, np.cumsum(shifted, axis=0)])
-    c2 = np.concatenate([zero, np.cumsum(shifted * shifted, axis=0)])
-    limits = np.array([cfg.rest_accel_std_max ** 2] * 3 + [cfg.rest_gyro_std_max ** 2] * 3)
-    idx = np.arange(n_all)
-    # Oldest sample the window may keep: the latest s with t[n] - t[s] >= span, but no fewer
-    # than MIN_REST_SAMPLES samples; never before a gap (the gap's sample starts afresh).
-    base = np.minimum(np.searchsorted(t, t - span, side='right') - 1,
-                      idx - MIN_REST_SAMPLES + 1)
-    gap_start = np.zeros(n_all, dtype=np.int64)
-    gaps = np.flatnonzero(np.diff(t) > cfg.max_dt_ns) + 1
-    gap_start[gaps] = gaps
-    floor0 = np.maximum(base, np.maximum.accumulate(gap_start))
-
-    def evaluate(sel: np.ndarray, floor: int) -> tuple[np.ndarray, np.ndarray]:
-        """Return (still, window start) for the windows ending at ``sel``."""
-        s = np.maximum(floor0[sel], floor)
-        n = (sel - s + 1).astype(np.float64)
-        s1 = c1[sel + 1] - c1[s]
-        s2 = c2[sel + 1] - c2[s]
-        with np.errstate(invalid='ignore', divide='ignore'):
-            var = (s2 - s1 * s1 / n[:, None]) / (n[:, None] - 1)
-        gyro_mean = s1[:, 3:] / n[:, None] + shift[3:]
-        still = ((n >= MIN_REST_SAMPLES) & (t[sel] - t[s] >= span)
-                 & np.all(var <= limits, axis=1)
-                 & np.all(np.abs(gyro_mean) <= cfg.rest_gyro_bias_max, axis=1))
-        return still, s
-
-    still0, start0 = evaluate(idx, 0)
-    # next_still[i]: the first j >= i whose unfloored window is still (n_all if none).
-    next_still = np.minimum.accumulate(np.where(still0, idx, n_all)[::-1])[::-1]
-    next_still = np.append(next_still, n_all)
-    floor = 0
-    while True:
-        # Windows that would reach back before the floor (just after a refusal) shrink.
-        m = max(int(np.searchsorted(floor0, floor)), floor) if floor else 0
-        j, s_j = n_all, 0
-        if m > floor:
-            sel = np.arange(floor, m)
-            st, ss = evaluate(sel, floor)
-            hits = np.flatnonzero(st)
-            if hits.size:
-                j, s_j = int(sel[hits[0]]), int(ss[hits[0]])
-        if j == n_all:
-            j = int(next_still[m])
-            if j < n_all:
-                s_j = int(start0[j])
-        if j >= n_all:
-            return n_all, None, refusals
-        a, b = s_j, j + 1
-        try:
-            return j, bias_from_window(t[a:b], accel[a:b], gyro[a:b], cfg), refusals
-        except FaceDownError as err:
-            refusals.append(str(err))
-            floor = b

@@ -33,9 +33,7 @@ from collections import deque
 from dataclasses import dataclass
 import math
 
-from imu_planar_odom.core.algorithms import running
 from imu_planar_odom.core.config import TrackerConfig
-import numpy as np
 
 #: Growth of each accelerometer bias variance per second of time, (m/s²)²/s: a bias drift
 #: of about 0.2 mg per √s.
@@ -162,92 +160,6 @@ class StationaryDetector:
             return None
         return self._quiet(n)
 
-    def scan(self, stamp_ns: np.ndarray, ax: np.ndarray, ay: np.ndarray, az: np.ndarray,
-             wz: np.ndarray, a_fwd: np.ndarray, a_left: np.ndarray,
-             wz_corrected: np.ndarray) -> DetectorScan:
-        """
-        Return what :meth:`add` would return for each of these samples, without adding them.
-
-        The batch twin of :meth:`add` (same arguments, as arrays): the running sums are
-        cumulative sums over the same additions and removals in the same order, so every
-        answer and every sum is bit for bit what :meth:`add` gives. :meth:`commit` then takes
-        the first samples.
-        """
-        win = list(self._win)
-        w, k = len(win), stamp_ns.shape[0]
-        sh = self._shift
-        if sh is None:
-            sh = (float(ax[0]), float(ay[0]), float(az[0]))
-        old = np.array([row[:7] for row in win], dtype=np.float64).reshape(w, 7)
-        t_all = np.concatenate([np.array([row[0] for row in win], dtype=np.int64), stamp_ns])
-        turn_new = np.abs(wz_corrected) > self._gyro_max
-        turn_all = np.concatenate([np.array([row[7] for row in win], dtype=bool), turn_new])
-        g = np.arange(w, w + k)
-        # The pop loop: while len > MIN and t - t[start + 1] >= span, start += 1.
-        reach = np.searchsorted(t_all, stamp_ns - self._span_ns, side='right') - 1
-        start = np.maximum.accumulate(np.maximum(np.minimum(g + 1 - MIN_WINDOW_SAMPLES, reach),
-                                                 0))
-        before = np.concatenate([[0], start[:-1]])
-        pos = np.arange(k) + before  # where each addition falls among all the operations
-        after = pos + (start - before)  # the last operation of each sample
-        popped = int(start[-1])
-        # Removal of window sample p comes in the sample j that moves the start past it, just
-        # after that sample's addition and the removals before p.
-        gone_j = np.searchsorted(start, np.arange(popped), side='right')
-        gone_at = pos[gone_j] + 1 + np.arange(popped) - before[gone_j]
-
-        # The eight running sums (s1 and s2 per axis, forward and leftward body force) as the
-        # rows of one table of operations: the initial value, then per sample its addition
-        # and the removals it causes; a cumulative sum along each row adds them in order.
-        d_new = np.stack([ax - sh[0], ay - sh[1], az - sh[2]])
-        d_old = np.stack([old[:, 1] - sh[0], old[:, 2] - sh[1], old[:, 3] - sh[2]])
-        d_all = np.concatenate([d_old, d_new], axis=1)[:, :popped]
-        new = np.concatenate([d_new, d_new * d_new, np.stack([a_fwd, a_left])])
-        gone = np.concatenate([d_all, d_all * d_all, np.concatenate(
-            [np.stack([old[:, 5], old[:, 6]]), np.stack([a_fwd, a_left])], axis=1)[:, :popped]])
-        ops = np.empty((8, k + popped + 1), dtype=np.float64)
-        ops[:, 0] = self._s1 + self._s2 + self._body
-        ops[:, pos + 1] = new
-        ops[:, gone_at + 1] = -gone
-        sums = np.cumsum(ops, axis=1)[:, after + 1]
-        s1, s2, body = list(sums[0:3]), list(sums[3:6]), list(sums[6:8])
-        turns = self._turning + np.cumsum(turn_new.astype(np.int64)) - np.concatenate(
-            [[0], np.cumsum(turn_all.astype(np.int64))])[start]
-        n = (g - start + 1).astype(np.float64)
-        full = (n >= MIN_WINDOW_SAMPLES) & (stamp_ns - t_all[start] >= self._span_ns)
-        with np.errstate(divide='ignore', invalid='ignore'):
-            quiet = np.ones(k, dtype=bool)
-            for axis in range(3):
-                quiet &= (s2[axis] - s1[axis] * s1[axis] / n) / (n - 1) <= self._var_max
-        off_mean = ((np.abs(body[0]) > self._mean_max * n)
-                    | (np.abs(body[1]) > self._mean_max * n))
-        turning = turns > 0
-        still = np.where(turning | off_mean, 0, np.where(full, quiet.astype(np.int8), -1))
-        offset = ~turning & off_mean & full & quiet
-        return DetectorScan(still.astype(np.int8), offset, sh, start, n, s1, s2, body, turns,
-                            win, stamp_ns, ax, ay, az, wz, a_fwd, a_left, turn_new)
-
-    def commit(self, scan: DetectorScan, count: int) -> None:
-        """Take the first ``count`` (>= 1) samples of ``scan``, as :meth:`add` would have."""
-        j = count - 1
-        self._shift = scan.shift
-        self._s1 = [float(v[j]) for v in scan.s1]
-        self._s2 = [float(v[j]) for v in scan.s2]
-        self._body = [float(v[j]) for v in scan.body]
-        self._turning = int(scan.turns[j])
-        w = len(scan.window)
-        first = int(scan.start[j])
-        rows = scan.window[first:] if first < w else []
-        lo = max(first - w, 0)
-        rows = rows + list(zip(scan.stamp_ns[lo:count].tolist(), scan.ax[lo:count].tolist(),
-                               scan.ay[lo:count].tolist(), scan.az[lo:count].tolist(),
-                               scan.wz[lo:count].tolist(), scan.a_fwd[lo:count].tolist(),
-                               scan.a_left[lo:count].tolist(),
-                               scan.turning[lo:count].tolist()))
-        self._win = deque(rows)
-        n = float(scan.n[j])
-        self.offset = ((self._body[0] / n, self._body[1] / n) if scan.offset[j] else None)
-
     def _quiet(self, n: int) -> bool:
         """Return True when every accelerometer axis of the window is within the std limit."""
         s1, s2 = self._s1, self._s2
@@ -255,37 +167,6 @@ class StationaryDetector:
         return ((s2[0] - s1[0] * s1[0] / n) / (n - 1) <= top
                 and (s2[1] - s1[1] * s1[1] / n) / (n - 1) <= top
                 and (s2[2] - s1[2] * s1[2] / n) / (n - 1) <= top)
-
-
-@dataclass(frozen=True)
-class DetectorScan:
-    """
-    :meth:`StationaryDetector.scan` of some samples: its answers and the sums after each.
-
-    :param still: (K,) int8: 1 still, 0 not, -1 not yet known (what :meth:`~StationaryDetector.add`
-        returns as True, False, None).
-    :param offset: (K,) bool: the window is quiet and not turning but off its biases
-        (:attr:`StationaryDetector.offset` set).
-    """
-
-    still: np.ndarray
-    offset: np.ndarray
-    shift: tuple[float, float, float]
-    start: np.ndarray
-    n: np.ndarray
-    s1: list[np.ndarray]
-    s2: list[np.ndarray]
-    body: list[np.ndarray]
-    turns: np.ndarray
-    window: list[tuple[int, float, float, float, float, float, float, bool]]
-    stamp_ns: np.ndarray
-    ax: np.ndarray
-    ay: np.ndarray
-    az: np.ndarray
-    wz: np.ndarray
-    a_fwd: np.ndarray
-    a_left: np.ndarray
-    turning: np.ndarray
 
 
 @dataclass
@@ -339,18 +220,6 @@ class StillAverage:
     def add(self, stamp_ns: int, ax: float, ay: float, az: float, wz: float) -> None:
         """Add one stationary sample."""
         self._add(stamp_ns, ax, ay, az, wz, 1)
-
-    def add_many(self, first_ns: int, last_ns: int, ax: np.ndarray, ay: np.ndarray,
-                 az: np.ndarray, wz: np.ndarray) -> None:
-        """Add several stationary samples, ``first_ns`` to ``last_ns``: :meth:`add` for each."""
-        if self.n == 0:
-            self.first_ns = first_ns
-        self.n += ax.shape[0]
-        self.sx = float(running(self.sx, ax)[-1])
-        self.sy = float(running(self.sy, ay)[-1])
-        self.sz = float(running(self.sz, az)[-1])
-        self.sw = float(running(self.sw, wz)[-1])
-        self.last_ns = last_ns
 
     def remove(self, ax: float, ay: float, az: float, wz: float) -> None:
         """Take back a sample added before (it was the onset of motion, not a stop)."""

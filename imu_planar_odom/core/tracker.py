@@ -19,146 +19,30 @@ Per sample (stamps in integer ns, phone-frame m/s² and rad/s):
    the tracker starts stationary after its calibration, holds the pose with zero velocity
    while stationary (``stationary`` samples) and refines the biases at every stop.
 
-:func:`imu_planar_odom.core.offline.track_arrays` implements the same rules over arrays.
-:meth:`PlanarTracker.take` is :meth:`PlanarTracker.step`'s batch twin for the runs of samples
-between decisions (Algorithm 1 with ``zupt``), equal to it bit for bit; the offline tools use
-it, the node steps.
+:func:`imu_planar_odom.core.offline.track_arrays` runs this same :meth:`PlanarTracker.step`
+over a whole recording.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, replace
-import enum
+from dataclasses import replace
 import math
 
-from imu_planar_odom.core.algorithms import (fast_frozen_init, make_algorithm, PlanarState,
-                                             running, STATE_FIELDS)
+from imu_planar_odom.core.algorithms import make_algorithm, PlanarState
 from imu_planar_odom.core.bias import RestBias, RestWindowEstimator
 from imu_planar_odom.core.config import TrackerConfig
-from imu_planar_odom.core.covariance import (CarriedCovariance, COVARIANCE_FIELDS,
-                                             ErrorCovariance, NoiseModel, OdometryCovariance)
+from imu_planar_odom.core.covariance import ErrorCovariance, NoiseModel, OdometryCovariance
 from imu_planar_odom.core.errors import FaceDownError
 from imu_planar_odom.core.frames import axis_map
 from imu_planar_odom.core.stationary import (BIAS_RANDOM_WALK, BiasEstimate, GYRO_RANDOM_WALK,
                                              MEAN_FACTOR, SPIKE_SIGMAS, StationaryDetector,
                                              StillAverage)
-import numpy as np
+from imu_planar_odom.core.updates import Counters, Status, Update
 
 #: A phone that reads still this long, s, but off its biases is reported once.
 OFFSET_WARN_S = 2.0
 
 _isfinite = math.isfinite
-
-
-class Status(enum.Enum):
-    """What :meth:`PlanarTracker.step` did with a sample."""
-
-    CALIBRATING = 'calibrating'
-    CALIBRATED = 'calibrated'
-    INTEGRATED = 'integrated'
-    STATIONARY = 'stationary'
-    GAP = 'gap'
-    NON_FINITE = 'non_finite'
-    NOT_AFTER = 'not_after'
-    TIME_JUMP = 'time_jump'
-    FACE_DOWN = 'face_down'
-    ZERO_STAMP = 'zero_stamp'
-
-    # The members are singletons compared by identity: hash them so too (Enum hashes the name
-    # in Python, twice a sample for the node's per-status counts).
-    __hash__ = object.__hash__
-
-
-@dataclass
-class Counters:
-    """Running counts of what happened to the samples (mutable, owned by one pipeline)."""
-
-    received: int = 0
-    integrated: int = 0
-    non_finite: int = 0
-    not_after: int = 0
-    gaps: int = 0
-    time_jumps: int = 0
-    face_down: int = 0
-    zero_stamp: int = 0
-    calibrations: int = 0
-    stationary: int = 0
-    stops: int = 0
-
-    def as_dict(self) -> dict[str, int]:
-        """Return the counts by name."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
-
-
-@fast_frozen_init
-@dataclass(frozen=True)
-class Update:
-    """
-    Result of one :meth:`PlanarTracker.step`.
-
-    :param status: what happened to the sample.
-    :param stamp_ns: the sample's stamp, ns.
-    :param state: the pose after the sample, for CALIBRATED (the start pose) and INTEGRATED;
-        ``None`` otherwise.
-    :param var_xy: variance of x and of y, m² (the larger eigenvalue of their block);
-        ``var_yaw`` rad²; ``var_v`` (m/s)².
-    :param cov: the full covariance (:mod:`imu_planar_odom.core.covariance`) of the pose and
-        twist, for the states that carry a pose.
-    :param message: a sentence for the log on refusals, resets and stops, else empty.
-    :param stop: ``'begin'`` or ``'end'`` when a stop begins or ends at this sample, else
-        empty.
-    :param gap_s: for GAP, the step not integrated across, s.
-    """
-
-    status: Status
-    stamp_ns: int
-    state: PlanarState | None = None
-    var_xy: float = 0.0
-    var_yaw: float = 0.0
-    var_v: float = 0.0
-    message: str = ''
-    stop: str = ''
-    cov: OdometryCovariance | None = None
-    gap_s: float = 0.0
-
-    @property
-    def stationary(self) -> bool:
-        """
-        Return True while the pose is held by a zero-velocity update.
-
-        With ``zupt`` that is so from the calibration instant on: the rest after the window.
-        """
-        return self.status is Status.STATIONARY or (self.status is Status.CALIBRATED
-                                                    and self.stop == 'begin')
-
-
-@dataclass(frozen=True)
-class Stretch:
-    """
-    The poses of samples :meth:`PlanarTracker.take` processed at once, one row per sample.
-
-    The fields of :class:`~imu_planar_odom.core.algorithms.PlanarState` and of
-    :class:`Update` (same units), as arrays of shape (K,); ``stationary`` holds for all or
-    none of them.
-    """
-
-    stamp_ns: np.ndarray
-    x: np.ndarray
-    y: np.ndarray
-    yaw: np.ndarray
-    v: np.ndarray
-    yaw_rate: np.ndarray
-    d: np.ndarray
-    v_left: np.ndarray
-    var_xy: np.ndarray
-    var_yaw: np.ndarray
-    var_v: np.ndarray
-    cov: OdometryCovariance
-    stationary: bool
-
-    def __len__(self) -> int:
-        """Return the number of samples."""
-        return int(self.stamp_ns.shape[0])
 
 
 def aged(bias: RestBias, stamp_ns: int) -> RestBias:
@@ -218,7 +102,6 @@ class PlanarTracker:
         self._segment_v2 = 0.0
         self._segment_s1 = 0j
         self._segment_s3 = 0j
-        self._carried = CarriedCovariance()
         self._spike_bias: RestBias | None = None
         self._spike = 0.0
 
@@ -313,93 +196,6 @@ class PlanarTracker:
                 'biases are off (tilted? ~/reset calibrates again)'))
         return u
 
-    def take(self, stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray) -> Stretch | None:
-        """
-        Process the leading samples that need no decision, at once; :meth:`step` the rest.
-
-        The batch twin of :meth:`step` for the bulk of a recording with ``zupt`` and
-        Algorithm 1: a run of samples while moving (none makes the window still or off its
-        biases) or while stationary (none ends the stop), with no gap, no bad sample and no
-        stamp out of order. Every sum runs through the same additions in the same order as
-        :meth:`step` (:func:`~imu_planar_odom.core.algorithms.running`), so the poses, the
-        covariances, the counters and the state left behind are bit for bit those of
-        :meth:`step`; a test holds them equal. Anything else (calibrating, another algorithm,
-        ``zupt`` off, the sample where a stop begins or ends) takes none: call :meth:`step`.
-
-        :param stamp_ns: (K,) int64 stamps, ns, of the next samples.
-        :param accel: (K, 3) m/s², phone frame; ``gyro`` (K, 3) rad/s.
-        :returns: the poses of the samples taken (their count is ``len``), or None for none.
-        """
-        det, last, b = self._detector, self._last_ns, self.bias
-        if (det is None or b is None or last is None or self.cfg.algorithm != 1
-                or stamp_ns.shape[0] == 0):
-            return None
-        dt_ns = np.diff(stamp_ns, prepend=last)
-        ok = ((dt_ns > 0) & (dt_ns <= self._max_dt_ns)
-              & np.isfinite(accel).all(axis=1) & np.isfinite(gyro).all(axis=1))
-        k = int(np.argmin(ok)) if not ok.all() else ok.shape[0]
-        if k == 0:
-            return None
-        t = stamp_ns[:k]
-        ax, ay, az = accel[:k, 0], accel[:k, 1], accel[:k, 2]
-        wz = gyro[:k, 2]
-        m = self._map
-        a_fwd = m.fx * ax + m.fy * ay - b.a_fwd
-        a_left = m.lx * ax + m.ly * ay - b.a_left
-        wz_c = wz - b.w_z
-        scan = det.scan(t, ax, ay, az, wz, a_fwd, a_left, wz_c)
-        if self._stationary:
-            spike = self._spike_limit(b)
-            go = (scan.still != 0) & (np.abs(a_fwd) <= spike) & (np.abs(a_left) <= spike)
-        else:
-            dt = dt_ns[:k].astype(np.float64) * 1e-9
-            v, yaw = self._algo.preview(dt, a_fwd, wz_c)
-            # A stop begins where the window is still and the speed (hypot(v, 0) = |v|) low.
-            stop = (scan.still == 1) & (np.abs(v) <= self.cfg.zupt_speed)
-            go = ~stop & ~scan.offset
-        k = int(np.argmin(go)) if not go.all() else go.shape[0]
-        if k == 0:
-            return None
-        det.commit(scan, k)
-        c = self.counters
-        c.received += k
-        self._last_ns = int(t[k - 1])
-        t = t[:k]
-        if self._stationary:
-            self._still.add_many(int(t[0]), int(t[-1]), ax[:k], ay[:k], az[:k], wz[:k])
-            c.stationary += k
-            held = self._held_fields
-            cov = held['cov']
-            s = self.state
-            return Stretch(t, *(np.full(k, getattr(s, f)) for f in STATE_FIELDS),
-                           var_xy=np.full(k, held['var_xy']),
-                           var_yaw=np.full(k, held['var_yaw']), var_v=np.zeros(k),
-                           cov=OdometryCovariance(*(np.full(k, getattr(cov, f))
-                                                    for f in COVARIANCE_FIELDS)),
-                           stationary=True)
-        dt = dt[:k]
-        out, cos_y, sin_y = self._algo.step_many(dt, v[:k], yaw[:k], wz_c[:k])
-        self.state = PlanarState(x=float(out.x[-1]), y=float(out.y[-1]), yaw=float(out.yaw[-1]),
-                                 v=float(out.v[-1]), yaw_rate=float(out.yaw_rate[-1]),
-                                 d=float(out.d[-1]))
-        seg_t = running(self._segment_t, dt)
-        e_re = running(self._segment_e.real, dt * cos_y)
-        e_im = running(self._segment_e.imag, dt * sin_y)
-        tau = dt * seg_t
-        self._segment_t = float(seg_t[-1])
-        self._segment_e = complex(float(e_re[-1]), float(e_im[-1]))
-        self._segment_v2 = float(running(self._segment_v2, dt * dt)[-1])
-        self._segment_s1 = complex(float(running(self._segment_s1.real, tau * cos_y)[-1]),
-                                   float(running(self._segment_s1.imag, tau * sin_y)[-1]))
-        self._segment_s3 = complex(float(running(self._segment_s3.real, dt * e_re)[-1]),
-                                   float(running(self._segment_s3.imag, dt * e_im)[-1]))
-        cov = self._cov.step_many(dt, out.v, cos_y, sin_y)
-        c.integrated += k
-        self._offset_since = None
-        return Stretch(t, out.x, out.y, out.yaw, out.v, out.yaw_rate, out.d, np.zeros(k),
-                       var_xy=cov.var_xy_each(), var_yaw=cov.yaw_yaw,
-                       var_v=cov.v_v, cov=cov, stationary=False)
-
     def _spike_limit(self, b: RestBias) -> float:
         """Return the specific force, m/s², that ends a stop with biases ``b`` (cached)."""
         if self._spike_bias is not b:  # once per set of biases, not per sample
@@ -421,7 +217,7 @@ class PlanarTracker:
             # velocity error δ_b·Σdt·e^{i·alpha}).
             self._segment_s1 += dt * self._segment_t * u
             self._segment_s3 += dt * self._segment_e
-        cov = self._cov.step(dt, state)
+        cov = self._cov.step(dt, state, a_fwd, a_left)
         self.state = state
         self.counters.integrated += 1
         return Update(Status.INTEGRATED, stamp_ns, state, float(cov.var_xy),
@@ -443,12 +239,19 @@ class PlanarTracker:
         self._held_fields = {'var_xy': float(cov.var_xy), 'var_yaw': float(cov.yaw_yaw),
                              'var_v': 0.0, 'cov': cov}
 
-    def _start_segment(self, state: PlanarState) -> None:
-        """Start integrating from ``state`` at rest with the current biases."""
+    def _start_segment(self, state: PlanarState, fresh: bool) -> None:
+        """
+        Start integrating from ``state`` at rest with the current biases.
+
+        :param fresh: the pose is known exactly (a calibration); else its covariance carries.
+        """
         cfg = self.cfg
         self._algo = make_algorithm(cfg.algorithm, state, cfg.min_speed)
-        self._cov = ErrorCovariance(NoiseModel.from_bias(self.bias, cfg.algorithm,
-                                                         cfg.min_speed), state, self._carried)
+        model = NoiseModel.from_bias(self.bias, cfg.algorithm, cfg.min_speed)
+        if fresh:
+            self._cov = ErrorCovariance(model, state)
+        else:
+            self._cov.restart(model, state)
         self._set_rest_cov(self._cov.current)
         self._segment_t = 0.0
         self._segment_e = 0j
@@ -461,14 +264,14 @@ class PlanarTracker:
         c = self.counters
         c.stops += 1
         s = u.state
-        self._set_rest_cov(self._cov.zupt())
-        self._carried = CarriedCovariance(self._cov.carried().pose)
         changes, shift = self._velocity_correction(s, u.stamp_ns)
         self._stop_begin_ns = u.stamp_ns
         held = self._held(s)
-        if self.cfg.zupt_pose_correction and shift:
+        corrected = bool(self.cfg.zupt_pose_correction and shift)
+        if corrected:
             held = replace(held, x=held.x - shift.real, y=held.y - shift.imag)
             changes += f'; pose corrected by {abs(shift):.4f} m for that drift'
+        self._set_rest_cov(self._cov.zupt(conditioned=corrected))
         self.state = held
         self._stationary = True
         self._still = StillAverage()
@@ -554,7 +357,7 @@ class PlanarTracker:
         self._initial_rest = False
         self._apply_estimates()
         b = self.bias = replace(self.bias, samples=self.bias.samples + n, end_ns=stamp_ns)
-        self._start_segment(self.state)
+        self._start_segment(self.state, fresh=False)
         self._detector.reset()
         # Replay the window's held samples from its oldest on: the motion's onset (only those
         # held since the stop began; the ones before it were integrated already).
@@ -576,13 +379,13 @@ class PlanarTracker:
         if initial:
             message = (f'moving: the rest after calibration lasted {span:.2f} s (biases from '
                        'the rest window)')
-            return Update(u.status, stamp_ns, u.state, u.var_xy, u.var_yaw, u.var_v, message,
-                          stop='end', cov=u.cov)
-        message = (f'stop ended after {n} still samples ({span:.2f} s): bias a_fwd '
-                   f'{b.a_fwd - before.a_fwd:+.5f}, a_left '
-                   f'{b.a_left - before.a_left:+.5f} m/s², w_z {b.w_z - before.w_z:+.6f} rad/s; '
-                   f'now a_fwd={b.a_fwd:+.5f}±{b.a_fwd_se:.5f}, a_left={b.a_left:+.5f}±'
-                   f'{b.a_left_se:.5f} m/s², w_z={b.w_z:+.6f}±{b.w_z_se:.6f} rad/s{note}')
+        else:
+            message = (f'stop ended after {n} still samples ({span:.2f} s): bias a_fwd '
+                       f'{b.a_fwd - before.a_fwd:+.5f}, a_left '
+                       f'{b.a_left - before.a_left:+.5f} m/s², w_z '
+                       f'{b.w_z - before.w_z:+.6f} rad/s; now a_fwd={b.a_fwd:+.5f}±'
+                       f'{b.a_fwd_se:.5f}, a_left={b.a_left:+.5f}±{b.a_left_se:.5f} m/s², '
+                       f'w_z={b.w_z:+.6f}±{b.w_z_se:.6f} rad/s{note}')
         return Update(u.status, stamp_ns, u.state, u.var_xy, u.var_yaw, u.var_v, message,
                       stop='end', cov=u.cov)
 
@@ -616,8 +419,7 @@ class PlanarTracker:
         self.counters.calibrations += 1
         start = PlanarState(yaw=cfg.initial_yaw)
         self.state = start
-        self._carried = CarriedCovariance()
-        self._start_segment(start)
+        self._start_segment(start, fresh=True)
         if self._detector is not None:
             self._estimates = [
                 BiasEstimate(bias.a_fwd, bias.a_fwd_se ** 2, BIAS_RANDOM_WALK, stamp_ns),

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-from imu_planar_odom.core.algorithms import ALGORITHMS, PlanarState
+from imu_planar_odom.core.algorithms import integrate, PlanarState
 from imu_planar_odom.core.bias import RestBias
 from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.frames import axis_map
@@ -305,7 +305,6 @@ def integrate_fit(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
         moving |= sel
     cols = {k: np.zeros(n) for k in ('x', 'y', 'yaw', 'v', 'v_left', 'yaw_rate', 'd')}
     state = PlanarState(yaw=cfg.initial_yaw)
-    algo = ALGORITHMS[cfg.algorithm]
     k = 0
     edges = np.flatnonzero(np.diff(np.concatenate([[False], moving, [False]]).astype(np.int8)))
     bounds = list(zip(edges[::2], edges[1::2]))
@@ -314,12 +313,10 @@ def integrate_fit(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
             cols[name][k:a] = getattr(state, name)
         if a >= n:
             break
-        out = algo.batch(dt[a:b], fwd[a:b] - b_fwd[a:b], left[a:b] - b_left[a:b], wz[a:b],
-                         replace(state, v=0.0, v_left=0.0, yaw_rate=0.0), cfg.min_speed)
-        for name in ('x', 'y', 'yaw', 'v', 'yaw_rate', 'd'):
+        out = integrate(cfg.algorithm, dt[a:b], fwd[a:b] - b_fwd[a:b], left[a:b] - b_left[a:b],
+                        wz[a:b], replace(state, v=0.0, v_left=0.0, yaw_rate=0.0), cfg.min_speed)
+        for name in ('x', 'y', 'yaw', 'v', 'v_left', 'yaw_rate', 'd'):
             cols[name][a:b] = getattr(out, name)
-        if out.v_left is not None:
-            cols['v_left'][a:b] = out.v_left
         state = PlanarState(x=float(out.x[-1]), y=float(out.y[-1]), yaw=float(out.yaw[-1]),
                             d=float(out.d[-1]))
         k = b

@@ -11,8 +11,9 @@ keep-last 10, automatic liveliness and the "infinite" deadline, lifespan and lea
 rosbag2 records from a default publisher (``RMW_DURATION_INFINITE`` = 9223372036 s
 854775807 ns). With no profile ``ros2 bag play`` falls back to its own default.
 
-Every write goes through :func:`~imu_planar_odom.io.atomic.atomic_output_dir`: a failed or
-interrupted write leaves nothing at the output path.
+Every write goes through
+:func:`~imu_planar_odom.io.signals_and_staging.atomic_output_dir`: a failed or interrupted
+write leaves nothing at the output path.
 """
 
 from __future__ import annotations
@@ -24,11 +25,11 @@ import math
 from pathlib import Path
 import re
 
-from imu_planar_odom.io.atomic import atomic_output_dir
 from imu_planar_odom.io.errors import OptionError, OutputError
 from imu_planar_odom.io.imu_cdr_pack import pack_imu_payloads
 from imu_planar_odom.io.noise import estimate_rest_covariance_rows
 from imu_planar_odom.io.recording import ImuRows, MAX_STAMP_NS
+from imu_planar_odom.io.signals_and_staging import atomic_output_dir
 import numpy as np
 from rosbags.interfaces import (
     Qos,

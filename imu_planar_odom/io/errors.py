@@ -52,8 +52,9 @@ class TerminatedError(BaseException):
     The process received SIGTERM (or another terminating signal) while writing output.
 
     Derives from :class:`BaseException`, like :class:`KeyboardInterrupt`, so ``except Exception``
-    cleanup code does not swallow it; :func:`imu_planar_odom.io.atomic.atomic_output_dir` raises
-    it from its signal handler and removes the partial output before it propagates.
+    cleanup code does not swallow it; the handler of
+    :func:`imu_planar_odom.io.signals_and_staging.signals_raise` raises it, and the staged
+    output is removed before it propagates.
 
     :param signum: the signal number received (e.g. 15 for SIGTERM).
     """

@@ -21,8 +21,9 @@ A simulated recording written here goes through the same readers as a real one
     the Android columns (platform ``android``, standardisation ``false``).
 
 The stamps the readers will compute from the text are returned in :class:`PhoneExport`, so a
-test can compare a read recording with what was written exactly. The folder is written with
-:func:`~imu_planar_odom.io.atomic.atomic_output_dir`: nothing half-written is left behind.
+test can compare a read recording with what was written exactly. The folder is written
+with :func:`~imu_planar_odom.io.signals_and_staging.atomic_output_dir`: nothing half-written
+is left behind.
 """
 
 from __future__ import annotations
@@ -32,9 +33,9 @@ from datetime import datetime, timezone
 from decimal import Decimal
 from pathlib import Path
 
-from imu_planar_odom.io.atomic import atomic_output_dir
 from imu_planar_odom.io.errors import OptionError
 from imu_planar_odom.io.phone_csv.options import STANDARD_GRAVITY
+from imu_planar_odom.io.signals_and_staging import atomic_output_dir
 import numpy as np
 
 #: The apps :func:`write_phone_export` writes.

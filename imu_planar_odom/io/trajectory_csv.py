@@ -19,9 +19,9 @@ from pathlib import Path
 import tempfile
 
 from imu_planar_odom.core.offline import Trajectory
-from imu_planar_odom.io.atomic import check_output
 from imu_planar_odom.io.csv_text import fixed_cells, int_cells, join_rows, stamp_cells
 from imu_planar_odom.io.errors import InputError, OutputError
+from imu_planar_odom.io.signals_and_staging import check_output
 import numpy as np
 
 HEADER = 't,x,y,yaw,v,d'

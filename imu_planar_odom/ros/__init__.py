@@ -1,1 +1,1 @@
-"""Thin ROS 2 glue: the ``tracker`` node, message conversions and its parameters."""
+"""Thin ROS 2 glue: the nodes, message conversions and the Odometry covariance layout."""

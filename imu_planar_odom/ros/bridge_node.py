@@ -31,11 +31,11 @@ from imu_planar_odom.bridge.pipeline import BridgePipeline
 from imu_planar_odom.bridge.push_server import PushServer, PushServerConfig
 from imu_planar_odom.bridge.sensorlogger_push import PushParser
 from imu_planar_odom.core.health import ERROR, OK, SILENCE_S, WARN
-from imu_planar_odom.ros.bridge_params import check_param, PARAMS
+from imu_planar_odom.params.bridge import check_param, PARAMS
+from imu_planar_odom.params.guard import check_overrides
 from imu_planar_odom.ros.conversions import fill_imu, new_imu
 from imu_planar_odom.ros.diagnostics import diagnostic_array, LevelLog, TOPIC as DIAGNOSTICS
 from imu_planar_odom.ros.errors import StartupError
-from imu_planar_odom.ros.param_guard import check_overrides
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data, QoSHistoryPolicy, QoSProfile
@@ -109,7 +109,7 @@ class PhoneBridgeNode(Node):
         Declare and check the parameters, start the source; see the module docstring.
 
         :param kwargs: passed to :class:`rclpy.node.Node`, but ``param_sources`` (where the
-            overrides came from: :class:`~imu_planar_odom.ros.param_guard.ParamSources`).
+            overrides came from: :class:`~imu_planar_odom.params.guard.ParamSources`).
         :raises StartupError: a parameter is invalid or unknown, or the source cannot start.
         """
         sources = kwargs.pop('param_sources', None)

@@ -14,19 +14,19 @@ Topics (relative, remap as usual):
 - ``~/reset`` (srv, std_srvs/Trigger): back to calibration, pose to the origin.
 
 All numerics live in :class:`imu_planar_odom.core.tracker.PlanarTracker`; this class only
-translates messages and parameters.
+translates messages and parameters. Per message it writes the Odometry into its serialised
+form (:class:`~imu_planar_odom.ros.conversions.SerializedOdometry`) and publishes the bytes;
+parameters are read into attributes when they change, and nothing is logged unless something
+happened.
 
-Per message the node does what the sample needs and no more (issue 10): one Odometry kept
-serialised and filled in place (:class:`~imu_planar_odom.ros.conversions.SerializedOdometry`:
-the constant fields once, pose and covariance only when they changed, published as bytes),
-parameters read into attributes when they change, nothing logged unless something happened.
-
-Its publishers and its subscription have **no QoS event handlers**: rclpy's executor visits
-every waitable of a node in every wait, so at 1 kHz each one costs CPU per message whether or
-not an event ever comes. Instead each diagnostics pass (:meth:`TrackerNode.diagnostics`, every
-``diagnostic_period``) checks the graph for endpoints on the node's topics whose QoS or type
-cannot match (``qos_check_compatible``), counts the Imu publishers among them (``incompatible
-QoS publishers``) and logs each once, as rclpy's default handlers would have at once.
+One QoS event handler, where a mismatch loses data: rclpy's executor visits every handler in
+every wait, about 10 µs per handler and message at 1 kHz whether an event comes or not. On
+``imu``, an Imu publisher whose QoS is incompatible with ``imu_qos`` is counted
+(``incompatible QoS publishers`` in ``/diagnostics``) and logged at once (rclpy's
+requested-incompatible-QoS event). The publishers register none: a subscriber that asks for
+more than they offer is told so by its own node's default handler. Fast DDS raises no
+incompatible-type event (a publisher of another type just never matches), so none is
+registered.
 
 The executor is rclpy's default (``rclpy.spin``, :mod:`imu_planar_odom.cli.node_main`). The
 experimental ``EventsExecutor`` of rclpy 7.1.6 was tried: with this node it spun at 100 % of a
@@ -35,65 +35,38 @@ core before the first message, took none, and ignored SIGINT and SIGTERM.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 import time
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TransformStamped
 from imu_planar_odom.core.config import TrackerConfig
-from imu_planar_odom.core.covariance import NoiseModel, yaw_rate_variance
 from imu_planar_odom.core.errors import ConfigError
 from imu_planar_odom.core.health import assess, InputMonitor, Situation
 from imu_planar_odom.core.tracker import PlanarTracker, Status, Update
+from imu_planar_odom.params.tracker import BY_NAME, check_param, PARAMS
 from imu_planar_odom.ros.conversions import ns_to_stamp, SerializedOdometry, yaw_to_quaternion
+from imu_planar_odom.ros.declare import declare_tracker_parameters
 from imu_planar_odom.ros.diagnostics import diagnostic_array, LevelLog, TOPIC as DIAGNOSTICS
 from imu_planar_odom.ros.errors import StartupError
-from imu_planar_odom.ros.param_guard import check_overrides
-from imu_planar_odom.ros.params import BY_NAME, check_param, PARAMS, ParamSpec
+from imu_planar_odom.ros.odometry_layout import pose_trace
 from imu_planar_odom.ros.path_buffer import PathBuffer
 from nav_msgs.msg import Odometry, Path
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
-from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
-                              ParameterException)
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.event_handler import (PublisherEventCallbacks, QoSRequestedIncompatibleQoSInfo,
+                                 SubscriptionEventCallbacks)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import qos_check_compatible, qos_profile_sensor_data, QoSCompatibility
-from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
+from rclpy.qos import qos_policy_name_from_kind, qos_profile_sensor_data, QoSDurabilityPolicy
+from rclpy.qos import QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 _THROTTLE_S = 5.0
 _monotonic_ns = time.monotonic_ns
-
-
-def _quiet_pub() -> PublisherEventCallbacks:
-    """Return publisher event callbacks that create no handler (see the module docstring)."""
-    return PublisherEventCallbacks(use_default_callbacks=False)
-
-
-def _type_name(msg_type: type) -> str:
-    """Return the ROS name of a message class, e.g. ``sensor_msgs/msg/Imu``."""
-    return f'{msg_type.__module__.split(".")[0]}/msg/{msg_type.__name__}'
-
-
-def _descriptor(spec: ParamSpec) -> ParameterDescriptor:
-    """Return the ROS descriptor of one parameter: description, unit, range, read-only."""
-    unit = f' [{spec.unit}]' if spec.unit else ''
-    choices = f' One of: {", ".join(spec.choices)}.' if spec.choices else ''
-    d = ParameterDescriptor(description=f'{spec.description}{unit}.{choices}',
-                            read_only=spec.read_only)
-    if spec.low is not None and not isinstance(spec.default, bool):
-        if isinstance(spec.default, int):
-            d.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high),
-                                            step=1)]
-        else:
-            d.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
-                                                         to_value=float(spec.high), step=0.0)]
-    return d
+#: The publishers without QoS event handlers (see the module docstring).
+_NO_EVENTS = PublisherEventCallbacks(use_default_callbacks=False)
 
 
 class TrackerNode(Node):
@@ -105,33 +78,14 @@ class TrackerNode(Node):
 
         :param kwargs: passed to :class:`rclpy.node.Node` (``context``,
             ``parameter_overrides``, ...), but ``param_sources``
-            (:class:`~imu_planar_odom.ros.param_guard.ParamSources`: where the overrides
+            (:class:`~imu_planar_odom.params.guard.ParamSources`: where the overrides
             came from, to tell a shared ``/**`` params file from a typo).
         :raises StartupError: a parameter is invalid or unknown, or ``publish_tf`` without
             tf2_ros.
         """
         sources = kwargs.pop('param_sources', None)
         super().__init__('tracker', **kwargs)
-        self._values: dict[str, Any] = {}
-        for spec in PARAMS:
-            try:
-                value = self.declare_parameter(spec.name, spec.default,
-                                               _descriptor(spec)).value
-            except (InvalidParameterTypeException, InvalidParameterValueException,
-                    ParameterException) as err:
-                hint = (f' (write {spec.name}:={float(spec.default)!r} style floats)'
-                        if isinstance(spec.default, float) and 'INTEGER' in str(err) else '')
-                raise StartupError(f'parameter {spec.name}: {_one_line(err)}{hint}') from err
-            problem = check_param(spec.name, value)
-            if problem:
-                raise StartupError(f'parameter {problem}')
-            self._values[spec.name] = value
-        refused, warnings = check_overrides(self._parameter_overrides, self._values,
-                                            self.get_name(), sources)
-        if refused:
-            raise StartupError(refused)
-        for line in warnings:
-            self.get_logger().warning(line)
+        self._values: dict[str, Any] = declare_tracker_parameters(self, sources)
         self._start_bias = self._read_bias_file()
         try:
             self._tracker = PlanarTracker(self._core_config(self._values), self._start_bias)
@@ -140,18 +94,17 @@ class TrackerNode(Node):
         self._tf = self._make_tf_broadcaster() if self._values['publish_tf'] else None
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._odom = SerializedOdometry(self._values['odom_frame'], self._values['base_frame'])
-        self._odom_pub = self.create_publisher(Odometry, 'odom', 50, event_callbacks=_quiet_pub())
-        self._path_pub = self.create_publisher(Path, 'path', 5, event_callbacks=_quiet_pub())
+        self._odom_pub = self.create_publisher(Odometry, 'odom', 50, event_callbacks=_NO_EVENTS)
+        self._path_pub = self.create_publisher(Path, 'path', 5, event_callbacks=_NO_EVENTS)
         latched = QoSProfile(depth=1, durability=QoSDurabilityPolicy.TRANSIENT_LOCAL,
                              reliability=QoSReliabilityPolicy.RELIABLE)
         self._stationary_pub = self.create_publisher(Bool, '~/stationary', latched,
-                                                     event_callbacks=_quiet_pub())
+                                                     event_callbacks=_NO_EVENTS)
         self._stationary: bool | None = None
         self._monitor = InputMonitor()
         self._counts = dict.fromkeys(Status, 0)
         self._frame_id: str | None = None
         self._incompatible_qos = 0
-        self._graph_refused: set[tuple[int, ...]] = set()
         self._last_gap_s: float | None = None
         self._calibration_rate: float | None = None
         self._calibrating_since: int | None = None
@@ -159,11 +112,12 @@ class TrackerNode(Node):
         self._frame_warned = False
         self._period_snapshot = (0, 0)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, 10,
-                                               event_callbacks=_quiet_pub())
+                                               event_callbacks=_NO_EVENTS)
         self._level_log = LevelLog(self.get_logger(), 'tracker')
         self._sub = self.create_subscription(
             Imu, 'imu', self._on_imu, self._imu_qos(),
-            event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+            event_callbacks=SubscriptionEventCallbacks(
+                incompatible_qos=self._on_incompatible_qos, use_default_callbacks=False))
         self._take_values()
         self._diag_timer = self.create_timer(self._values['diagnostic_period'],
                                              self._publish_diagnostics)
@@ -314,8 +268,7 @@ class TrackerNode(Node):
     def _publish_state(self, u: Update) -> None:
         """Publish Odometry (and tf) for one pose; append it to the path when far enough."""
         s = u.state
-        self._odom_pub.publish(self._odom.fill(u.stamp_ns, s, u.var_xy, u.var_yaw, u.var_v,
-                                               u.cov))
+        self._odom_pub.publish(self._odom.fill(u.stamp_ns, s, u.cov))
         if self._tf is not None:
             self._send_tf(u.stamp_ns, s)
         self._path_latest = (u.stamp_ns, s)
@@ -346,9 +299,6 @@ class TrackerNode(Node):
             self._calibration_rate = (bias.samples - 1) / ((bias.end_ns - bias.start_ns) * 1e-9)
         log.info(f'calibrated: {u.message}')
         self._write_bias_file(u.stamp_ns)
-        cfg = self._tracker.cfg
-        self._odom.set_yaw_rate_variance(yaw_rate_variance(
-            NoiseModel.from_bias(bias, cfg.algorithm, cfg.min_speed)))
         if bias is not None and bias.tilt_exceeded:
             log.warning(f'phone tilted {bias.tilt_deg:.1f} deg > max_tilt_deg '
                         f'{self._values["max_tilt_deg"]:g} deg: gravity leaks into a_x, a_y '
@@ -365,72 +315,14 @@ class TrackerNode(Node):
                 f'Imu frame_id {frame_id!r} differs from the first one, {self._frame_id!r}: '
                 'two IMUs on one topic? The samples are used as they come (warned once)')
 
-    def _check_graph(self) -> None:
-        """
-        Count and log, once each, endpoints on our topics that cannot match ours.
-
-        What rclpy's default QoS event handlers would report (the node has none; see the module
-        docstring): an Imu publisher whose QoS the subscription refuses (counted as
-        ``incompatible QoS publishers``) or of another type, and a subscriber of ``odom``,
-        ``path``, ``~/stationary`` or ``/diagnostics`` that asks for a QoS they do not offer or
-        has another type.
-        """
-        log = self.get_logger()
-        sub = self._sub
-        imu_type = _type_name(sub.msg_type)
-        for info, reason in self._refused(sub.topic_name, imu_type, we_publish=False):
-            if reason is None:
-                log.warning(f'a publisher on {sub.topic_name} has type {info.topic_type}, not '
-                            f'{imu_type}: none of its messages arrive')
-                continue
-            self._incompatible_qos += 1
-            log.warning(
-                f'a publisher on {sub.topic_name} offers a QoS incompatible with imu_qos '
-                f'{self._values["imu_qos"]!r} ({reason}): none of its messages '
-                f'arrive ({self._incompatible_qos} so far)')
-        for pub in (self._odom_pub, self._path_pub, self._stationary_pub, self._diag_pub):
-            type_name = _type_name(pub.msg_type)
-            for info, reason in self._refused(pub.topic_name, type_name, we_publish=True):
-                problem = (f'has type {info.topic_type}, not {type_name}' if reason is None
-                           else f'asks for a QoS the tracker does not offer ({reason})')
-                log.warning(f'a subscriber of {pub.topic_name} {problem}: it gets no messages')
-
-    def _refused(self, topic: str, type_name: str, we_publish: bool
-                 ) -> Iterator[tuple[Any, str | None]]:
-        """
-        Yield the endpoints on ``topic`` newly found unable to match ours, each once.
-
-        :param we_publish: True for our publisher and the other side's subscribers, False for
-            our subscription and the other side's publishers.
-        :returns: per refused endpoint its graph entry and the QoS reason, or None when its
-            type is not ``type_name``.
-        """
-        ours_of, theirs_of = ((self.get_publishers_info_by_topic,
-                               self.get_subscriptions_info_by_topic) if we_publish else
-                              (self.get_subscriptions_info_by_topic,
-                               self.get_publishers_info_by_topic))
-        # Our own QoS as the graph reports it (defaults filled in as the other side's are).
-        ours = self._own_endpoint(ours_of(topic))
-        for info in (theirs_of(topic) if ours else ()):
-            gid = tuple(info.endpoint_gid)
-            if gid in self._graph_refused:
-                continue
-            reason = None
-            if info.topic_type == type_name:
-                offered, requested = (ours, info) if we_publish else (info, ours)
-                compatible, why = qos_check_compatible(offered.qos_profile,
-                                                       requested.qos_profile)
-                if compatible != QoSCompatibility.ERROR:
-                    continue
-                reason = _one_line(why)
-            self._graph_refused.add(gid)
-            yield info, reason
-
-    def _own_endpoint(self, infos: list[Any]) -> Any:
-        """Return this node's endpoint among ``infos`` (graph entries of one topic), or None."""
-        name, namespace = self.get_name(), self.get_namespace()
-        return next((i for i in infos if i.node_name == name and i.node_namespace == namespace),
-                    None)
+    def _on_incompatible_qos(self, event: QoSRequestedIncompatibleQoSInfo) -> None:
+        """Count and log Imu publishers whose QoS the subscription cannot match (rclpy event)."""
+        self._incompatible_qos += event.total_count_change
+        policy = qos_policy_name_from_kind(event.last_policy_kind).lower()
+        self.get_logger().warning(
+            f'a publisher on {self._sub.topic_name} offers a QoS incompatible with imu_qos '
+            f'{self._values["imu_qos"]!r} ({policy}): none of its messages arrive '
+            f'({self._incompatible_qos} so far)')
 
     def _state_name(self) -> str:
         """Return the diagnostic state: waiting for data, calibrating, stationary, tracking."""
@@ -442,7 +334,6 @@ class TrackerNode(Node):
 
     def diagnostics(self) -> tuple[int, str, dict[str, object]]:
         """Return the level, message and key-values of ``/diagnostics`` now."""
-        self._check_graph()
         stats = self._monitor.stats(time.monotonic_ns())
         c = self._counts
         bias = self._tracker.bias
@@ -461,7 +352,6 @@ class TrackerNode(Node):
                               face_down > last_face_down, dropped - last_dropped,
                               calibrating_s, self._refusal)
         level, message = assess(situation)
-        cov = self._odom.pose_covariance
         if bias is None:
             check = 'face-down' if face_down > last_face_down else 'not calibrated yet'
         else:
@@ -494,7 +384,7 @@ class TrackerNode(Node):
             'last gap [s]': self._last_gap_s,
             'time since last message [s]': stats.silent_s,
             'incompatible QoS publishers': self._incompatible_qos,
-            'pose covariance trace x+y+yaw': (cov[0] + cov[7] + cov[35]
+            'pose covariance trace x+y+yaw': (pose_trace(self._odom.pose_covariance)
                                               if bias is not None else None),
         }
         return level, message, values
@@ -587,8 +477,3 @@ class TrackerNode(Node):
     def tracker(self) -> PlanarTracker:
         """Return the core pipeline (for tests and diagnostics)."""
         return self._tracker
-
-
-def _one_line(err: Exception) -> str:
-    """Return an exception's text on one line."""
-    return ' '.join(str(err).split())

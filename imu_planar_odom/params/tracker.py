@@ -5,6 +5,8 @@ The table declares them, documents them, validates live changes, and checks
 ``config/tracker.yaml``.
 
 Core parameters mirror :class:`imu_planar_odom.core.config.TrackerConfig` field by field.
+:class:`ParamSpec`, :func:`check_number`, :func:`yaml_text` and :func:`help_table` serve the
+bridge's table too (:mod:`imu_planar_odom.params.bridge`).
 """
 
 from __future__ import annotations
@@ -154,7 +156,7 @@ YAML_HEADER = """\
 # Units in brackets. Frames: phone (imu_link) x right edge, y top edge, z out of the
 # screen; base_link x forward, y left, z up; odom = base_link when integration starts.
 # test/test_params_yaml.py keeps this file equal to the declared parameters
-# (regenerate it with: python -m imu_planar_odom.ros.params > config/tracker.yaml).
+# (regenerate it with: python -m imu_planar_odom.params.tracker > config/tracker.yaml).
 /**:
   ros__parameters:
 """

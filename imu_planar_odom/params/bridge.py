@@ -12,8 +12,8 @@ import math
 
 from imu_planar_odom.bridge.clock import MODES
 from imu_planar_odom.bridge.sensorlogger_push import PLATFORMS
-from imu_planar_odom.ros.params import (check_number, help_table, ParamSpec, QOS_CHOICES,
-                                        yaml_text)
+from imu_planar_odom.params.tracker import (check_number, help_table, ParamSpec, QOS_CHOICES,
+                                            yaml_text)
 
 #: Where the samples come from.
 SOURCES = ('sensorlogger', 'phyphox')
@@ -81,7 +81,7 @@ YAML_HEADER = """\
 # Publishes sensor_msgs/Imu on `imu` in the phone frame (x right edge, y top edge, z out of
 # the screen; m/s^2 with gravity, +9.81 on z face-up; rad/s), as csv2bag writes them.
 # test/test_params_yaml.py keeps this file equal to the declared parameters
-# (regenerate it with: python -m imu_planar_odom.ros.bridge_params > config/phone_bridge.yaml).
+# (regenerate it with: python -m imu_planar_odom.params.bridge > config/phone_bridge.yaml).
 /**:
   ros__parameters:
 """

@@ -1,0 +1,69 @@
+"""
+Declare the ``tracker`` node's parameters from its table (:mod:`imu_planar_odom.params`).
+
+Each parameter gets a ROS descriptor (description with unit and choices, the range for numbers,
+read-only), its value is checked against the table, and the overrides the node does not
+declare are refused or warned about (:mod:`imu_planar_odom.params.guard`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from imu_planar_odom.params.guard import check_overrides, ParamSources
+from imu_planar_odom.params.tracker import check_param, PARAMS, ParamSpec
+from imu_planar_odom.ros.errors import StartupError
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                              ParameterException)
+from rclpy.node import Node
+
+
+def descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """Return the ROS descriptor of one parameter: description, unit, range, read-only."""
+    unit = f' [{spec.unit}]' if spec.unit else ''
+    choices = f' One of: {", ".join(spec.choices)}.' if spec.choices else ''
+    d = ParameterDescriptor(description=f'{spec.description}{unit}.{choices}',
+                            read_only=spec.read_only)
+    if spec.low is not None and not isinstance(spec.default, bool):
+        if isinstance(spec.default, int):
+            d.integer_range = [IntegerRange(from_value=int(spec.low), to_value=int(spec.high),
+                                            step=1)]
+        else:
+            d.floating_point_range = [FloatingPointRange(from_value=float(spec.low),
+                                                         to_value=float(spec.high), step=0.0)]
+    return d
+
+
+def declare_tracker_parameters(node: Node, sources: ParamSources | None) -> dict[str, Any]:
+    """
+    Declare every parameter of the table on ``node``; return name -> value.
+
+    :param sources: where the overrides came from (None: all explicit).
+    :raises StartupError: a value of the wrong type or out of range, or an unknown override.
+    """
+    values: dict[str, Any] = {}
+    for spec in PARAMS:
+        try:
+            value = node.declare_parameter(spec.name, spec.default, descriptor(spec)).value
+        except (InvalidParameterTypeException, InvalidParameterValueException,
+                ParameterException) as err:
+            hint = (f' (write {spec.name}:={float(spec.default)!r} style floats)'
+                    if isinstance(spec.default, float) and 'INTEGER' in str(err) else '')
+            raise StartupError(f'parameter {spec.name}: {one_line(err)}{hint}') from err
+        problem = check_param(spec.name, value)
+        if problem:
+            raise StartupError(f'parameter {problem}')
+        values[spec.name] = value
+    refused, warnings = check_overrides(node._parameter_overrides, values, node.get_name(),
+                                        sources)
+    if refused:
+        raise StartupError(refused)
+    for line in warnings:
+        node.get_logger().warning(line)
+    return values
+
+
+def one_line(err: Exception) -> str:
+    """Return an exception's text on one line."""
+    return ' '.join(str(err).split())
