@@ -46,9 +46,10 @@ docs: demo
 	cp $(OUT)/demo/fig8_lego_trajectories.png $(OUT)/demo/fig9_wheel.png docs/
 	$(PY) -c "import re, pathlib; r = pathlib.Path('README.md'); t = pathlib.Path('$(OUT)/demo/accuracy.md').read_text().split('\n', 2)[2].replace('\n## ', '\n#### '); s = r.read_text(); a = s.index('<!-- accuracy:begin'); a = s.index('\n', a) + 1; b = s.index('<!-- accuracy:end -->'); r.write_text(s[:a] + t + s[b:])"
 
-# The issue's goals (track, csv2bag, node CPU against a relay, flat cost), then the older
-# breakdowns; ends with each ratio beside its goal (exit 1 while one is missed). About
-# 5 minutes; the one-hour data is made once in out/bench.
+# Every goal of docs/performance.md (track, csv2bag, the reader, node CPU against a relay,
+# flat cost and memory, the covariance step), the breakdowns and the full test sets; ends
+# with each ratio beside its goal (exit 1 while one is missed). The one-hour data is made
+# once in out/bench.
 benchmark: $(STAMP)
 	$(PY) benchmarks/run_all.py
 

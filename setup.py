@@ -16,10 +16,15 @@ setup(
         (f'share/{PACKAGE}/config', glob('config/*.yaml') + glob('config/*.phyphox')),
     ],
     install_requires=['setuptools', 'aiohttp>=3.9'],
+    # What only test/ imports (package.xml's test_depend, where mcap comes with
+    # mcap-ros2-support), pinned in requirements.txt.
+    extras_require={'test': ['pytest', 'hypothesis', 'mcap', 'mcap-ros2-support']},
     zip_safe=True,
     maintainer='imu_planar_odom maintainers',
     maintainer_email='maintainers@imu-planar-odom.invalid',
-    description='Planar odometry from a smartphone IMU (Umek and Kos algorithms 1 and 2).',
+    description=('Planar odometry from a smartphone IMU after Umek and Kos (Algorithms 1, 2 '
+                 'and 3): the tracker and phone_bridge nodes, and tools for phone-app '
+                 'exports and rosbag2 bags.'),
     license='Apache-2.0',
     python_requires='>=3.11',
     entry_points={

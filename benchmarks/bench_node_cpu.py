@@ -22,9 +22,8 @@ both alike, and the ratio of one run stands for the run. On two cores the three 
 fit: each subscriber takes about half a core and the feeder a third, so neither subscriber
 waits for a core for long, and the CPU counted is the work done, not time spent waiting.
 Fed one after the other instead (``--sequential``: each subscriber with a core to itself,
-the order alternating between repeats), the ratio swung between 1.01 and 1.19 over three
-repeats here, as the load of the machine changed between the runs, where three concurrent
-repeats agreed within 0.002. The ratio printed is the median of the repeats' ratios.
+the order alternating between repeats), the ratio moves with the load of the machine between
+the runs, which concurrent repeats share. The ratio printed is the median of the repeats' ratios.
 
 The feeder sleeps to absolute deadlines on the monotonic clock (message ``i`` at
 ``t0 + i ms``) and publishes late messages at once rather than skipping them; its lateness

@@ -4,7 +4,7 @@ The CPU cost of publishing the tracker's Path, per Path size: as a message and s
 For each size, a Path of that many poses is published to a matched subscriber (not spun:
 what is measured is the publishing side, the node's) as a
 ``nav_msgs/Path`` message (rclpy converts each PoseStamped to C: what the node did before) and
-as the bytes :class:`imu_planar_odom.ros.path_buffer.PathBuffer` keeps (a copy), and the CPU
+as the bytes :class:`imu_planar_odom.io.path_buffer.PathBuffer` keeps (a copy), and the CPU
 per publish and per second at the default 5 Hz are printed, with the ratio, from one run.
 """
 
@@ -14,8 +14,8 @@ import os
 import time
 
 from imu_planar_odom.core.algorithms import PlanarState
+from imu_planar_odom.io.path_buffer import PathBuffer
 from imu_planar_odom.ros.conversions import ns_to_stamp, pose_stamped
-from imu_planar_odom.ros.path_buffer import PathBuffer
 
 SIZES = (100, 1000, 2000, 5000, 10000)
 

@@ -6,7 +6,7 @@ lost), the Odometry count against the node's poses, the **flat cost** (CPU per s
 last 10 000 samples over that of the first 10 000 after calibration with the Path already at
 its cap; goal <= 1.2) and the **flat memory** (resident memory at the end over that when the
 Path reached its cap; goal <= 1.10). The one definition of both is
-:mod:`imu_planar_odom.ros.soak`. ``--minutes`` shortens it (the CI test runs 6 minutes and
+:mod:`soak_harness`. ``--minutes`` shortens it (the CI test runs 6 minutes and
 checks counts and memory only).
 """
 
@@ -16,7 +16,7 @@ import argparse
 import sys
 import time
 
-from imu_planar_odom.ros.soak import FLAT_COST_MAX, FLAT_MEMORY_MAX, run_soak, SoakResult
+from soak_harness import FLAT_COST_MAX, FLAT_MEMORY_MAX, run_soak, SoakResult
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,7 +1,7 @@
 """
 The benchmarks' one-hour recording: 360 000 samples at 100 Hz, as a phyphox export and a bag.
 
-The motion is the soak's (:mod:`imu_planar_odom.sim.soak`: drive, stop once a minute). The
+The motion is the soak's (:mod:`soak_motion`: drive, stop once a minute). The
 phyphox export (``Accelerometer.csv``, ``Gyroscope.csv``, ``meta/``) is written by the
 simulator's exporter; the bag is ``csv2bag`` of that export, as a user would make it. Both are
 kept in a cache folder (default ``out/bench``) and made again only when missing.
@@ -23,7 +23,7 @@ GYRO_LAG_NS = 3_000_000
 def hour_export(cache: Path, minutes: float = MINUTES) -> Path:
     """Return the phyphox export folder of the benchmark hour, writing it when missing."""
     from imu_planar_odom.io.phone_export import write_phone_export
-    from imu_planar_odom.sim.soak import soak_chunks
+    from soak_motion import soak_chunks
     folder = Path(cache) / f'phyphox_{minutes:g}min'
     if folder.is_dir():
         return folder
@@ -38,7 +38,7 @@ def hour_export(cache: Path, minutes: float = MINUTES) -> Path:
 
 def hour_bag(cache: Path, minutes: float = MINUTES) -> Path:
     """Return the bag of the benchmark hour (``csv2bag`` of :func:`hour_export`)."""
-    from imu_planar_odom.cli.csv2bag import csv2bag
+    from imu_planar_odom.io.convert import csv2bag
     bag = Path(cache) / f'bag_{minutes:g}min'
     if not (bag / 'metadata.yaml').is_file():
         csv2bag([hour_export(cache, minutes)], bag, force=True)

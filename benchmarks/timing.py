@@ -3,9 +3,8 @@ Best-of timing for ratios measured side by side.
 
 These machines are shared and their speed drifts over seconds to minutes. Timing one
 contender's runs as a block and then the other's lets such a drift between the blocks move
-the ratio (a run of ``make benchmark`` saw ``csv2bag`` / naive converter at 0.42 that way,
-against 0.31-0.33 in other runs); :func:`best_interleaved` runs the contenders in rounds, each
-once per round, so a drift reaches all of them alike.
+the ratio; :func:`best_interleaved` runs the contenders in rounds, each once per round, so a
+drift reaches all of them alike.
 """
 
 from __future__ import annotations

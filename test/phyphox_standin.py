@@ -2,7 +2,7 @@
 A stand-in for phyphox's remote access (aiohttp.web), for tests: /config, /get, /time, /control.
 
 It answers as the apps do (phyphox-android ``RemoteServer.java``, phyphox-ios
-``ExperimentWebServer.swift``; see :mod:`imu_planar_odom.bridge.phyphox_remote`): ``/config``
+``ExperimentWebServer.swift``; see docs/phyphox_protocol.md): ``/config``
 built from an experiment file the way the app builds it (by default
 ``config/imu_planar_odom.phyphox``, so its buffer names), ``/get`` with ``threshold|reference``
 (the app's threshold nudge included), ``full`` and single values, the session id and the

@@ -1,5 +1,5 @@
 """
-The bad-input matrix of ``csv2bag`` and ``track``: each case of the README's table, run end to end.
+The bad-input matrix of ``csv2bag`` and ``track`` (docs/operations.md), each case end to end.
 
 Every case ends in a valid output (a bag that passes :func:`check_imu_bag`, or a trajectory
 CSV), or in exit code 2 with exactly one ``error:`` line on stderr that names the file (and the
@@ -689,7 +689,7 @@ def test_bag_without_imu_topic(tmp_path: Path, capsys: pytest.CaptureFixture[str
     A bag without an Imu topic: refused, listing the topics there are.
 
     track: a bag with no sensor_msgs/Imu topic: ``error: BAG: no sensor_msgs/msg/Imu topic;
-    topics present: /odom (nav_msgs/msg/Odometry), ...`` (reader test: test_bag_io.py::
+    topics present: /odom (nav_msgs/msg/Odometry), ...`` (reader test: test_bag_reader.py::
     test_reader_no_imu_topic). csv2bag: refused as a bag.
     """
     n = 20
@@ -709,7 +709,7 @@ def test_bag_with_several_imu_topics_needs_topic(recording: ImuRecording, tmp_pa
 
     track: several Imu topics: ``error: BAG: several sensor_msgs/msg/Imu topics: /a/imu,
     /b/imu; pick one (topic=..., --topic)``; ``--topic /b/imu`` reads that one; a missing or
-    non-Imu ``--topic`` is refused naming the topics (reader test: test_bag_io.py::
+    non-Imu ``--topic`` is refused naming the topics (reader test: test_bag_reader.py::
     test_reader_several_imu_topics). ``--topic`` with a phone export is refused.
     """
     bag = tmp_path / 'two_imus'

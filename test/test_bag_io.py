@@ -1,4 +1,4 @@
-"""Round trips and failure modes of the rosbag2 MCAP bag writer and reader."""
+"""Round trips and failure modes of the rosbag2 MCAP bag writer (read back by the reader)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from hypothesis import given, HealthCheck, settings
 from hypothesis import strategies as st
 from imu_planar_odom.io.bag_reader import list_topics, read_imu_bag
 from imu_planar_odom.io.bag_writer import OFFERED_QOS, write_imu_bag, write_odometry_bag
-from imu_planar_odom.io.errors import BagError, OptionError, OutputError, TerminatedError
+from imu_planar_odom.io.errors import OptionError, OutputError, TerminatedError
 from imu_planar_odom.io.noise import estimate_rest_covariance
 from imu_planar_odom.io.recording import ImuRecording
 from imu_planar_odom.io.signals_and_staging import atomic_output_dir
@@ -21,7 +21,7 @@ from mcap.reader import make_reader
 from mcap_decode import read_ros2_messages
 import numpy as np
 import pytest
-from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.rosbag2 import Reader
 from rosbags.typesys import get_typestore, Stores
 import yaml
 
@@ -114,11 +114,6 @@ def test_imu_round_trip_read_imu_bag(tmp_path: Path) -> None:
     np.testing.assert_array_equal(bag.covariances.accel, ACCEL_COV)
     np.testing.assert_array_equal(bag.covariances.gyro, GYRO_COV)
     assert bag.covariances.orientation[0, 0] == -1.0
-
-    # A bare .mcap file reads the same.
-    bare = read_imu_bag(mcap_file(out))
-    np.testing.assert_array_equal(bare.recording.stamp_ns, rec.stamp_ns)
-    np.testing.assert_array_equal(bare.recording.accel, rec.accel)
     assert list_topics(out) == {'/imu': 'sensor_msgs/msg/Imu'}
 
 
@@ -461,92 +456,6 @@ def test_atomic_output_dir_in_a_thread(tmp_path: Path) -> None:
     thread.join()
     assert errors == []
     assert (tmp_path / 'out' / 'f').read_text() == 'x'
-
-
-def write_two_imu_topics(out: Path) -> None:
-    """Write a bag with two Imu topics and one String topic using rosbags directly."""
-    imu = JAZZY.types['sensor_msgs/msg/Imu']
-    header = JAZZY.types['std_msgs/msg/Header']
-    time = JAZZY.types['builtin_interfaces/msg/Time']
-    vec = JAZZY.types['geometry_msgs/msg/Vector3']
-    quat = JAZZY.types['geometry_msgs/msg/Quaternion']
-    string = JAZZY.types['std_msgs/msg/String']
-    with Writer(out, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        conns = {t: writer.add_connection(t, 'sensor_msgs/msg/Imu', typestore=JAZZY)
-                 for t in ('/a/imu', '/b/imu')}
-        text = writer.add_connection('/chatter', 'std_msgs/msg/String', typestore=JAZZY)
-        for k, (topic, conn) in enumerate(conns.items()):
-            for i in range(3):
-                stamp = T0_NS + i * 10_000_000 + k
-                msg = imu(header=header(stamp=time(sec=stamp // 10**9, nanosec=stamp % 10**9),
-                                        frame_id=topic),
-                          orientation=quat(x=0.0, y=0.0, z=0.0, w=1.0),
-                          orientation_covariance=np.zeros(9),
-                          angular_velocity=vec(x=float(k), y=0.0, z=0.0),
-                          angular_velocity_covariance=np.zeros(9),
-                          linear_acceleration=vec(x=0.0, y=0.0, z=9.81 + i),
-                          linear_acceleration_covariance=np.zeros(9))
-                writer.write(conn, stamp, JAZZY.serialize_cdr(msg, 'sensor_msgs/msg/Imu'))
-        writer.write(text, T0_NS, JAZZY.serialize_cdr(string(data='hi'), 'std_msgs/msg/String'))
-
-
-def test_reader_several_imu_topics(tmp_path: Path) -> None:
-    """Several Imu topics: an error naming them, unless one is picked."""
-    out = tmp_path / 'bag'
-    write_two_imu_topics(out)
-    with pytest.raises(BagError, match='several sensor_msgs/msg/Imu topics') as info:
-        read_imu_bag(out)
-    assert '/a/imu' in str(info.value) and '/b/imu' in str(info.value)
-    bag = read_imu_bag(out, topic='/b/imu')
-    assert bag.topic == '/b/imu' and bag.frame_id == '/b/imu'
-    assert bag.recording.gyro[:, 0].tolist() == [1.0, 1.0, 1.0]
-    assert bag.recording.accel[:, 2].tolist() == [9.81, 10.81, 11.81]
-    with pytest.raises(BagError, match='std_msgs/msg/String, not sensor_msgs/msg/Imu'):
-        read_imu_bag(out, topic='/chatter')
-    with pytest.raises(BagError, match='no topic /nope; topics present: /a/imu'):
-        read_imu_bag(out, topic='/nope')
-    assert list_topics(out) == {'/a/imu': 'sensor_msgs/msg/Imu',
-                                '/b/imu': 'sensor_msgs/msg/Imu',
-                                '/chatter': 'std_msgs/msg/String'}
-
-
-def test_reader_empty_imu_topic(tmp_path: Path) -> None:
-    """An Imu topic without messages is an error, not an empty recording."""
-    out = tmp_path / 'bag'
-    with Writer(out, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        writer.add_connection('/imu', 'sensor_msgs/msg/Imu', typestore=JAZZY)
-    with pytest.raises(BagError, match='topic /imu has no messages'):
-        read_imu_bag(out)
-
-
-def test_reader_no_imu_topic(tmp_path: Path) -> None:
-    """A bag without Imu topics: the error lists what is there."""
-    out = tmp_path / 'odom'
-    write_odometry_bag(out, **odometry_arrays(n=5))
-    with pytest.raises(BagError, match='no sensor_msgs/msg/Imu topic') as info:
-        read_imu_bag(out)
-    assert '/odom (nav_msgs/msg/Odometry)' in str(info.value)
-    assert '/path (nav_msgs/msg/Path)' in str(info.value)
-
-
-def test_reader_not_a_bag(tmp_path: Path) -> None:
-    """Missing paths, plain folders, other files and corrupt MCAP give a BagError."""
-    with pytest.raises(BagError, match='no such file or directory'):
-        read_imu_bag(tmp_path / 'missing')
-    folder = tmp_path / 'folder'
-    folder.mkdir()
-    with pytest.raises(BagError, match='not a rosbag2 directory'):
-        read_imu_bag(folder)
-    text = tmp_path / 'notes.csv'
-    text.write_text('t,x\n1,2\n')
-    with pytest.raises(BagError, match='not a rosbag2 bag'):
-        read_imu_bag(text)
-    junk = tmp_path / 'junk.mcap'
-    junk.write_bytes(b'not an mcap file at all')
-    with pytest.raises(BagError, match='cannot open'):
-        read_imu_bag(junk)
-    with pytest.raises(BagError, match='not a rosbag2 directory'):
-        list_topics(folder)
 
 
 def test_writer_rejects_bad_input(tmp_path: Path) -> None:

@@ -1,4 +1,4 @@
-"""The phone clock mapper: robust offset, slewed not stepped, drift, clock steps (issue 8)."""
+"""The phone clock mapper: robust offset, slewed not stepped, drift, clock steps."""
 
 from __future__ import annotations
 

@@ -26,10 +26,12 @@ import time
 from typing import Any
 from xml.etree import ElementTree
 
-from imu_planar_odom.bridge.phyphox_remote import (
-    app_nudge, decode_json, experiment_to_utc_ns, get_query, new_rows, parse_config,
-    parse_get, parse_time, PhyphoxError, PhyphoxPoller, request_threshold, Sample,
-    SensorBuffers, start_anchor_ns, TimeBase, TimeEvent)
+from imu_planar_odom.bridge.phyphox_poller import PhyphoxPoller
+from imu_planar_odom.bridge.phyphox_protocol import (
+    app_nudge, decode_json, get_query, new_rows, parse_config, parse_get, parse_time,
+    PhyphoxError, request_threshold, Sample, SensorBuffers, TimeEvent)
+from imu_planar_odom.bridge.phyphox_timebase import (
+    experiment_to_utc_ns, start_anchor_ns, TimeBase)
 from imu_planar_odom.io.phone_csv import read_recording
 import numpy as np
 import pytest

@@ -366,18 +366,19 @@ def reference_payloads(rec: ImuRecording, frame_id: str, accel_cov: np.ndarray,
 
 
 @pytest.mark.parametrize('fmt', ['phyphox', 'sensorlogger'])
-def test_csv2bag_payloads_equal_the_slow_converter(tmp_path: Path, fmt: str,
-                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+def test_csv2bag_payloads_equal_the_message_object_converter(tmp_path: Path, fmt: str,
+                                                             monkeypatch: pytest.MonkeyPatch
+                                                             ) -> None:
     """
-    csv2bag (numpy reader, numpy CDR) writes the old converter's bag, byte for byte.
+    csv2bag (numpy CDR, chunks of 256 messages) writes rosbags' serialisation, byte for byte.
 
-    The reference reads the export with the csv module row by row (the fast path switched
-    off) and serialises one message object per sample with rosbags.
+    The reference serialises one message object per sample of the same recording with rosbags'
+    ``serialize_cdr``.
     """
-    from imu_planar_odom.cli.csv2bag import csv2bag
     from imu_planar_odom.io import bag_writer
+    from imu_planar_odom.io.convert import csv2bag
     from imu_planar_odom.io.noise import estimate_rest_covariance
-    from imu_planar_odom.io.phone_csv import read_recording, table
+    from imu_planar_odom.io.phone_csv import read_recording
     from imu_planar_odom.io.phone_export import write_phone_export
     from rosbags.rosbag2 import Reader
     monkeypatch.setattr(bag_writer, 'WRITE_CHUNK', 256)
@@ -392,8 +393,8 @@ def test_csv2bag_payloads_equal_the_slow_converter(tmp_path: Path, fmt: str,
     rec, summary = csv2bag([export], tmp_path / 'bag', frame_id='phone/imu_link')
     with Reader(tmp_path / 'bag') as reader:
         got = [(t, bytes(raw)) for _, t, raw in reader.messages()]
-    monkeypatch.setattr(table, '_read_plain', lambda *args: None)
-    slow = read_recording([export])
-    acov, gcov = estimate_rest_covariance(slow.stamp_ns, slow.accel, slow.gyro)
-    assert got == reference_payloads(slow, 'phone/imu_link', acov, gcov)
-    assert rec.notes == slow.notes and summary.message_count == len(slow) > 2000
+    read = read_recording([export])
+    acov, gcov = estimate_rest_covariance(read.stamp_ns, read.accel, read.gyro)
+    assert got == reference_payloads(read, 'phone/imu_link', acov, gcov)
+    assert rec.stamp_ns.tobytes() == read.stamp_ns.tobytes() and rec.notes == read.notes
+    assert summary.message_count == len(read) > 2000

@@ -574,7 +574,7 @@ def _in_band(mean: np.ndarray) -> bool:
 @pytest.mark.parametrize('algorithm', [1, 3])
 def test_nees_on_the_loop_lies_in_the_chi_square_band(loop_nees: dict, algorithm: int) -> None:
     """
-    The issue's check: the loop, no tilt shift, no jitter, 50 seeds, 10 moments.
+    The consistency check: the loop, no tilt shift, no jitter, 50 seeds, 10 moments.
 
     'raw': the published covariance against the truth. 'random': without the timing term,
     against the error less that of a perfect phone (the stochastic part alone).

@@ -1,7 +1,7 @@
 """
 Beyond the paper: Algorithm 3, zero-velocity updates (ZUPT) and zero-drift offsets.
 
-The targets of the drift-control issue, on the simulator with fixed seeds: each bias mode is
+Drift-control targets on the simulator with fixed seeds: each bias mode is
 run exactly as ``track`` runs it (rest = ``--bias rest --no-zupt``, zupt = ``--zupt``,
 zero-drift = ``--bias zero-drift``).
 """

@@ -48,7 +48,7 @@ def test_equals_rosbags(frame: str, little: bool) -> None:
     assert np.array_equal(d.covariances[2].ravel(), back[0].orientation_covariance)
 
 
-def test_other_frames_and_lengths_are_left_to_the_slow_path() -> None:
+def test_other_frames_and_lengths_are_left_to_rosbags() -> None:
     rng = np.random.default_rng(1)
     raw = [bytes(TS.serialize_cdr(imu(f, k, rng), 'sensor_msgs/msg/Imu'))
            for k, f in enumerate(['imu', 'imu', 'imx', 'imu_link', 'imu'])]

@@ -8,11 +8,11 @@ from pathlib import Path
 from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.offline import track_arrays
 from imu_planar_odom.core.tracker import Status
+from imu_planar_odom.io.path_buffer import capped
 from imu_planar_odom.ros.conversions import imu_messages, quaternion_to_yaw, stamp_to_ns
 from imu_planar_odom.ros.errors import StartupError
 from imu_planar_odom.ros.loopback import Loopback
 from imu_planar_odom.ros.node import TrackerNode
-from imu_planar_odom.ros.path_buffer import capped
 from imu_planar_odom.sim.motion import circle, SensorErrors, simulate, straight
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""config/tracker.yaml holds every declared parameter, with its default and a comment."""
+"""config/*.yaml and docs/parameters.md hold every declared parameter, with its default."""
 
 from __future__ import annotations
 
@@ -38,10 +38,22 @@ def test_core_parameters_mirror_tracker_config() -> None:
     assert TrackerConfig(**core) == TrackerConfig()
 
 
-def test_readme_documents_every_parameter() -> None:
-    readme = (YAML.parents[1] / 'README.md').read_text()
+#: The parameter reference: one table per node, each under a section named after the node.
+DOCS = YAML.parents[1] / 'docs' / 'parameters.md'
+
+
+def docs_section(node: str) -> str:
+    """Return the text of the docs/parameters.md section of ``node`` (up to the next one)."""
+    text = DOCS.read_text(encoding='utf-8')
+    start = text.index(f'\n## `{node}`\n')
+    end = text.find('\n## ', start + 1)
+    return text[start:] if end < 0 else text[start:end]
+
+
+def test_docs_document_every_parameter() -> None:
+    table = docs_section('tracker')
     for p in PARAMS:
-        assert f'| `{p.name}` |' in readme, p.name
+        assert f'| `{p.name}` |' in table, p.name
 
 
 def test_yaml_is_the_table_rendered() -> None:
@@ -62,12 +74,12 @@ def test_bridge_yaml_is_the_table_rendered_and_parses_to_the_defaults() -> None:
         assert bridge.check_param(p.name, values[p.name]) is None
 
 
-def test_bridge_parameters_are_in_the_readme_and_the_help() -> None:
+def test_bridge_parameters_are_in_the_docs_and_the_help() -> None:
     from imu_planar_odom.params.bridge import bridge_help_table, PARAMS as BRIDGE
-    readme = (YAML.parents[1] / 'README.md').read_text()
+    docs = docs_section('phone_bridge')
     table = bridge_help_table()
     for p in BRIDGE:
-        assert f'| `{p.name}` |' in readme, p.name
+        assert f'| `{p.name}` |' in docs, p.name
         assert f'  {p.name} = ' in table, p.name
 
 

@@ -11,8 +11,8 @@ from __future__ import annotations
 import math
 
 from imu_planar_odom.core.algorithms import PlanarState
+from imu_planar_odom.io.path_buffer import capped, PathBuffer, pose_count
 from imu_planar_odom.ros.conversions import ns_to_stamp, pose_stamped
-from imu_planar_odom.ros.path_buffer import capped, PathBuffer, pose_count
 from nav_msgs.msg import Path
 import numpy as np
 import pytest

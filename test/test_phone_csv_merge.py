@@ -8,9 +8,9 @@ import tempfile
 from hypothesis import given, settings, strategies as st
 from imu_planar_odom.io.errors import InputError
 from imu_planar_odom.io.phone_csv import read_recording
+from imu_planar_odom.io.phone_csv.dialect import sniff_separator
 from imu_planar_odom.io.phone_csv.merge import (build_recording, GAP_FACTOR, make_stream,
                                                 MERGE_CHOICE)
-from imu_planar_odom.io.phone_csv.table import sniff_separator
 import numpy as np
 import pytest
 

@@ -1,14 +1,21 @@
 """
 The soak, short: 6 minutes of 100 Hz through the node in-process; counts and memory only.
 
-The hour-long soak and its flat-cost figure are a benchmark (``benchmarks/bench_soak.py``):
-times on shared machines are noise, so this test asserts what does not depend on them.
+The harness is the benchmarks' (``benchmarks/soak_harness.py``); the hour-long soak and its
+flat-cost figure are a benchmark (``benchmarks/bench_soak.py``): times on shared machines are
+noise, so this test asserts what does not depend on them.
 """
 
 from __future__ import annotations
 
-from imu_planar_odom.ros.soak import FLAT_MEMORY_MAX, run_soak
+from pathlib import Path
+import sys
+
 import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'benchmarks'))
+
+from soak_harness import FLAT_MEMORY_MAX, run_soak  # noqa: E402
 
 
 @pytest.mark.slow

@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-from imu_planar_odom.io.phone_csv.merge import build_recording, Stream
-from imu_planar_odom.io.stream_merge import StreamingMerger
+from imu_planar_odom.io.phone_csv.merge import build_recording, Stream, StreamingMerger
 from imu_planar_odom.sim.phone import Sampling
 from imu_planar_odom.sim.scenarios import simulate_scenario
 import numpy as np

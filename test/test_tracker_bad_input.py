@@ -1,9 +1,10 @@
 """
-The tracker's rows of the README's bad-input matrix, through the node in-process.
+The tracker's rows of the bad-input matrix in docs/operations.md, through the node in-process.
 
 Each case injects bad messages into a clean simulated stream (rest, then a loop) and checks
-what the README says: dropped and counted (the pose ends exactly where it ends without them),
-not integrated across, or calibration again; never a crash, never a corrupted pose.
+what docs/operations.md says: dropped and counted (the pose ends exactly where it ends
+without them), not integrated across, or calibration again; never a crash, never a corrupted
+pose.
 """
 
 from __future__ import annotations

@@ -9,7 +9,8 @@ ns). The pipeline
 1. observes the clock: the newest phone stamp of the burst against its arrival
    (:class:`~imu_planar_odom.bridge.clock.ClockMapper`); a phone clock step restarts it;
 2. merges the two sensors onto the gyroscope's stamps, the accelerometer interpolated
-   (:class:`~imu_planar_odom.io.stream_merge.StreamingMerger`, the rule ``csv2bag`` uses);
+   (:class:`~imu_planar_odom.io.phone_csv.merge.StreamingMerger`: the rule ``csv2bag`` uses,
+   :func:`~imu_planar_odom.io.phone_csv.merge.merge_onto_gyro`, on the window it buffers);
 3. maps each merged stamp to ROS time and hands it to ``emit`` in stamp order.
 
 **Latency** (documented in the README): a gyroscope sample waits for the next accelerometer
@@ -28,7 +29,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from imu_planar_odom.bridge.clock import ClockMapper
-from imu_planar_odom.io.stream_merge import MergedSample, StreamingMerger
+from imu_planar_odom.io.phone_csv.merge import MergedSample, StreamingMerger
 
 #: One sample: (stamp ns, x, y, z), phone clock; m/s² or rad/s, phone frame.
 Sample = tuple[int, float, float, float]

@@ -35,7 +35,7 @@ batch whose ``sessionId`` differs from the previous one starts a new session
 (:meth:`PushParser.reset`).
 
 Pure Python: no HTTP here; the output is in stream order per sensor, for
-:class:`imu_planar_odom.io.stream_merge.StreamingMerger`.
+:class:`imu_planar_odom.io.phone_csv.merge.StreamingMerger`.
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ import math
 from typing import Any
 
 from imu_planar_odom.bridge.json_text import load, show
-from imu_planar_odom.io.phone_csv.merge import median_norm, WITH_G_MIN
+from imu_planar_odom.io.phone_csv.merge import add_streams, median_norm, Stream, WITH_G_MIN
 from imu_planar_odom.io.phone_csv.options import STANDARD_GRAVITY
 from imu_planar_odom.io.phone_csv.sensorlogger import ACCEL, GRAVITY, GYRO, TOTAL
 import numpy as np
@@ -343,14 +343,11 @@ class PushParser:
             unpaired = len(before)
             out = []
             if inside:
-                t0 = int(g_ns[0])
-                src = (g_ns - t0).astype(np.float64)
-                dst = np.array([a[0] - t0 for a in inside], dtype=np.float64)
-                lin = np.array([a[1:] for a in inside], dtype=np.float64)
-                summed = lin + np.column_stack([np.interp(dst, src, g_val[:, k])
-                                                for k in range(3)])
+                lin = Stream(ACCEL, 'push', np.array([a[0] for a in inside], dtype=np.int64),
+                             np.array([a[1:] for a in inside], dtype=np.float64))
+                summed, _ = add_streams(lin, Stream(GRAVITY, 'push', g_ns, g_val), ACCEL)
                 out = [(a[0], float(v[0]), float(v[1]), float(v[2]))
-                       for a, v in zip(inside, summed)]
+                       for a, v in zip(inside, summed.values)]
         if grav:
             # Keep the gravity a late accelerometer sample (up to HOLD_NS) may fall between.
             cutoff = grav[-1][0] - HOLD_NS

@@ -1,1 +1,6 @@
-"""Command-line entry points, one module per executable."""
+"""
+Command-line entry points: one module per executable.
+
+Beside them, what they share: argument helpers (``arguments``), progress lines (``progress``)
+and the ROS node process wrapper (``node_main``).
+"""

@@ -1,9 +1,10 @@
 """
 ``csv2bag``: convert a phone-app IMU export (CSV) into a rosbag2 MCAP bag of sensor_msgs/Imu.
 
-Layered like rosbags' own tools: :func:`csv2bag` is the library function (read, then write),
-:func:`command` validates, runs it and turns errors into one ``error: ...`` line and an exit
-code, and :func:`main` is the argparse front end.
+Layered like rosbags' own tools: the library function is
+:func:`imu_planar_odom.io.convert.csv2bag` (read the export into memory, then write the bag);
+:func:`command` validates the options, runs it, prints the summary and turns errors into one
+``error: ...`` line and an exit code; :func:`main` is the argparse front end.
 """
 
 from __future__ import annotations
@@ -22,14 +23,13 @@ from imu_planar_odom.cli.arguments import (
     TIME_UNITS)
 from imu_planar_odom.cli.progress import Progress
 from imu_planar_odom.io.bag_writer import (
-    BagSummary, OFFERED_QOS, validate_frame_id, validate_topic, write_imu_bag)
+    BagSummary, OFFERED_QOS, validate_frame_id, validate_topic)
+from imu_planar_odom.io.convert import csv2bag
 from imu_planar_odom.io.errors import IoError
 from imu_planar_odom.io.noise import REST_WINDOW_S
-from imu_planar_odom.io.phone_csv import read_recording
-from imu_planar_odom.io.recording import GAP_FACTOR, ImuRecording, RecordingFacts
+from imu_planar_odom.io.recording import GAP_FACTOR, gap_stats, ImuRecording
 from imu_planar_odom.io.signals_and_staging import (
     check_output, exits_on_signals, INTERRUPTS, outputs_text, report)
-from imu_planar_odom.io.spool import SpoolArena, SpooledRecording
 import numpy as np
 
 EXIT_OK = 0
@@ -37,7 +37,6 @@ EXIT_FAILURE = 1
 EXIT_USAGE = 2
 EXIT_SIGINT = 130
 
-_Progress = Callable[[int, int], None]
 _Reader = Callable[..., ImuRecording]
 
 
@@ -69,79 +68,18 @@ def _qos_text() -> str:
             f'{q.history.name.lower()} {q.depth}')
 
 
-def csv2bag(inputs: Sequence[Path | str], out: Path, *, fmt: str = 'auto',
-            columns: Mapping[str, str] | None = None, accel_unit: str = 'm/s2',
-            gyro_unit: str = 'rad/s', time_unit: str = 's', start_time_ns: int | None = None,
-            topic: str = '/imu', frame_id: str = 'imu_link',
-            accel_cov: np.ndarray | None = None, gyro_cov: np.ndarray | None = None,
-            force: bool = False, read_progress: _Progress | None = None,
-            write_progress: _Progress | None = None,
-            reader: _Reader | None = None) -> tuple[RecordingFacts, BagSummary]:
-    """
-    Read a phone export and write it as a rosbag2 MCAP bag of ``sensor_msgs/msg/Imu``.
-
-    :param inputs: the export's files or folder.
-    :param out: the rosbag2 directory to create.
-    :param fmt: ``'auto'`` or a format name of the reader.
-    :param columns: generic format: keys t, ax, ay, az, gx, gy, gz -> header names.
-    :param accel_unit: generic format: ``'m/s2'`` or ``'g'``.
-    :param gyro_unit: generic format: ``'rad/s'`` or ``'deg/s'``.
-    :param time_unit: generic format: time column unit, ``'s'``, ``'ms'``, ``'us'`` or ``'ns'``.
-    :param start_time_ns: UTC epoch ns of relative time 0 for exports without an absolute start.
-    :param topic: the Imu topic.
-    :param frame_id: ``header.frame_id``.
-    :param accel_cov: 3x3 linear acceleration covariance, (m/s²)²; None estimates it.
-    :param gyro_cov: 3x3 angular velocity covariance, (rad/s)²; None estimates it.
-    :param force: replace an existing ``out``.
-    :param read_progress: ``progress(done, total)`` while reading.
-    :param write_progress: ``progress(done, total)`` while writing (messages).
-    :param reader: the CSV reader; by default
-        :func:`imu_planar_odom.io.phone_csv.read_recording`, streaming the samples through
-        temporary files beside ``out`` where the export allows it (see its ``spools``).
-    :returns: what the recording read holds (its samples are not kept) and what was written.
-    :raises IoError: bad input (InputError, naming file and line), bad options, or an output
-        that exists without ``force`` or cannot be written.
-    """
-    if reader is not None:
-        rec: ImuRecording | SpooledRecording = reader(
-            inputs, fmt=fmt, columns=columns, accel_unit=accel_unit, gyro_unit=gyro_unit,
-            time_unit=time_unit, start_time_ns=start_time_ns, progress=read_progress)
-    else:
-        # The samples go to temporary files beside the output (removed at the end), so
-        # memory stays one chunk whatever the recording's length.
-        rec = read_recording(inputs, fmt=fmt, columns=columns, accel_unit=accel_unit,
-                             gyro_unit=gyro_unit, time_unit=time_unit,
-                             start_time_ns=start_time_ns, progress=read_progress,
-                             spools=SpoolArena(_spool_folder(Path(out))))
-    try:
-        summary = write_imu_bag(out, rec, topic=topic, frame_id=frame_id, accel_cov=accel_cov,
-                                gyro_cov=gyro_cov, force=force, progress=write_progress)
-    finally:
-        if isinstance(rec, SpooledRecording):
-            rec.close()
-    return rec.facts(), summary
-
-
-def _spool_folder(out: Path) -> Path:
-    """Return the folder for the temporary files: the output's, or its nearest existing parent."""
-    folder = out.absolute().parent
-    while not folder.is_dir() and folder != folder.parent:
-        folder = folder.parent
-    return folder
-
-
 def _sigma_text(cov: np.ndarray, unit: str) -> str:
     """Return the per-axis standard deviations of a 3x3 covariance as text."""
     sig = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     return f'σ = {sig[0]:.3g}, {sig[1]:.3g}, {sig[2]:.3g} {unit}'
 
 
-def format_summary(rec: RecordingFacts, summary: BagSummary, fmt: str, units: str,
+def format_summary(rec: ImuRecording, summary: BagSummary, fmt: str, units: str,
                    frame_id: str, covariance: str) -> str:
     """
     Return the human summary printed after a conversion, one ``key: value`` per line.
 
-    :param rec: what the recording read holds.
+    :param rec: the recording read.
     :param summary: what was written.
     :param fmt: the format used (detected or given).
     :param units: how the input units were interpreted.
@@ -149,8 +87,9 @@ def format_summary(rec: RecordingFacts, summary: BagSummary, fmt: str, units: st
     :param covariance: where the covariances came from.
     :returns: the summary text without a trailing newline.
     """
-    count, median_dt = rec.gaps.count, rec.gaps.median_ns * 1e-9
-    largest = float(rec.gaps.largest_ns) * 1e-9
+    stats = gap_stats(rec.stamp_ns)
+    count, median_dt = stats.count, stats.median_ns * 1e-9
+    largest = float(stats.largest_ns) * 1e-9
     if count:
         gaps = (f'{count} intervals > {GAP_FACTOR:g} x median dt {median_dt * 1e3:.3g} ms '
                 f'(largest {largest:.3f} s)')
@@ -193,9 +132,10 @@ def command(inputs: Sequence[Path | str], out: Path, *, fmt: str = 'auto',
             force: bool = False, quiet: bool = False, stdout: TextIO | None = None,
             stderr: TextIO | None = None, reader: _Reader | None = None) -> int:
     """
-    Run :func:`csv2bag`, print a summary or one ``error: ...`` line, and return an exit code.
+    Run ``csv2bag``, print a summary or one ``error: ...`` line, and return an exit code.
 
-    Parameters are those of :func:`csv2bag`; ``quiet`` suppresses progress and the summary.
+    Parameters are those of :func:`imu_planar_odom.io.convert.csv2bag`; ``quiet`` suppresses
+    progress and the summary.
 
     :param inputs: the export's files or folder.
     :param out: the rosbag2 directory to create.
@@ -262,7 +202,7 @@ def command(inputs: Sequence[Path | str], out: Path, *, fmt: str = 'auto',
     return EXIT_OK
 
 
-def _units_text(rec: RecordingFacts, accel_unit: str, gyro_unit: str, time_unit: str) -> str:
+def _units_text(rec: ImuRecording, accel_unit: str, gyro_unit: str, time_unit: str) -> str:
     """Return how the units were interpreted, for the summary."""
     written = 'written as m/s² and rad/s'
     if rec.source_format == 'generic':
@@ -326,13 +266,10 @@ QoS:
 
 output:
   OUT_BAG is written atomically: into a hidden .OUT_BAG.partial-* directory beside it, renamed
-  into place only on success. An existing OUT_BAG is refused unless --force. Sensor Logger
-  and phyphox exports are streamed in blocks, so memory does not grow with the recording:
-  the samples pass through anonymous temporary files in OUT_BAG's folder (at most about
-  190 bytes per sample, removed when csv2bag ends); other formats are read into memory.
-  Exit codes: 0 ok, 2 bad input/options/existing output, 1 other failure, 130 on Ctrl-C
-  (SIGINT), 143 on SIGTERM; an interrupted run removes its staging directory, keeps an
-  existing OUT_BAG and says so in one error: line.
+  into place only on success. An existing OUT_BAG is refused unless --force. The export is
+  read into memory whole, then written. Exit codes: 0 ok, 2 bad input/options/existing
+  output, 1 other failure, 130 on Ctrl-C (SIGINT), 143 on SIGTERM; an interrupted run removes
+  its staging directory, keeps an existing OUT_BAG and says so in one error: line.
 
 example:
   csv2bag ~/Downloads/matlab_export -o walk_bag --format matlab --topic /imu

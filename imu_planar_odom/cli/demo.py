@@ -5,10 +5,10 @@ The simulated recordings the project carries in ``bags/`` (iPhone 4 sensor error
 ``simulate --help`` and ``bags/README.md``): the inner LEGO track, the 22 cm bicycle wheel, a
 rounded square, the LEGO track tilted once moving, and a stop-and-go line. Each is published
 over DDS to a real ``tracker`` node in this process (Algorithm 1, default parameters) and
-tracked offline with both algorithms and the three bias modes (rest, zupt, zero-drift); the
-demo prints and writes ``accuracy.md`` (position RMSE, end-point, path-length and heading
-errors, the wheel's circles, the biases, and the paper's numbers beside ours) and draws the
-paper's figures 4-9 for our data.
+tracked offline: Algorithm 1 in the three bias modes (rest, zupt, zero-drift), Algorithm 2 on
+the rest-window biases. The demo prints and writes ``accuracy.md`` (position RMSE, end-point,
+path-length and heading errors, the wheel's circles, the biases, and the paper's numbers
+beside ours) and draws the paper's figures 4-9 for our data.
 """
 
 from __future__ import annotations

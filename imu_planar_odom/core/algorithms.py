@@ -1,5 +1,5 @@
 """
-The planar dead-reckoning algorithms: Umek and Kos's two, and a planar strapdown, per sample.
+Algorithms 1 and 2 of Umek and Kos and Algorithm 3, a planar strapdown: one step per sample.
 
 Inputs are bias-corrected body quantities (base_link: x forward, y left, z up): forward and
 leftward specific force a_fwd, a_left in m/s², and yaw rate w_z in rad/s about +z. Time steps
@@ -113,7 +113,7 @@ class Algorithm1:
 
         :param dt: time since the previous sample, s.
         :param a_fwd: bias-corrected forward specific force, m/s².
-        :param a_left: unused (kept so both algorithms share one signature), m/s².
+        :param a_left: unused (kept so the three algorithms share one signature), m/s².
         :param w_z: bias-corrected yaw rate, rad/s about +z.
         :returns: the state after the sample.
         """

@@ -7,7 +7,7 @@ input rate (Hz, from the stamps of what arrived: lost messages lower it, a fast 
 not raise it) and the stamp jitter (standard deviation of the steps over their median, %).
 Per message it costs one append; the statistics are computed when asked (about 1 Hz).
 
-:func:`assess` maps the tracker's situation to a level, by the rules of the operations issue:
+:func:`assess` maps the tracker's situation to a level, by these rules:
 
 * **OK** while tracking or stationary (and while calibrating for less than
   :data:`CALIBRATION_LATE_S`);

@@ -1,9 +1,14 @@
 """
 Offline tracking: the pipeline of :mod:`imu_planar_odom.core.tracker` over whole recordings.
 
-:func:`track_arrays` loops over :meth:`~imu_planar_odom.core.tracker.PlanarTracker.step`, the
-node's own per-sample pipeline, and collects its poses into a :class:`Trajectory`;
-:func:`track_zero_drift` re-fits the offsets after the fact (:mod:`~.zero_drift`).
+- :func:`track_arrays` loops over :meth:`~imu_planar_odom.core.tracker.PlanarTracker.step`,
+  the node's own per-sample pipeline, and collects its poses into a :class:`Trajectory`
+  (stamps in ns; x, y in m in odom; heading in rad; speeds in m/s; the covariance), with the
+  biases, counts and log lines in an :class:`OfflineResult`;
+- :func:`integrate_with_bias` integrates from the first sample with biases the caller gives
+  (no calibration, no zero-velocity updates: the paper's fig. 4);
+- :func:`track_zero_drift` tracks with offsets fitted so that the velocity is zero at every
+  stop (:mod:`~.zero_drift`), or falls back to the rest-window track with a warning.
 """
 
 from __future__ import annotations

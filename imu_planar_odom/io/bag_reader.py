@@ -1,15 +1,12 @@
 """
 Read ``sensor_msgs/msg/Imu`` messages from a rosbag2 bag into an :class:`ImuRecording`.
 
-Reads rosbag2 directories (``metadata.yaml`` plus MCAP or SQLite3 storage) and bare ``.mcap``
-(or ``.db3``) storage files with ``rosbags``, so no ROS install is needed. Message definitions
-come from the bag when it embeds them, else from the Jazzy typestore.
-
-Fast path: an indexed MCAP storage (what rosbag2 and ``csv2bag`` write) is read chunk by chunk
-(:mod:`~imu_planar_odom.io.mcap_chunks`) and its Imu payloads decoded with numpy
-(:mod:`~imu_planar_odom.io.imu_cdr`); payloads of another layout, SQLite3 storage and
-per-message compression go through rosbags' iteration and deserialiser. A test holds the two
-paths equal.
+Reads rosbag2 directories (``metadata.yaml`` plus MCAP or SQLite3 storage, any compression)
+and bare ``.mcap`` (or ``.db3``) storage files through rosbags' public reader
+(:class:`rosbags.highlevel.AnyReader`), so no ROS install is needed. Message definitions come
+from the bag when it embeds them, else from the Jazzy typestore. The reader yields the raw CDR
+payloads of the topic; those of one layout (one frame id) are decoded with numpy, a chunk of
+messages at a time (:mod:`~imu_planar_odom.io.imu_cdr`), any other by rosbags' deserialiser.
 
 A damaged bag (truncated or corrupted MCAP, unreadable metadata.yaml, unknown storage) raises
 :class:`BagError` with one line naming the bag: whatever rosbags' parsers raise on bytes they
@@ -25,8 +22,7 @@ import functools
 from pathlib import Path
 
 from imu_planar_odom.io.errors import BagError
-from imu_planar_odom.io.imu_cdr import decode_imu_payloads, decode_imu_rows
-from imu_planar_odom.io.mcap_chunks import is_indexed_mcap, iter_channel_payloads
+from imu_planar_odom.io.imu_cdr import decode_imu_payloads
 from imu_planar_odom.io.recording import ImuRecording
 import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
@@ -42,6 +38,9 @@ STORAGE_SUFFIXES = ('.mcap', '.db3')
 
 #: Characters of a rosbags error message kept in a BagError.
 REASON_CHARS = 300
+
+#: Messages whose payloads are held and decoded at a time while reading.
+DECODE_CHUNK = 65536
 
 
 @functools.cache
@@ -199,9 +198,7 @@ def read_imu_bag(path: Path, topic: str | None = None) -> ImuBag:
         name = _pick_topic(path, topics, topic)
         conns: list[Connection] = [c for c in reader.connections if c.topic == name]
         try:
-            raw = _decode_chunks(reader, name)
-            if raw is False:
-                raw = _decode(reader, conns)
+            raw = _decode(reader, conns)
         except Exception as err:  # as in _open: damaged bytes raise anything
             raise BagError(f'{path}: cannot read topic {name} (truncated or corrupted?): '
                            f'{_reason(err)}') from err
@@ -236,84 +233,8 @@ def read_imu_bag(path: Path, topic: str | None = None) -> ImuBag:
                   topic=name, covariances=cov)
 
 
+#: Log times and stamps (int64 ns), accel and gyro ((N, 3)), frame ids, first covariances.
 _Decoded = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[str], ImuCovariances]
-
-
-def _storages(reader: AnyReader) -> list[object] | None:
-    """Return the storage readers under ``reader``, or None where the fast path cannot go."""
-    out: list[object] = []
-    for bag in reader.readers:
-        storage = getattr(bag, 'storage', None)
-        if storage is None:
-            return None  # not a rosbag2 reader
-        inner = getattr(storage, 'storages', None)
-        if inner is None:
-            out.append(storage)
-            continue
-        if getattr(storage.metadata, 'compression_mode', '') == 'message':
-            return None  # each payload zstd-compressed: rosbags decompresses them
-        out.extend(inner)
-    return out
-
-
-def _decode_chunks(reader: AnyReader, topic: str) -> _Decoded | None | bool:
-    """
-    Return the messages on ``topic``, read chunk by chunk and decoded with numpy.
-
-    See :mod:`~imu_planar_odom.io.mcap_chunks` and :mod:`~imu_planar_odom.io.imu_cdr`; payloads
-    of another layout are deserialised by rosbags.
-
-    :returns: as :func:`_decode`; ``False`` when a storage is not an indexed MCAP file (SQLite3,
-        an MCAP without a chunk index, per-message compression): then use :func:`_decode`.
-    """
-    storages = _storages(reader)
-    if storages is None:
-        return False
-    earliest: tuple[int, bytes] | None = None  # log time and payload of the first message
-    times: list[np.ndarray] = []
-    stamps: list[np.ndarray] = []
-    accels: list[np.ndarray] = []
-    gyros: list[np.ndarray] = []
-    frames: list[str] = []
-    for storage in storages:
-        ids = [c.id for c in getattr(storage, 'connections', ())
-               if c.topic == topic and c.msgtype == IMU_TYPE]
-        if not ids:
-            continue
-        if not is_indexed_mcap(storage):
-            return False
-        for p in iter_channel_payloads(storage, ids):
-            n = len(p)
-            st = np.zeros(n, dtype=np.int64)
-            acc = np.zeros((n, 3), dtype=np.float64)
-            gyr = np.zeros((n, 3), dtype=np.float64)
-            fr = [''] * n
-            rest = range(n)
-            if p.rows is not None:
-                d = decode_imu_rows(p.rows)
-                st[d.index], acc[d.index], gyr[d.index] = d.stamp_ns, d.accel, d.gyro
-                if d.index.size == n:
-                    fr = [d.frame_id] * n
-                else:
-                    for i in d.index.tolist():
-                        fr[i] = d.frame_id
-                rest = d.rest.tolist()
-            for i in rest:
-                st[i], acc[i], gyr[i], fr[i] = _fields(reader.deserialize(p.payload(i),
-                                                                          IMU_TYPE))
-            times.append(p.log_time_ns)
-            stamps.append(st)
-            accels.append(acc)
-            gyros.append(gyr)
-            frames.extend(fr)
-            first = int(np.argmin(p.log_time_ns))  # ties: the first in file order, as rosbags
-            if earliest is None or p.log_time_ns[first] < earliest[0]:
-                earliest = (int(p.log_time_ns[first]), p.payload(first))
-    if earliest is None:
-        return None
-    cov = _covariances(reader.deserialize(earliest[1], IMU_TYPE))
-    return (np.concatenate(times), np.concatenate(stamps), np.concatenate(accels),
-            np.concatenate(gyros), frames, cov)
 
 
 def _covariances(msg: object) -> ImuCovariances:
@@ -337,43 +258,64 @@ def _decode(reader: AnyReader, conns: list[Connection]) -> _Decoded | None:
     """
     Return the messages of ``conns`` as arrays, or None when there are none.
 
-    The payloads are decoded with numpy where they share one layout
-    (:mod:`imu_planar_odom.io.imu_cdr`: one frame id, one length); any other is deserialised
-    by rosbags.
+    rosbags' reader yields the raw payloads in its order (log time), whatever the storage and
+    compression; they are decoded :data:`DECODE_CHUNK` at a time (:func:`_decode_chunk`), so
+    the payloads held stay those of one chunk.
 
     :returns: log times and header stamps (int64 ns), accel and gyro ((N, 3) float64), the
         frame id of each message and the covariances of the first, in the bag's order.
     :raises Exception: whatever rosbags or numpy raise on damaged messages (e.g. a corrupted
         message definition without the fields of an Imu); the caller turns it into BagError.
     """
+    parts: list[_Decoded] = []
     log_times: list[int] = []
     raws: list[bytes] = []
-    types: list[str] = []
-    for conn, log_time, raw in reader.messages(connections=conns):
+    for _, log_time, raw in reader.messages(connections=conns):
         log_times.append(log_time)
         raws.append(raw)
-        types.append(conn.msgtype)
-    if not raws:
+        if len(raws) == DECODE_CHUNK:
+            parts.append(_decode_chunk(reader, log_times, raws))
+            log_times, raws = [], []
+    if raws:
+        parts.append(_decode_chunk(reader, log_times, raws))
+    if not parts:
         return None
+    if len(parts) == 1:
+        return parts[0]
+    return (np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]),
+            np.concatenate([p[2] for p in parts]), np.concatenate([p[3] for p in parts]),
+            [frame for p in parts for frame in p[4]], parts[0][5])
+
+
+def _decode_chunk(reader: AnyReader, log_times: list[int], raws: list[bytes]) -> _Decoded:
+    """
+    Return some Imu messages (at least one) as arrays, the covariances of the first.
+
+    The payloads that share one layout (one frame id, one length:
+    :mod:`imu_planar_odom.io.imu_cdr`) are decoded with numpy; any other is deserialised by
+    rosbags.
+    """
     n = len(raws)
-    fast = decode_imu_payloads(raws) if all(t == IMU_TYPE for t in types) else None
+    dec = decode_imu_payloads(raws)
     stamps = np.zeros(n, dtype=np.int64)
     accel = np.zeros((n, 3), dtype=np.float64)
     gyro = np.zeros((n, 3), dtype=np.float64)
     frames = [''] * n
     cov = None
-    rest = range(n)
-    if fast is not None and fast.index.size:
-        stamps[fast.index], accel[fast.index], gyro[fast.index] = (fast.stamp_ns, fast.accel,
-                                                                   fast.gyro)
-        for i in fast.index.tolist():
-            frames[i] = fast.frame_id
-        if fast.index[0] == 0:
-            cov = ImuCovariances(*fast.covariances)
-        rest = fast.rest.tolist()
-    for i in rest:
-        msg = reader.deserialize(raws[i], types[i])
+    if dec.index.size:
+        stamps[dec.index], accel[dec.index], gyro[dec.index] = dec.stamp_ns, dec.accel, dec.gyro
+        if dec.index.size == n:
+            frames = [dec.frame_id] * n
+        else:
+            for i in dec.index.tolist():
+                frames[i] = dec.frame_id
+        if dec.index[0] == 0:
+            assert dec.covariances is not None
+            cov = ImuCovariances(*dec.covariances)
+    for i in dec.rest.tolist():
+        msg = reader.deserialize(raws[i], IMU_TYPE)
         if i == 0:
             cov = _covariances(msg)
         stamps[i], accel[i], gyro[i], frames[i] = _fields(msg)
+    assert cov is not None
     return np.asarray(log_times, dtype=np.int64), stamps, accel, gyro, frames, cov

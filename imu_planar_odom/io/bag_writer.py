@@ -1,19 +1,20 @@
 """
 Write rosbag2 bags (metadata version 9, MCAP storage) that ROS 2 Jazzy and Foxglove read.
 
-Bags are written with ``rosbags`` (no ROS install needed) using the Jazzy typestore, so the
-message definitions and RIHS01 type hashes match Jazzy's. The MCAP file has one chunk per MiB,
-uncompressed, with message indexes after every chunk, chunk indexes and a Statistics record in
-the summary (``rosbag2_storage_mcap`` in Jazzy throws on a file without Statistics).
+:func:`write_imu_bag` writes ``sensor_msgs/Imu`` (payloads packed with numpy,
+:mod:`~imu_planar_odom.io.imu_cdr_pack`); :func:`write_odometry_bag` a track as
+``nav_msgs/Odometry`` (rosbags' message objects) and ``nav_msgs/Path`` (serialised as the node
+does, :class:`~imu_planar_odom.io.path_buffer.PathBuffer`). Bags are written with rosbags'
+``Writer`` and the Jazzy typestore, so the message definitions and RIHS01 type hashes match
+Jazzy's. The MCAP file has one chunk per MiB, uncompressed, with message indexes, chunk indexes
+and a Statistics record (``rosbag2_storage_mcap`` in Jazzy throws on a file without one).
 
 Every topic gets one explicit offered QoS profile, :data:`OFFERED_QOS`: reliable, volatile,
 keep-last 10, automatic liveliness and the "infinite" deadline, lifespan and lease durations
 rosbag2 records from a default publisher (``RMW_DURATION_INFINITE`` = 9223372036 s
-854775807 ns). With no profile ``ros2 bag play`` falls back to its own default.
-
-Every write goes through
-:func:`~imu_planar_odom.io.signals_and_staging.atomic_output_dir`: a failed or interrupted
-write leaves nothing at the output path.
+854775807 ns). With no profile ``ros2 bag play`` falls back to its own default. Every write
+goes through :func:`~imu_planar_odom.io.signals_and_staging.atomic_output_dir`: a failed or
+interrupted write leaves nothing at the output path.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ import re
 from imu_planar_odom.io.errors import OptionError, OutputError
 from imu_planar_odom.io.imu_cdr_pack import pack_imu_payloads
 from imu_planar_odom.io.noise import estimate_rest_covariance_rows
+from imu_planar_odom.io.path_buffer import PathBuffer
 from imu_planar_odom.io.recording import ImuRows, MAX_STAMP_NS
 from imu_planar_odom.io.signals_and_staging import atomic_output_dir
 import numpy as np
@@ -114,7 +116,7 @@ class BagSummary:
 
 
 def validate_topic(topic: str) -> None:
-    """Raise OutputError unless ``topic`` is a fully qualified ROS 2 topic name."""
+    """Raise OptionError unless ``topic`` is a fully qualified ROS 2 topic name."""
     if not _TOPIC_RE.match(topic):
         raise OptionError(f'topic {topic!r}: not a fully qualified ROS 2 topic name (expected '
                           "'/' then tokens of letters, digits and '_', not starting with a "
@@ -122,7 +124,7 @@ def validate_topic(topic: str) -> None:
 
 
 def validate_frame_id(frame_id: str, what: str = 'frame_id') -> None:
-    """Raise OutputError unless ``frame_id`` is a tf2 frame id (no leading '/')."""
+    """Raise OptionError unless ``frame_id`` is a tf2 frame id (no leading '/')."""
     if not _FRAME_RE.match(frame_id):
         raise OptionError(f'{what} {frame_id!r}: not a tf2 frame id (expected letters, digits, '
                           "'_', '.', '-' or '/', not starting with '/', e.g. 'imu_link')")
@@ -153,28 +155,6 @@ def _as_cov3(cov: np.ndarray, name: str, unit: str) -> np.ndarray:
         raise OptionError(f'{name}: need a finite symmetric covariance with variances >= 0 '
                           f'{unit}, got {arr.tolist()}')
     return arr
-
-
-def _time(stamp: int) -> object:
-    """Return a builtin_interfaces/msg/Time for a non-negative epoch stamp, ns."""
-    sec, nanosec = divmod(stamp, 1_000_000_000)
-    return TYPESTORE.types['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec)
-
-
-def _header(stamp: int, frame_id: str) -> object:
-    """Return a std_msgs/msg/Header."""
-    return TYPESTORE.types['std_msgs/msg/Header'](stamp=_time(stamp), frame_id=frame_id)
-
-
-def _vector3(x: float, y: float, z: float) -> object:
-    """Return a geometry_msgs/msg/Vector3."""
-    return TYPESTORE.types['geometry_msgs/msg/Vector3'](x=x, y=y, z=z)
-
-
-def _yaw_quaternion(yaw: float) -> object:
-    """Return a geometry_msgs/msg/Quaternion for a rotation of ``yaw`` rad about +z."""
-    return TYPESTORE.types['geometry_msgs/msg/Quaternion'](
-        x=0.0, y=0.0, z=math.sin(0.5 * yaw), w=math.cos(0.5 * yaw))
 
 
 @contextmanager
@@ -253,8 +233,7 @@ def write_imu_bag(out: Path, rec: ImuRows, topic: str = '/imu', frame_id: str = 
         gyro_cov = est_gyro if gyro_cov is None else gyro_cov
     acov = _as_cov3(accel_cov, 'accel_cov', '(m/s²)²').reshape(9)
     gcov = _as_cov3(gyro_cov, 'gyro_cov', '(rad/s)²').reshape(9)
-    ocov = np.zeros(9)
-    ocov[0] = -1.0
+    ocov = np.r_[-1.0, np.zeros(8)]  # no orientation estimate
 
     step = _progress_step(n)
     custom = {'imu_planar_odom.source_format': rec.source_format,
@@ -357,38 +336,39 @@ def _cov6(diag: np.ndarray | None, name: str, n: int) -> np.ndarray:
     return cov
 
 
-class _PathBuilder:
+def _odometry(stamp: int, frames: tuple[str, str], pose: tuple[float, float, float],
+              twist: tuple[float, float, float], pose_cov: np.ndarray,
+              twist_cov: np.ndarray) -> memoryview:
     """
-    Accumulate ``nav_msgs/Path`` poses: one candidate per path message, thinned by distance.
+    Return one serialised ``nav_msgs/msg/Odometry``.
 
-    A pose is kept when it lies at least ``min_distance_m`` from the last kept pose (the first
-    is always kept); each published path is the kept poses plus the current pose when that was
-    not kept, so the path always ends where the odometry is. At ``max_poses`` every second kept
-    pose is dropped (the node's rule), so a path message never exceeds ``max_poses``.
+    :param stamp: ``header.stamp``, UTC epoch ns (>= 0).
+    :param frames: ``header.frame_id`` (the odom frame) and ``child_frame_id`` (base_link).
+    :param pose: x, y in m in the odom frame, and yaw in rad about +z (z = 0, no roll, pitch).
+    :param twist: ``linear.x``, ``linear.y`` in m/s along base_link, ``angular.z`` in rad/s.
+    :param pose_cov: 36 floats, row-major 6x6; ``twist_cov`` likewise.
     """
-
-    def __init__(self, frame_id: str, min_distance_m: float, max_poses: int) -> None:
-        """Start with no poses."""
-        self.frame_id = frame_id
-        self.min_distance_m = min_distance_m
-        self.max_poses = max_poses
-        self.kept: list[object] = []
-        self.last_xy: tuple[float, float] | None = None
-
-    def path(self, stamp: int, pose: object, xy: tuple[float, float]) -> object:
-        """Return the Path message at ``stamp`` with ``pose`` (PoseStamped) as its end."""
-        keep = (self.last_xy is None
-                or math.hypot(xy[0] - self.last_xy[0], xy[1] - self.last_xy[1])
-                >= self.min_distance_m)
-        if keep:
-            self.kept.append(pose)
-            self.last_xy = xy
-            while len(self.kept) >= self.max_poses and len(self.kept) > 2:
-                self.kept = [*self.kept[:-1:2], self.kept[-1]]
-            poses = list(self.kept)
-        else:
-            poses = [*self.kept, pose]
-        return TYPESTORE.types[PATH_TYPE](header=_header(stamp, self.frame_id), poses=poses)
+    types = TYPESTORE.types
+    x, y, yaw = pose
+    v, v_left, yaw_rate = twist
+    vec = types['geometry_msgs/msg/Vector3']
+    sec, nanosec = divmod(stamp, 1_000_000_000)
+    msg = types[ODOMETRY_TYPE](
+        header=types['std_msgs/msg/Header'](
+            stamp=types['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec),
+            frame_id=frames[0]),
+        child_frame_id=frames[1],
+        pose=types['geometry_msgs/msg/PoseWithCovariance'](
+            pose=types['geometry_msgs/msg/Pose'](
+                position=types['geometry_msgs/msg/Point'](x=x, y=y, z=0.0),
+                orientation=types['geometry_msgs/msg/Quaternion'](
+                    x=0.0, y=0.0, z=math.sin(0.5 * yaw), w=math.cos(0.5 * yaw))),
+            covariance=pose_cov),
+        twist=types['geometry_msgs/msg/TwistWithCovariance'](
+            twist=types['geometry_msgs/msg/Twist'](linear=vec(x=v, y=v_left, z=0.0),
+                                                   angular=vec(x=0.0, y=0.0, z=yaw_rate)),
+            covariance=twist_cov))
+    return TYPESTORE.serialize_cdr(msg, ODOMETRY_TYPE)
 
 
 def write_odometry_bag(out: Path, stamp_ns: np.ndarray, x: np.ndarray, y: np.ndarray,
@@ -450,12 +430,11 @@ def write_odometry_bag(out: Path, stamp_ns: np.ndarray, x: np.ndarray, y: np.nda
     stamps = np.asarray(stamp_ns)
     _check_stamps(stamps)
     n = stamps.shape[0]
-    xs = _check_1d('x', x, n, 'm')
-    ys = _check_1d('y', y, n, 'm')
-    yaws = _check_1d('yaw', yaw, n, 'rad')
-    vs = _check_1d('v', v, n, 'm/s')
-    rates = _check_1d('yaw_rate', yaw_rate, n, 'rad/s')
-    lefts = (_check_1d('v_left', v_left, n, 'm/s') if v_left is not None else np.zeros(n))
+    lefts = np.zeros(n) if v_left is None else v_left
+    checked = [_check_1d(name, arr, n, unit).tolist() for name, arr, unit in (
+        ('x', x, 'm'), ('y', y, 'm'), ('yaw', yaw, 'rad'), ('v', v, 'm/s'),
+        ('yaw_rate', yaw_rate, 'rad/s'), ('v_left', lefts, 'm/s'))]
+    xl, yl, yawl, vl, ratel, leftl = checked
     pose_cov = _cov6(pose_cov_diag, 'pose_cov_diag', n)
     twist_cov = _cov6(twist_cov_diag, 'twist_cov_diag', n)
     validate_topic(odom_topic)
@@ -470,19 +449,16 @@ def write_odometry_bag(out: Path, stamp_ns: np.ndarray, x: np.ndarray, y: np.nda
     if not (path_min_distance_m >= 0 and math.isfinite(path_min_distance_m)):
         raise OptionError(f'path_min_distance_m: need a finite distance >= 0 m, got '
                           f'{path_min_distance_m} m')
-
-    types = TYPESTORE.types
     if isinstance(path_max_poses, bool) or not isinstance(path_max_poses, int) \
             or path_max_poses < 3:
         raise OptionError(f'path_max_poses: need an integer >= 3, got {path_max_poses!r}')
     period_ns = max(1, int(round(path_period_s * 1e9)))
-    builder = _PathBuilder(odom_frame, path_min_distance_m, path_max_poses)
+    poses = PathBuffer(odom_frame)  # the node's Path, kept serialised
+    kept_xy: tuple[float, float] | None = None
     step = _progress_step(n)
     n_path = 0
     next_path_ns: int | None = None
     stamp_list = stamps.tolist()
-    xl, yl, yawl, vl, ratel = xs.tolist(), ys.tolist(), yaws.tolist(), vs.tolist(), rates.tolist()
-    leftl = lefts.tolist()
     with _open_bag(out, force) as writer:
         odom_conn = writer.add_connection(odom_topic, ODOMETRY_TYPE, typestore=TYPESTORE,
                                           offered_qos_profiles=[OFFERED_QOS])
@@ -492,25 +468,22 @@ def write_odometry_bag(out: Path, stamp_ns: np.ndarray, x: np.ndarray, y: np.nda
                                               offered_qos_profiles=[OFFERED_QOS])
         for i in range(n):
             stamp = stamp_list[i]
-            pose = types['geometry_msgs/msg/Pose'](
-                position=types['geometry_msgs/msg/Point'](x=xl[i], y=yl[i], z=0.0),
-                orientation=_yaw_quaternion(yawl[i]))
-            twist = types['geometry_msgs/msg/Twist'](
-                linear=_vector3(vl[i], leftl[i], 0.0), angular=_vector3(0.0, 0.0, ratel[i]))
-            msg = types[ODOMETRY_TYPE](
-                header=_header(stamp, odom_frame),
-                child_frame_id=base_frame,
-                pose=types['geometry_msgs/msg/PoseWithCovariance'](
-                    pose=pose, covariance=pose_cov[i]),
-                twist=types['geometry_msgs/msg/TwistWithCovariance'](
-                    twist=twist, covariance=twist_cov[i]),
-            )
-            writer.write(odom_conn, stamp, TYPESTORE.serialize_cdr(msg, ODOMETRY_TYPE))
+            px, py, pyaw = xl[i], yl[i], yawl[i]
+            writer.write(odom_conn, stamp, _odometry(stamp, (odom_frame, base_frame),
+                                                     (px, py, pyaw), (vl[i], leftl[i], ratel[i]),
+                                                     pose_cov[i], twist_cov[i]))
             if path_conn is not None and (next_path_ns is None or stamp >= next_path_ns):
-                stamped = types['geometry_msgs/msg/PoseStamped'](
-                    header=_header(stamp, odom_frame), pose=pose)
-                path = builder.path(stamp, stamped, (xl[i], yl[i]))
-                writer.write(path_conn, stamp, TYPESTORE.serialize_cdr(path, PATH_TYPE))
+                # The pose is kept at path_min_distance_m from the last kept one (the first
+                # always); one that is not kept ends this path message only.
+                if kept_xy is None or math.hypot(px - kept_xy[0], py - kept_xy[1]) \
+                        >= path_min_distance_m:
+                    poses.append(stamp, px, py, pyaw)
+                    poses.cap(path_max_poses)
+                    kept_xy = (px, py)
+                    path = poses.serialize(stamp)
+                else:
+                    path = poses.serialize(stamp, poses.record(stamp, px, py, pyaw))
+                writer.write(path_conn, stamp, path)
                 n_path += 1
                 # The next path is due on the grid start + k * period after this one.
                 k = (stamp - stamp_list[0]) // period_ns + 1
@@ -519,11 +492,8 @@ def write_odometry_bag(out: Path, stamp_ns: np.ndarray, x: np.ndarray, y: np.nda
                 progress(i + 1, n)
     if progress is not None:
         progress(n, n)
-    topics: tuple[str, ...] = (odom_topic,)
-    counts: tuple[int, ...] = (n,)
-    if path_topic is not None:
-        topics += (path_topic,)
-        counts += (n_path,)
+    topics = (odom_topic,) if path_topic is None else (odom_topic, path_topic)
+    counts = (n,) if path_topic is None else (n, n_path)
     return BagSummary(path=Path(out), topics=topics, message_counts=counts,
                       message_count=sum(counts), first_stamp_ns=int(stamps.min()),
                       last_stamp_ns=int(stamps.max()))

@@ -1,4 +1,4 @@
-"""The CDR rules the fast paths share (XCDR1, as rosbag2 stores and rclpy publishes)."""
+"""CDR rules for the payloads packed or decoded here (XCDR1, as rosbag2 stores them)."""
 
 from __future__ import annotations
 

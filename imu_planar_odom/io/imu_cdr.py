@@ -9,12 +9,12 @@ orientation (4), its covariance (9), angular_velocity (3), its covariance (9),
 linear_acceleration (3), its covariance (9). So payloads of one length and one frame id are
 rows of one array, and each field is a column.
 
-:func:`decode_imu_rows` (payloads of one size, one per row, as
-:mod:`~imu_planar_odom.io.mcap_chunks` gathers them) and :func:`decode_imu_payloads` (a list
-of bytes) decode the payloads that fit that layout and say which did not
-(another length, another frame id, a length field that does not match): the caller decodes
-those the slow way (rosbags). A test checks the arrays against rosbags' decoding for frame
-ids of several lengths and both endiannesses.
+:func:`decode_imu_payloads` takes the raw payloads rosbags' reader yields (the bag reader,
+:mod:`~imu_planar_odom.io.bag_reader`, hands it a chunk of messages at a time), decodes those
+that fit the first one's layout and says which did not (another length, endianness or frame
+id, a length field that does not match): the caller has rosbags deserialise those. A test
+checks the arrays against rosbags' decoding for frame ids of several lengths and both
+endiannesses.
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ class DecodedImu:
     :param accel: (K, 3) ``linear_acceleration``, m/s²; ``gyro`` (K, 3) rad/s.
     :param covariances: (accel, gyro, orientation) 3x3 covariances of the first decoded one.
     :param frame_id: the frame id they share.
-    :param rest: positions of the payloads left to the slow path.
+    :param rest: positions of the payloads left to rosbags' deserialiser.
     """
 
     index: np.ndarray
@@ -75,7 +75,7 @@ def decode_imu_payloads(payloads: Sequence[bytes]) -> DecodedImu:
     if size == 0:
         return _nothing(n)
     rows = np.frombuffer(b''.join(payloads[i] for i in same), dtype=np.uint8).reshape(-1, size)
-    d = decode_imu_rows(rows)
+    d = _decode_rows(rows)
     fits = np.zeros(n, dtype=bool)
     fits[same[d.index]] = True
     return replace(d, index=np.flatnonzero(fits), rest=np.flatnonzero(~fits))
@@ -88,7 +88,7 @@ def _nothing(n: int) -> DecodedImu:
                       np.arange(n, dtype=np.int64))
 
 
-def decode_imu_rows(rows: np.ndarray) -> DecodedImu:
+def _decode_rows(rows: np.ndarray) -> DecodedImu:
     """
     Decode Imu payloads of one size, one per row, that share the first row's layout.
 

@@ -38,8 +38,7 @@ def _total_variance(n: int, rows: Rows) -> np.ndarray:
     Return the unbiased variance of each of the six axes over all ``n`` samples.
 
     Two passes (the mean, then the squared deviations), each summed over blocks of
-    :data:`BLOCK_WINDOWS` samples in order, so samples held in memory and samples read from
-    disk a block at a time give the same numbers, bit for bit.
+    :data:`BLOCK_WINDOWS` samples in order.
     """
     total = np.zeros(6)
     for lo in range(0, n, BLOCK_WINDOWS):
@@ -131,9 +130,8 @@ def estimate_rest_covariance_rows(n: int, rows: Rows, median_dt_ns: float | None
     """
     Estimate the covariances like :func:`estimate_rest_covariance`, reading samples by range.
 
-    Holds one block of samples at a time, so a recording kept on disk
-    (:class:`~imu_planar_odom.io.spool.SpooledRecording`) is searched in bounded memory;
-    the result is the same, bit for bit, as for the same samples in memory.
+    Works on one block of :data:`BLOCK_WINDOWS` windows at a time, so its temporaries do not
+    grow with the recording.
 
     :param n: the number of samples.
     :param rows: ``rows(lo, hi)`` returns samples ``lo`` to ``hi`` (exclusive): stamps

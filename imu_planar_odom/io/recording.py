@@ -115,14 +115,6 @@ class ImuRecording:
         """Return the median of the positive sample intervals, ns (None without any)."""
         return median_interval_ns(self.stamp_ns)
 
-    def facts(self) -> RecordingFacts:
-        """Return what a summary says of this recording (:class:`RecordingFacts`)."""
-        n = len(self)
-        return RecordingFacts(samples=n, first_ns=int(self.stamp_ns[0]) if n else 0,
-                              last_ns=int(self.stamp_ns[-1]) if n else 0,
-                              gaps=gap_stats(self.stamp_ns), source_format=self.source_format,
-                              time_base=self.time_base, sources=self.sources, notes=self.notes)
-
 
 @dataclass(frozen=True)
 class GapStats:
@@ -161,51 +153,9 @@ def gap_stats(stamp_ns: np.ndarray) -> GapStats:
                     int(stamp_ns[worst] - stamp_ns[0]))
 
 
-@dataclass(frozen=True)
-class RecordingFacts:
-    """
-    What a conversion summary says of a recording, without its samples.
-
-    :param samples: the number of samples.
-    :param first_ns: the first stamp, UTC epoch ns (0 when empty).
-    :param last_ns: the last stamp, UTC epoch ns (0 when empty).
-    :param gaps: the gaps of the time base.
-    :param source_format: as :attr:`ImuRecording.source_format`.
-    :param time_base: as :attr:`ImuRecording.time_base`.
-    :param sources: as :attr:`ImuRecording.sources`.
-    :param notes: as :attr:`ImuRecording.notes`.
-    """
-
-    samples: int
-    first_ns: int
-    last_ns: int
-    gaps: GapStats
-    source_format: str
-    time_base: str = ''
-    sources: tuple[str, ...] = ()
-    notes: tuple[str, ...] = ()
-
-    def __len__(self) -> int:
-        """Return the number of samples."""
-        return self.samples
-
-    @property
-    def duration_s(self) -> float:
-        """Time from the first to the last sample, s."""
-        if self.samples < 2:
-            return 0.0
-        return float(self.last_ns - self.first_ns) * 1e-9
-
-    @property
-    def rate_hz(self) -> float:
-        """Mean sample rate, Hz (0 for fewer than two samples)."""
-        d = self.duration_s
-        return (self.samples - 1) / d if d > 0 else 0.0
-
-
 class ImuRows(Protocol):
     """
-    Samples read a range at a time: an :class:`ImuRecording`, or one kept on disk.
+    Samples read a range at a time, as :class:`ImuRecording` offers them.
 
     ``rows(lo, hi)`` returns the stamps (int64 UTC epoch ns), accel (float64 (K, 3), m/s²)
     and gyro (float64 (K, 3), rad/s) of samples ``lo`` to ``hi`` (exclusive);

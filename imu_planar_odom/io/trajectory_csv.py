@@ -3,25 +3,23 @@ The ``track`` output: one CSV row per pose, header ``t,x,y,yaw,v,d,stationary``.
 
 ``t`` is the stamp in s (UTC epoch, exact to the ns), ``x`` and ``y`` in m in odom, ``yaw`` in
 rad (unwrapped), ``v`` the speed along base_link +x in m/s (signed for Algorithms 1 and 3),
-``d`` the path length in m, ``stationary`` 1 while a zero-velocity update holds the pose. A
-ground truth has the same columns without ``stationary``. The file is written beside its
-final name and renamed into place, so a crash or Ctrl-C never leaves half a file. The rows are
-formatted with numpy, a chunk at a time (:func:`pose_rows`); a test holds them equal to
-Python's own formatting (:func:`pose_rows_python`).
+``d`` the path length in m, each with nine decimals, ``stationary`` 1 while a zero-velocity
+update holds the pose. A ground truth has the same columns without ``stationary``. The rows
+are formatted by Python (:func:`pose_rows`), a chunk at a time, into a file staged beside its
+final name (:class:`~imu_planar_odom.io.signals_and_staging.StagedFiles`), so a crash or
+Ctrl-C never leaves half a file. :func:`read_trajectory_csv` reads either back.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from itertools import chain
 import math
-import os
 from pathlib import Path
-import tempfile
 
 from imu_planar_odom.core.offline import Trajectory
-from imu_planar_odom.io.csv_text import fixed_cells, int_cells, join_rows, stamp_cells
 from imu_planar_odom.io.errors import InputError, OutputError
-from imu_planar_odom.io.signals_and_staging import check_output
+from imu_planar_odom.io.signals_and_staging import check_output, StagedFiles
 import numpy as np
 
 HEADER = 't,x,y,yaw,v,d'
@@ -32,6 +30,8 @@ TRACK_HEADER = HEADER + ',stationary'
 DECIMALS = 9
 #: Rows formatted at a time (memory for the text stays that of a chunk).
 CHUNK_ROWS = 65536
+#: One row of :data:`HEADER`: the stamp as s.ns, then the five float columns.
+_ROW = '%d.%09d' + f',%.{DECIMALS}f' * 5
 
 
 def write_trajectory_csv(path: Path, traj: Trajectory, force: bool = False) -> None:
@@ -63,56 +63,36 @@ def write_pose_csv(path: Path, stamp_ns: np.ndarray, x: np.ndarray, y: np.ndarra
     held = None if stationary is None else np.asarray(stationary).astype(np.int64)
     header = HEADER if held is None else TRACK_HEADER
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.partial', dir=path.parent)
-    except OSError as err:
-        raise OutputError(f'{path}: cannot write: {err}') from err
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.fchmod(fd, 0o666 & ~umask)  # as open() would, not mkstemp's 0600
-        with os.fdopen(fd, 'wb') as f:
+        with StagedFiles(path.parent) as stage, open(stage / path.name, 'wb') as f:
             f.write(header.encode('ascii') + b'\n')
             for lo in range(0, stamp_ns.shape[0], CHUNK_ROWS):
                 sl = slice(lo, lo + CHUNK_ROWS)
                 f.write(pose_rows(stamp_ns[sl], [c[sl] for c in columns],
                                   None if held is None else held[sl]))
-        os.replace(tmp, path)
-    except BaseException as err:
-        Path(tmp).unlink(missing_ok=True)
-        if isinstance(err, OSError):
-            raise OutputError(f'{path}: cannot write: {err}') from err
-        raise
+    except OSError as err:
+        raise OutputError(f'{path}: cannot write: {err}') from err
 
 
 def pose_rows(stamp_ns: np.ndarray, columns: Sequence[np.ndarray],
               held: np.ndarray | None) -> bytes:
     """
-    Return the CSV rows of some poses, formatted with numpy (:mod:`.csv_text`).
+    Return the CSV rows of some poses, each ended by a newline, as ASCII bytes.
 
-    :param stamp_ns: (N,) int64 ns, written as seconds exact to the ns.
+    Python's ``%`` formatting, one call for all the rows: ``%.9f`` is the correctly rounded
+    decimal of the float64 value (as ``format(v, '.9f')``; ``-0.0`` keeps its sign).
+
+    :param stamp_ns: (N,) int64 ns, written as seconds exact to the ns (``s.nnnnnnnnn``).
     :param columns: x, y, yaw, v, d: (N,) float64, written with nine decimals.
     :param held: (N,) int 0/1, the ``stationary`` column, or None for none.
-    :returns: the same bytes as :func:`pose_rows_python`.
     """
-    cells = [stamp_cells(stamp_ns)] + [fixed_cells(c, DECIMALS) for c in columns]
-    if held is not None:
-        cells.append(int_cells(held))
-    return join_rows(cells)
-
-
-def pose_rows_python(stamp_ns: np.ndarray, columns: Sequence[np.ndarray],
-                     held: np.ndarray | None) -> bytes:
-    """Return the rows of :func:`pose_rows` formatted by Python, row by row (the reference)."""
     sec, nsec = np.divmod(np.asarray(stamp_ns, dtype=np.int64), 1_000_000_000)
-    rows = zip(sec.tolist(), nsec.tolist(), *(np.asarray(c).tolist() for c in columns))
-    if held is None:
-        lines = [f'{s}.{n:09d},{xi:.9f},{yi:.9f},{a:.9f},{vi:.9f},{di:.9f}'
-                 for s, n, xi, yi, a, vi, di in rows]
-    else:
-        lines = [f'{s}.{n:09d},{xi:.9f},{yi:.9f},{a:.9f},{vi:.9f},{di:.9f},{int(h)}'
-                 for (s, n, xi, yi, a, vi, di), h in zip(rows, np.asarray(held).tolist())]
-    return ''.join(line + '\n' for line in lines).encode('ascii')
+    cells = [sec.tolist(), nsec.tolist(), *(np.asarray(c).tolist() for c in columns)]
+    row = _ROW
+    if held is not None:
+        cells.append(np.asarray(held, dtype=np.int64).tolist())
+        row += ',%d'
+    text = (row + '\n') * len(cells[0]) % tuple(chain.from_iterable(zip(*cells)))
+    return text.encode('ascii')
 
 
 def _stamp_ns(text: str) -> int:

@@ -2,7 +2,7 @@
 The ``phone_bridge`` node: a phone on the network to ``sensor_msgs/Imu`` on the phone's clock.
 
 Glue only. The sources (:mod:`imu_planar_odom.bridge.push_server`,
-:mod:`imu_planar_odom.bridge.phyphox_remote`), the clock, the merge and the order
+:mod:`imu_planar_odom.bridge.phyphox_poller`), the clock, the merge and the order
 (:mod:`imu_planar_odom.bridge.pipeline`) are plain Python and asyncio; they run in one asyncio
 loop on a thread of this node, beside the rclpy executor, and each merged sample is written
 into one reused ``Imu`` message and published from there.
@@ -190,7 +190,7 @@ class PhoneBridgeNode(Node):
                 raise StartupError('source phyphox needs phyphox_url, the address the app shows '
                                    'under "Allow remote access", e.g. http://192.168.1.20:8080; '
                                    f'got {url!r}')
-            from imu_planar_odom.bridge.phyphox_remote import PhyphoxPoller
+            from imu_planar_odom.bridge.phyphox_poller import PhyphoxPoller
             self.poller = PhyphoxPoller(url, self.pipeline, self._now_ns,
                                         poll_period=p['poll_period'], log=self._log)
             return

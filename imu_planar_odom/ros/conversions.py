@@ -113,7 +113,7 @@ class SerializedOdometry:
     rclpy converts a Python message to C at every publish: about 17 µs for an Odometry and its
     two 36-float covariances, on top of about 9 µs to fill it, against 3 µs to publish bytes
     (``publish`` takes serialised bytes as they are, as for the Path,
-    :mod:`~imu_planar_odom.ros.path_buffer`). The bytes are rclpy's own serialisation of
+    :mod:`~imu_planar_odom.io.path_buffer`). The bytes are rclpy's own serialisation of
     :func:`new_odometry`'s message; :meth:`fill` overwrites the stamp and the 85 float64 that
     end the message, which rclpy decodes back to the values written (a test checks it).
 

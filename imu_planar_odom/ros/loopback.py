@@ -4,8 +4,8 @@ Run the real ``tracker`` node in-process on a recording.
 :class:`Loopback` puts a feeder/collector node beside the node under test on one executor of a
 private Context: it publishes Imu messages over DDS (reliable, keep all) and collects the
 Odometry and Path the node publishes. Waits are conditions checked between ``spin_once`` calls,
-bounded by a hang guard, never sleeps. ``demo`` and the node tests use it; no ROS install is
-needed beyond the wheels.
+bounded by a hang guard, never sleeps. ``demo``, the node tests and ``benchmarks/bench_node.py``
+use it; no ROS install is needed beyond the wheels.
 """
 
 from __future__ import annotations

@@ -29,8 +29,8 @@ incompatible-type event (a publisher of another type just never matches), so non
 registered.
 
 The executor is rclpy's default (``rclpy.spin``, :mod:`imu_planar_odom.cli.node_main`). The
-experimental ``EventsExecutor`` of rclpy 7.1.6 was tried: with this node it spun at 100 % of a
-core before the first message, took none, and ignored SIGINT and SIGTERM.
+experimental ``EventsExecutor`` of rclpy 7.1.6 does not suit this node: it spins at 100 % of a
+core before the first message, takes none, and ignores SIGINT and SIGTERM.
 """
 
 from __future__ import annotations
@@ -44,13 +44,13 @@ from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.errors import ConfigError
 from imu_planar_odom.core.health import assess, InputMonitor, Situation
 from imu_planar_odom.core.tracker import PlanarTracker, Status, Update
+from imu_planar_odom.io.path_buffer import PathBuffer
 from imu_planar_odom.params.tracker import BY_NAME, check_param, PARAMS
 from imu_planar_odom.ros.conversions import ns_to_stamp, SerializedOdometry, yaw_to_quaternion
 from imu_planar_odom.ros.declare import declare_tracker_parameters
 from imu_planar_odom.ros.diagnostics import diagnostic_array, LevelLog, TOPIC as DIAGNOSTICS
 from imu_planar_odom.ros.errors import StartupError
 from imu_planar_odom.ros.odometry_layout import pose_trace
-from imu_planar_odom.ros.path_buffer import PathBuffer
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.event_handler import (PublisherEventCallbacks, QoSRequestedIncompatibleQoSInfo,

@@ -17,8 +17,9 @@ from pathlib import Path
 
 from imu_planar_odom.io.errors import MultipleRecordingsError, UnknownFormatError
 from imu_planar_odom.io.phone_csv import matlab, phyphox, sensorlog, sensorlogger
+from imu_planar_odom.io.phone_csv.cells import shown
+from imu_planar_odom.io.phone_csv.dialect import header_summary, Probe, probe
 from imu_planar_odom.io.phone_csv.inputs import expand_inputs
-from imu_planar_odom.io.phone_csv.table import header_summary, Probe, probe, shown
 
 #: App -> classifier returning ``'data'``, ``'meta'`` or ``None`` for a probed file.
 #: The order matters only for headers two apps could share (none known).

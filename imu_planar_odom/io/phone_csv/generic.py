@@ -13,11 +13,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from imu_planar_odom.io.errors import InputError, MultipleRecordingsError
+from imu_planar_odom.io.phone_csv.cells import to_float, to_int, to_reading
+from imu_planar_odom.io.phone_csv.dialect import header_summary, Probe
 from imu_planar_odom.io.phone_csv.merge import build_recording, make_stream, to_stamps
 from imu_planar_odom.io.phone_csv.options import (
     ACCEL_UNITS, GENERIC_KEYS, GYRO_UNITS, ReadOptions, TIME_UNITS)
-from imu_planar_odom.io.phone_csv.table import (
-    header_summary, Probe, ProgressMeter, read_columns, to_float, to_int, to_reading)
+from imu_planar_odom.io.phone_csv.table import ProgressMeter, read_columns
 from imu_planar_odom.io.phone_csv.timebase import fallback_anchor
 from imu_planar_odom.io.recording import ImuRecording
 import numpy as np

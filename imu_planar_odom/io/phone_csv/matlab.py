@@ -20,12 +20,12 @@ from pathlib import Path
 import re
 
 from imu_planar_odom.io.errors import InputError, MissingSensorError, MultipleRecordingsError
+from imu_planar_odom.io.phone_csv.cells import Cell, Converter, shown, to_int, to_reading
+from imu_planar_odom.io.phone_csv.dialect import header_summary, Probe
 from imu_planar_odom.io.phone_csv.merge import (build_recording, make_stream, Stream, to_stamps,
                                                 WITH_G_MIN)
 from imu_planar_odom.io.phone_csv.options import ReadOptions
-from imu_planar_odom.io.phone_csv.table import (
-    Cell, Converter, header_summary, Probe, ProgressMeter, read_columns, shown, to_int,
-    to_reading)
+from imu_planar_odom.io.phone_csv.table import ProgressMeter, read_columns
 from imu_planar_odom.io.recording import ImuRecording
 import numpy as np
 

@@ -24,17 +24,15 @@ import math
 import re
 
 from imu_planar_odom.io.errors import InputError, MissingSensorError, MultipleRecordingsError
-from imu_planar_odom.io.phone_csv.merge import (build_recording, make_stream, Stream, to_stamps,
-                                                WITH_G_MIN)
+from imu_planar_odom.io.phone_csv.cells import (Converter, parse_number, shown, to_float,
+                                                to_reading)
+from imu_planar_odom.io.phone_csv.dialect import header_summary, Probe, read_small
+from imu_planar_odom.io.phone_csv.merge import (build_recording, make_stream, median_norm,
+                                                Stream, to_stamps, WITH_G_MIN)
 from imu_planar_odom.io.phone_csv.options import ReadOptions
-from imu_planar_odom.io.phone_csv.spooled_merge import build_spooled
-from imu_planar_odom.io.phone_csv.spooled_stream import AnyStream, SpooledStream, StreamBuilder
-from imu_planar_odom.io.phone_csv.table import (
-    Converter, header_summary, iter_columns, parse_number, Probe, ProgressMeter, read_columns,
-    read_small, shown, to_float, to_reading)
+from imu_planar_odom.io.phone_csv.table import ProgressMeter, read_columns
 from imu_planar_odom.io.phone_csv.timebase import Anchor, fallback_anchor, format_utc
 from imu_planar_odom.io.recording import ImuRecording, MAX_STAMP_NS
-from imu_planar_odom.io.spool import SpoolArena, SpooledRecording
 import numpy as np
 
 _TIME = re.compile(r'^time\s*\(s\)$', re.IGNORECASE)
@@ -189,19 +187,7 @@ def _read_file(p: Probe, blocks: Sequence[Block], anchor: Anchor,
     return out
 
 
-def _spool_file(p: Probe, blocks: Sequence[Block], anchor: Anchor, meter: ProgressMeter,
-                spools: SpoolArena) -> list[tuple[Block, SpooledStream]]:
-    """Read all blocks of one file in one pass, a block of text at a time, onto spools."""
-    builders = [StreamBuilder('gyroscope' if b.kind == 'gyro' else 'accelerometer', p.label,
-                              p.header[b.time], 's', spools, anchor.ns, 1_000_000_000,
-                              b.factor) for b in blocks]
-    for cols in iter_columns(p, _wanted(blocks), meter):
-        for b, builder in zip(blocks, builders):
-            builder.add(cols.values[b.time], [cols.values[i] for i in b.xyz], cols.lines)
-    return [(b, builder.finish()) for b, builder in zip(blocks, builders)]
-
-
-def _one(items: Sequence[Block | tuple[Block, AnyStream]], what: str) -> None:
+def _one(items: Sequence[Block | tuple[Block, Stream]], what: str) -> None:
     """Refuse more than one block of the same sensor as several recordings."""
     if len(items) > 1:
         labels = [(i if isinstance(i, Block) else i[0]).probe.label for i in items]
@@ -209,17 +195,13 @@ def _one(items: Sequence[Block | tuple[Block, AnyStream]], what: str) -> None:
                                       'the files of one recording')
 
 
-def read(probes: Sequence[Probe], opts: ReadOptions, meter: ProgressMeter,
-         spools: SpoolArena | None = None) -> ImuRecording | SpooledRecording:
+def read(probes: Sequence[Probe], opts: ReadOptions, meter: ProgressMeter) -> ImuRecording:
     """
     Read one phyphox recording.
 
     :param probes: its sensor files and ``meta/*.csv``, probed.
     :param opts: ``start_time_ns`` anchors the time when there is no ``meta/time.csv``.
     :param meter: progress.
-    :param spools: stream the files onto these spools and return a
-        :class:`SpooledRecording` (the same samples and notes), instead of reading them into
-        memory; plain tables only (else :class:`~.fast_table.NotPlain`).
     :raises MissingSensorError: no accelerometer or no gyroscope columns in any file.
     :raises MultipleRecordingsError: two gyroscopes, or two accelerometers of the same kind.
     """
@@ -239,17 +221,16 @@ def read(probes: Sequence[Probe], opts: ReadOptions, meter: ProgressMeter,
     _one([b for b in accels if b.kind == 'with_g'], 'accelerometer (with g) exports')
     notes: list[str] = []
     anchor = _anchor(metas, opts, gyros[0].probe, notes)
-    streams: list[tuple[Block, AnyStream]] = []
+    streams: list[tuple[Block, Stream]] = []
     for p in data:
         mine = [b for b in blocks if b.probe is p]
         if mine:
-            streams += (_read_file(p, mine, anchor, meter) if spools is None
-                        else _spool_file(p, mine, anchor, meter, spools))
-    with_g: list[tuple[Block, AnyStream]] = []
-    linear: list[tuple[Block, AnyStream]] = []
+            streams += _read_file(p, mine, anchor, meter)
+    with_g: list[tuple[Block, Stream]] = []
+    linear: list[tuple[Block, Stream]] = []
     for b, s in streams:
         if b.kind == 'accel':
-            (with_g if s.norm_median_above(WITH_G_MIN) else linear).append((b, s))
+            (with_g if median_norm(s.values) > WITH_G_MIN else linear).append((b, s))
         elif b.kind == 'with_g':
             with_g.append((b, s))
         elif b.kind == 'linear':
@@ -267,7 +248,4 @@ def read(probes: Sequence[Probe], opts: ReadOptions, meter: ProgressMeter,
                      'tilt and gravity cannot be recovered')
     gyro = next(s for b, s in streams if b.kind == 'gyro')
     sources = [accel.label, gyro.label] + [p.label for p in metas]
-    if spools is not None:
-        return build_spooled('phyphox', accel, gyro, anchor.description, sources, notes,
-                             spools=spools)
     return build_recording('phyphox', accel, gyro, anchor.description, sources, notes)

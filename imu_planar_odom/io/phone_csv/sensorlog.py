@@ -19,11 +19,12 @@ import math
 import re
 
 from imu_planar_odom.io.errors import InputError, MissingSensorError, MultipleRecordingsError
+from imu_planar_odom.io.phone_csv.cells import (parse_number, shown, to_float_or_nan,
+                                                to_reading_or_nan)
+from imu_planar_odom.io.phone_csv.dialect import Probe
 from imu_planar_odom.io.phone_csv.merge import build_recording, make_stream, Stream, to_stamps
 from imu_planar_odom.io.phone_csv.options import ReadOptions, STANDARD_GRAVITY
-from imu_planar_odom.io.phone_csv.table import (
-    Columns, parse_number, Probe, ProgressMeter, read_columns, shown, to_float_or_nan,
-    to_reading_or_nan)
+from imu_planar_odom.io.phone_csv.table import Columns, ProgressMeter, read_columns
 from imu_planar_odom.io.phone_csv.timebase import Anchor, fallback_anchor, format_utc
 from imu_planar_odom.io.recording import ImuRecording, MAX_STAMP_NS
 import numpy as np

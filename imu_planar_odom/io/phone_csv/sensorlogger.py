@@ -16,16 +16,14 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from imu_planar_odom.io.errors import MissingSensorError, MultipleRecordingsError
+from imu_planar_odom.io.phone_csv.cells import to_int, to_reading
+from imu_planar_odom.io.phone_csv.dialect import header_summary, Probe
 from imu_planar_odom.io.phone_csv.merge import (add_streams, build_recording, make_stream,
-                                                Stream, WITH_G_MIN)
+                                                median_norm, Stream, WITH_G_MIN)
 from imu_planar_odom.io.phone_csv.options import ReadOptions, STANDARD_GRAVITY
-from imu_planar_odom.io.phone_csv.spooled_merge import add_spooled, build_spooled
-from imu_planar_odom.io.phone_csv.spooled_stream import AnyStream, SpooledStream, StreamBuilder
-from imu_planar_odom.io.phone_csv.table import (
-    header_summary, iter_columns, Probe, ProgressMeter, read_columns, to_int, to_reading)
+from imu_planar_odom.io.phone_csv.table import ProgressMeter, read_columns
 from imu_planar_odom.io.phone_csv.timebase import absolute
 from imu_planar_odom.io.recording import ImuRecording
-from imu_planar_odom.io.spool import SpoolArena, SpooledRecording
 import numpy as np
 
 #: File stems (lower case) this reader uses.
@@ -70,30 +68,13 @@ def _read_xyz(p: Probe, sensor: str, meter: ProgressMeter) -> Stream:
                        'ns since the epoch', cols.notes)
 
 
-def _spool_xyz(p: Probe, sensor: str, meter: ProgressMeter,
-               spools: SpoolArena) -> SpooledStream:
-    """Read one ``time,seconds_elapsed,z,y,x`` file onto a spool, a block of text at a time."""
-    it = p.index('time', 'UTC epoch ns')
-    ix, iy, iz = (p.index(a, f'{sensor} {a}') for a in ('x', 'y', 'z'))
-    builder = StreamBuilder(sensor, p.label, p.header[it], 'ns since the epoch', spools)
-    for cols in iter_columns(p, {it: to_int, ix: to_reading, iy: to_reading, iz: to_reading},
-                             meter, final_break=True):
-        builder.add(cols.values[it], [cols.values[ix], cols.values[iy], cols.values[iz]],
-                    cols.lines)
-    return builder.finish()
-
-
-def read(probes: Sequence[Probe], opts: ReadOptions, meter: ProgressMeter,
-         spools: SpoolArena | None = None) -> ImuRecording | SpooledRecording:
+def read(probes: Sequence[Probe], opts: ReadOptions, meter: ProgressMeter) -> ImuRecording:
     """
     Read one Sensor Logger recording.
 
     :param probes: its files (data and ``Metadata.csv``), probed.
     :param opts: unused (Sensor Logger stamps are absolute).
     :param meter: progress.
-    :param spools: stream the files onto these spools and return a
-        :class:`SpooledRecording` (the same samples and notes), instead of reading them into
-        memory; plain tables only (else :class:`~.fast_table.NotPlain`).
     :raises MissingSensorError: no gyroscope, or no accelerometer file.
     :raises MultipleRecordingsError: two files of the same sensor.
     """
@@ -114,42 +95,35 @@ def read(probes: Sequence[Probe], opts: ReadOptions, meter: ProgressMeter,
         raise MissingSensorError(first, 'no accelerometer: expected TotalAcceleration.csv or '
                                  f'Accelerometer.csv (+ Gravity.csv); files seen: {seen}')
     platform, standardised = _metadata(by.get(META, [None])[0])
-
-    def read_xyz(p: Probe, sensor: str) -> AnyStream:
-        if spools is None:
-            return _read_xyz(p, sensor, meter)
-        return _spool_xyz(p, sensor, meter, spools)
-
     notes: list[str] = []
     sources: list[str] = []
     if TOTAL in by:
-        accel = read_xyz(by[TOTAL][0], 'accelerometer')
+        accel = _read_xyz(by[TOTAL][0], 'accelerometer', meter)
         sources.append(accel.label)
         with_g = True
     elif GRAVITY in by:
-        lin = read_xyz(by[ACCEL][0], 'accelerometer')
-        grav = read_xyz(by[GRAVITY][0], 'gravity')
-        accel, note = (add_streams(lin, grav, 'accelerometer') if spools is None
-                       else add_spooled(lin, grav, 'accelerometer', spools))
+        lin = _read_xyz(by[ACCEL][0], 'accelerometer', meter)
+        grav = _read_xyz(by[GRAVITY][0], 'gravity', meter)
+        accel, note = add_streams(lin, grav, 'accelerometer')
         sources += [lin.label, grav.label]
         notes.append(note)
         with_g = True
     else:
-        accel = read_xyz(by[ACCEL][0], 'accelerometer')
+        accel = _read_xyz(by[ACCEL][0], 'accelerometer', meter)
         sources.append(accel.label)
-        with_g = accel.norm_median_above(WITH_G_MIN)
+        with_g = median_norm(accel.values) > WITH_G_MIN
         notes.append('Accelerometer.csv without Gravity.csv or TotalAcceleration.csv: '
                      + ('its median norm is near g, so it is taken as including gravity'
                         if with_g else 'linear acceleration (no gravity): a_z rest ≈ 0, '
                         'tilt and gravity cannot be recovered'))
-    gyro = read_xyz(by[GYRO][0], 'gyroscope')
+    gyro = _read_xyz(by[GYRO][0], 'gyroscope', meter)
     sources.append(gyro.label)
     if platform == 'ios' and not standardised:
         accel = accel.scaled(-1.0)
         assumed = ' (no standardisation field: assumed off)' if standardised is None else ''
         notes.append(f'iOS recording without standardisation{assumed}: accelerations '
                      'sign-flipped on all three axes to the ROS/Android convention')
-        if with_g and accel.norm_median_below(WITH_G_MIN):
+        if with_g and median_norm(accel.values) < WITH_G_MIN:
             accel = accel.scaled(STANDARD_GRAVITY)
             notes.append(f'accelerations had a median norm below {WITH_G_MIN} m/s², so they '
                          f'were taken as g and scaled by {STANDARD_GRAVITY}')
@@ -160,6 +134,4 @@ def read(probes: Sequence[Probe], opts: ReadOptions, meter: ProgressMeter,
         notes.append(f'platform {platform}, standardisation {standardised}: axes as written')
     sources += [p.label for p in by.get(META, [])]
     anchor = absolute("absolute UTC stamps from the 'time' column (epoch ns)").description
-    if spools is not None:
-        return build_spooled('sensorlogger', accel, gyro, anchor, sources, notes, spools=spools)
     return build_recording('sensorlogger', accel, gyro, anchor, sources, notes)

@@ -1,64 +1,58 @@
 """
-Low-level CSV reading for the phone readers: dialect, header, numbers and 1-based line numbers.
+The phone readers' one CSV reader: the wanted columns of a probed file, with their lines.
 
-A file is first *probed* (:func:`probe`): its separator (comma, semicolon or tab) is guessed from
-the header line, the decimal mark (point or comma) from the first data row, and the header and
-first data row are kept. :func:`read_columns` then reads a plain numeric table with numpy's C
-parser in blocks (:mod:`~imu_planar_odom.io.phone_csv.fast_table`), and any other file (quoted
-cells, blank lines, a bad cell or row) through :mod:`csv` in chunks of :data:`CHUNK_ROWS` rows,
-converting only the wanted columns with numpy, so a 10^6-row file holds no per-cell Python
-objects beyond one chunk. Every row keeps the physical line it starts on, so messages stay
-right through quoted fields, blank lines and CR/LF endings.
+:func:`read_columns` reads a file (probed by :func:`~.dialect.probe`) whole, in three steps:
 
-Cells are numbers as Python writes them, with the file's decimal mark; a Unicode minus sign
-(U+2212, as some locales write it) is read as ``-``. A row with fewer cells than the wanted
-columns, or with more non-empty cells than the header has columns (a decimal comma in a
-comma-separated file, or a separator inside an unquoted cell), is refused at its line, as is a
-header that names a wanted column twice.
+1. *Rows.* The text after the header (a byte-order mark dropped, CR LF and lone CR read as line
+   breaks) is split into rows and each row's physical line is kept. A table without quotes
+   whose separators number its lines times the header's is one row per line, once numpy has
+   read its last column in every line. Any other table without quotes is split by counting
+   each line's separators with numpy, only the lines with another count than the header's
+   looked at one by one (blank ones dropped); a table with quotes (or a line too long for the
+   csv module) by the :mod:`csv` module, so line numbers stay right through quoted fields. A
+   row with fewer cells than the wanted columns, or with more non-empty cells than the header
+   has columns (a decimal comma in a comma-separated file, or a separator inside an unquoted
+   cell), is refused at its line; a last line cut short is dropped with a note.
+2. *Numbers.* :func:`numpy.loadtxt` parses the wanted numeric columns of all rows at once
+   (float64 or int64), the file's decimal comma read as a point, a Unicode minus sign (U+2212)
+   as ``-`` and an underscore between two digits as grouping, as Python reads numbers.
+3. *Checks.* When numpy refuses a cell, or a parsed column fails its check
+   (:meth:`~.cells.Number.fits`: finite, within its limit), the column's cells are checked one
+   by one (:func:`~.cells.check_cells`), which raises at the first bad cell with its file, line
+   and column. Columns a reader converts itself (MATLAB's date strings) get their cells as text.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping
 import csv
 from dataclasses import dataclass
+import io
+import re
 
 from imu_planar_odom.io.errors import InputError
-from imu_planar_odom.io.phone_csv.fast_table import (Column, iter_plain, NotPlain, PlainTable,
-                                                     read_plain)
-from imu_planar_odom.io.phone_csv.inputs import Source
+from imu_planar_odom.io.phone_csv.cells import (Cell, check_cells, Converter, Number, shown,
+                                                UNICODE_MINUS)
+from imu_planar_odom.io.phone_csv.dialect import csv_rows, not_utf8, Probe
 import numpy as np
 
-#: Rows converted per numpy call.
-CHUNK_ROWS = 1 << 16
-
-#: Bytes (characters, for text) between two progress reports.
+#: Bytes between two progress reports.
 PROGRESS_STEP = 1 << 20
 
-#: Separators a phone export may use, in order of preference on a tie.
-SEPARATORS = (',', ';', '\t')
+#: The longest cell the csv module reads; a file with a longer line is split by the csv module,
+#: which refuses such a cell at its line.
+FIELD_LIMIT = csv.field_size_limit()
 
-#: The Unicode minus sign, read as ``-`` in numbers.
-UNICODE_MINUS = '\u2212'
+#: An underscore between two digits, which Python's ``float`` and ``int`` read as grouping.
+_GROUPING = re.compile(rb'(?<=[0-9])_(?=[0-9])')
 
-#: Largest magnitude of a sensor reading the readers accept, in the file's unit: a phone
-#: measures up to about ±160 m/s² (16 g), ±35 rad/s or ±2000 °/s, so a larger cell is garbage
-#: (and would overflow the interpolation and the noise estimate downstream).
-MAX_READING = 1e6
-
-#: Characters of a cell, row or header shown in a message before it is cut short.
-SHOWN_CHARS = 200
-
-
-def shown(value: object, limit: int = SHOWN_CHARS) -> str:
-    """Return ``repr(value)`` for a message, cut to ``limit`` characters with `` ...``."""
-    text = repr(value)
-    return text if len(text) <= limit else text[:limit - 4] + ' ...'
+#: The UTF-8 byte-order mark, dropped from the start of a file.
+_BOM = b'\xef\xbb\xbf'
 
 
 class ProgressMeter:
     """
-    Count the characters read across files and report them every :data:`PROGRESS_STEP`.
+    Count the bytes read across files and report them every :data:`PROGRESS_STEP`.
 
     :param total: bytes to read in all, the sum of the file sizes.
     :param callback: called as ``callback(bytes_done, bytes_total)``, or ``None``.
@@ -71,95 +65,18 @@ class ProgressMeter:
         self._callback = callback
 
     def advance(self, n: int) -> None:
-        """Add ``n`` bytes read; report when another step has passed."""
+        """Add ``n`` bytes read, reporting at every step they pass."""
         self.done += n
-        if self._callback is not None and self.done >= self._next:
-            self._next = self.done + PROGRESS_STEP
-            self._callback(min(self.done, self.total), self.total)
-
-    def advance_steps(self, n: int) -> None:
-        """Add ``n`` bytes read at once, reporting at every step they pass (a big block)."""
         if self._callback is None:
-            self.done += n
             return
-        while n > 0:
-            k = min(n, max(1, self._next - self.done))
-            self.advance(k)
-            n -= k
-
-    def rewind(self, done: int) -> None:
-        """
-        Go back to ``done`` bytes read (a file read again after the fast path gave up).
-
-        The next report still waits for the step after the last one, so reports never go
-        backwards.
-        """
-        self.done = done
+        while self.done >= self._next:
+            self._callback(min(self._next, self.total), self.total)
+            self._next += PROGRESS_STEP
 
     def finish(self) -> None:
         """Report the end: ``(total, total)``."""
         if self._callback is not None:
             self._callback(self.total, self.total)
-
-
-@dataclass(frozen=True)
-class Dialect:
-    """
-    How one file writes its cells.
-
-    :param separator: comma, semicolon or tab.
-    :param decimal_comma: numbers use a decimal comma (``1,5``), as phyphox's
-        semicolon/tab-with-decimal-comma exports do.
-    """
-
-    separator: str
-    decimal_comma: bool
-
-
-@dataclass(frozen=True)
-class Probe:
-    """
-    The header and first data row of one CSV file.
-
-    :param source: the file.
-    :param header: the header cells, stripped of blanks and quotes.
-    :param header_line: 1-based line of the header.
-    :param dialect: the separator and decimal mark.
-    :param first_row: the first data row's cells (empty when the file has only a header).
-    :param first_line: 1-based line of the first data row (0 when there is none).
-    """
-
-    source: Source
-    header: tuple[str, ...]
-    header_line: int
-    dialect: Dialect
-    first_row: tuple[str, ...]
-    first_line: int
-
-    @property
-    def label(self) -> str:
-        """How messages name the file."""
-        return self.source.label
-
-    def index(self, name: str, what: str) -> int:
-        """
-        Return the index of the header cell ``name`` (exact, else case-insensitive).
-
-        :param name: the header cell wanted.
-        :param what: what the column holds, for the message, e.g. ``'time (epoch ns)'``.
-        :raises InputError: at the header line, listing the headers seen.
-        """
-        found = [i for i, h in enumerate(self.header) if h == name]
-        if not found:
-            found = [i for i, h in enumerate(self.header) if h.lower() == name.lower()]
-        if len(found) == 1:
-            return found[0]
-        if found:
-            raise InputError(self.label, f'column {name!r} ({what}) appears {len(found)} times '
-                             f'in the header (columns {[i + 1 for i in found]}): expected it '
-                             f'once; headers seen: {shown(list(self.header))}', self.header_line)
-        raise InputError(self.label, f'missing column {name!r} ({what}); headers seen: '
-                         f'{shown(list(self.header))}', self.header_line)
 
 
 @dataclass(frozen=True)
@@ -182,302 +99,44 @@ class Columns:
 
 
 @dataclass(frozen=True)
-class Cell:
+class _Rows:
     """
-    Where a column's cells come from, for converters and their messages.
+    The data rows of one file, as the numbers are parsed from them.
 
-    :param path: how messages name the file.
-    :param column: the column's header.
-    :param decimal_comma: the file writes numbers with a decimal comma.
+    :param text: the rows, one per line (LF; the last may lack it); cells as the file writes
+        them (a quoted cell holding a separator, quote or line break stays quoted).
+    :param lines: int64, the 1-based line each row starts on in the file.
+    :param notes: the last line dropped as cut short, if it was.
     """
 
-    path: str
-    column: str
-    decimal_comma: bool
+    text: bytes
+    lines: np.ndarray
+    notes: tuple[str, ...]
 
 
-#: A converter turns one chunk of a column's cells into an array, raising InputError with the
-#: line of a bad cell: ``convert(cells, lines, cell) -> ndarray``.
-Converter = Callable[[list[str], list[int], Cell], np.ndarray]
-
-
-def _count_outside_quotes(line: str, sep: str) -> int:
-    """Return how often ``sep`` occurs in ``line`` outside double quotes."""
-    n = 0
-    quoted = False
-    for ch in line:
-        if ch == '"':
-            quoted = not quoted
-        elif ch == sep and not quoted:
-            n += 1
-    return n
-
-
-def sniff_separator(line: str) -> str:
-    """Return the separator used by a header line (``','`` when it has one column)."""
-    counts = [_count_outside_quotes(line, s) for s in SEPARATORS]
-    best = max(counts)
-    return SEPARATORS[counts.index(best)] if best > 0 else ','
-
-
-def _csv_rows(lines: Iterable[str], sep: str, label: str,
-              first_line: int = 1) -> Iterator[tuple[int, list[str]]]:
+def _data_text(p: Probe, meter: ProgressMeter | None) -> bytes:
     """
-    Yield ``(start line, cells)`` for every non-blank record of ``lines``.
+    Return the text of ``p`` from its first data row on: UTF-8, line breaks as LF.
 
-    :param lines: the text lines, the first being line ``first_line`` of the file.
-    :param sep: the separator.
-    :param label: the file, for messages.
-    :param first_line: the 1-based line number of the first of ``lines``.
-    :raises InputError: the csv module cannot read a record (e.g. a cell over its field size
-        limit), at the record's line.
+    :raises InputError: the file is not UTF-8 text.
     """
-    reader = csv.reader(lines, delimiter=sep, quotechar='"')
-    prev = 0
-    while True:
+    with p.source.open_bytes() as f:
+        data = f.read()
+    if meter is not None:
+        meter.advance(len(data))
+    if not data.isascii():
         try:
-            row = next(reader)
-        except StopIteration:
-            return
-        except csv.Error as err:
-            raise InputError(label, f'unreadable CSV ({err}): expected the cells of a phone '
-                             'export', first_line + reader.line_num - 1) from err
-        start = prev + first_line
-        prev = reader.line_num
-        if not row or (len(row) == 1 and not row[0].strip()):
-            continue
-        yield start, row
-
-
-def _counted(f: Iterable[str], meter: ProgressMeter | None) -> Iterator[str]:
-    """Yield the lines of ``f``, reporting their length to ``meter``."""
-    if meter is None:
-        yield from f
-        return
-    for line in f:
-        meter.advance(len(line))
-        yield line
-
-
-def _undecodable_line(source: Source) -> int | None:
-    """Return the 1-based line of ``source`` that is not UTF-8, or None if none is found."""
-    line = 0
-    with source.open_bytes() as f:
-        for chunk in f:
-            for part in chunk.splitlines() or [b'']:
-                line += 1
-                try:
-                    part.decode('utf-8')
-                except UnicodeDecodeError:
-                    return line
-    return None
-
-
-def _not_utf8(source: Source, err: UnicodeDecodeError) -> InputError:
-    """Return the InputError for a file that is not UTF-8 text, at its first bad line."""
-    byte = err.object[err.start] if err.start < len(err.object) else 0
-    return InputError(source.label, f'not UTF-8 text (byte 0x{byte:02x}: {err.reason}): '
-                      'expected a CSV export', _undecodable_line(source))
-
-
-def probe(source: Source) -> Probe:
-    """
-    Read the header and the first data row of ``source``.
-
-    :raises InputError: the file is empty, is not UTF-8 text, or its CSV is unreadable.
-    """
-    try:
-        with source.open_text() as f:
-            first = ''
-            skipped = 0
-            for raw in f:
-                if raw.strip():
-                    first = raw
-                    break
-                skipped += 1
-            if not first:
-                raise InputError(source.label, 'empty file: expected a header line and data '
-                                 'rows', 1)
-            sep = sniff_separator(first)
-            header_line = skipped + 1
-
-            def rest() -> Iterator[str]:
-                yield first
-                yield from f
-
-            rows = _csv_rows(rest(), sep, source.label, header_line)
-            _, header = next(rows)
-            first_line, first_row = next(rows, (0, []))
-    except UnicodeDecodeError as err:
-        raise _not_utf8(source, err) from err
-    header = tuple(h.strip().strip('"').strip() for h in header)
-    decimal_comma = sep != ',' and any(',' in c for c in first_row)
-    return Probe(source=source, header=header, header_line=header_line,
-                 dialect=Dialect(sep, decimal_comma), first_row=tuple(first_row),
-                 first_line=first_line)
-
-
-def read_columns(p: Probe, wanted: Mapping[int, Converter],
-                 meter: ProgressMeter | None = None, final_break: bool = False) -> Columns:
-    """
-    Read the data rows of a probed file and convert the ``wanted`` columns.
-
-    A plain numeric table (the usual export) is read by numpy in blocks
-    (:mod:`~imu_planar_odom.io.phone_csv.fast_table`); anything else, including every file
-    with a bad cell or row, is read row by row with the csv module, which names the file and
-    line of the first problem. Both give the same numbers and lines.
-
-    A file whose last line has no line break was cut short when that line lacks cells, or,
-    with ``final_break``, whatever it holds (the cut may fall inside its last number): that
-    row is dropped and :attr:`Columns.notes` says so.
-
-    :param p: the file, probed.
-    :param wanted: column index -> converter (e.g. :func:`to_float`, :func:`to_int`).
-    :param meter: progress, or ``None``.
-    :param final_break: the app ends every line, the last too, with a line break (Sensor
-        Logger, MATLAB; phyphox does not).
-    :returns: the converted columns and each row's 1-based line.
-    :raises InputError: a row is too short (but for a cut last line) or longer than the
-        header, a cell does not convert, or there is no data row.
-    """
-    fast = _read_plain(p, wanted, meter, final_break)
-    if fast is not None:
-        return fast
-    return _read_rows(p, wanted, meter, final_break)
-
-
-def _plain_layout(p: Probe, wanted: Mapping[int, Converter], final_break: bool
-                  ) -> tuple[PlainTable, tuple[Column, ...]] | None:
-    """Return the fast path's table and columns of a file, or None for a converter it lacks."""
-    if not wanted or any(convert not in _PLAIN for convert in wanted.values()):
-        return None
-    columns = tuple(Column(i, *_PLAIN[wanted[i]]) for i in sorted(wanted))
-    table = PlainTable(p.dialect.separator, p.dialect.decimal_comma, len(p.header),
-                       p.first_line, final_break)
-    return table, columns
-
-
-def iter_columns(p: Probe, wanted: Mapping[int, Converter], meter: ProgressMeter | None = None,
-                 final_break: bool = False) -> Iterator[Columns]:
-    """
-    Yield the converted ``wanted`` columns of a plain numeric table, a block at a time.
-
-    The streaming form of :func:`read_columns` for files too long to hold: only the fast
-    path, so the numbers and lines are those :func:`read_columns` gives for the same rows.
-
-    :param p: the file, probed.
-    :param wanted: column index -> converter; only the plain ones (:func:`to_float`,
-        :func:`to_reading`, :func:`to_int`, ...) stream.
-    :param meter: progress, or ``None``.
-    :param final_break: as for :func:`read_columns`.
-    :raises NotPlain: the file (or a converter) needs the slow path, which is what
-        :func:`read_columns` would have taken; it may come after blocks were yielded.
-    """
-    layout = _plain_layout(p, wanted, final_break)
-    if layout is None:
-        raise NotPlain
-    table, columns = layout
-    for values, lines in iter_plain(p.source, table, columns,
-                                    meter.advance_steps if meter is not None
-                                    else lambda n: None):
-        yield Columns(values=values, lines=lines)
-
-
-def _read_plain(p: Probe, wanted: Mapping[int, Converter], meter: ProgressMeter | None,
-                final_break: bool) -> Columns | None:
-    """Return the columns read by the fast path, or None (progress rewound) for the slow one."""
-    layout = _plain_layout(p, wanted, final_break)
-    if layout is None:
-        return None
-    table, columns = layout
-    start = meter.done if meter is not None else 0
-    got = read_plain(p.source, table, columns,
-                     meter.advance_steps if meter is not None else lambda n: None)
-    if got is None:
-        if meter is not None:
-            meter.rewind(start)
-        return None
-    values, lines = got
-    return Columns(values=values, lines=lines)
-
-
-def _read_rows(p: Probe, wanted: Mapping[int, Converter], meter: ProgressMeter | None,
-               final_break: bool) -> Columns:
-    """Read like :func:`read_columns`, row by row with the csv module (the slow path)."""
-    need = max(wanted) + 1 if wanted else 0
-    chunks: dict[int, list[np.ndarray]] = {i: [] for i in wanted}
-    line_chunks: list[np.ndarray] = []
-    rows: list[list[str]] = []
-    lines: list[int] = []
-    cells = {i: Cell(p.label, p.header[i] if i < len(p.header) else f'#{i + 1}',
-                     p.dialect.decimal_comma) for i in wanted}
-
-    def flush() -> None:
-        for i, convert in wanted.items():
-            chunks[i].append(convert([r[i] for r in rows], lines, cells[i]))
-        line_chunks.append(np.asarray(lines, dtype=np.int64))
-        rows.clear()
-        lines.clear()
-
-    width = len(p.header)
-    last_text = ['']
-    notes: list[str] = []
-
-    def track_last(f: Iterable[str]) -> Iterator[str]:
-        for text in f:
-            last_text[0] = text
-            yield text
-
-    def cut_short() -> bool:
-        return not last_text[0].endswith(('\n', '\r'))
-
-    try:
-        with p.source.open_text() as f:
-            records = _csv_rows(track_last(_counted(f, meter)), p.dialect.separator, p.label)
-            next(records, None)  # the header, already probed
-            for line, row in records:
-                if len(row) < need or (len(row) > width and any(c.strip() for c in row[width:])):
-                    if len(row) < need and _cut_last(row, records) and cut_short():
-                        notes.append(f'dropped the last line ({line}) of {p.label}: it has '
-                                     f'{len(row)} of {need} cells and no line break, so the '
-                                     'file was cut short')
-                        break
-                    raise _bad_row(p, row, need, line)
-                rows.append(row)
-                lines.append(line)
-                if len(rows) > CHUNK_ROWS:
-                    # Keep the newest row back: it may be a last line cut short.
-                    kept = rows.pop(), lines.pop()
-                    flush()
-                    rows.append(kept[0])
-                    lines.append(kept[1])
-            else:
-                if final_break and rows and cut_short():
-                    notes.append(f'dropped the last line ({lines[-1]}) of {p.label}: it has no '
-                                 'line break, so the file was cut short and its last number may '
-                                 'be too')
-                    rows.pop()
-                    lines.pop()
-    except UnicodeDecodeError as err:
-        raise _not_utf8(p.source, err) from err
-    if rows or not line_chunks:
-        flush()
-    all_lines = np.concatenate(line_chunks)
-    if all_lines.size == 0:
-        raise InputError(p.label, 'no data rows after the header: expected at least one sample',
-                         p.header_line + 1)
-    return Columns(values={i: np.concatenate(c) for i, c in chunks.items()}, lines=all_lines,
-                   notes=tuple(notes))
-
-
-def _cut_last(row: list[str], records: Iterator[tuple[int, list[str]]]) -> bool:
-    """Return True when ``row`` is one line and no record follows it (a cut last line)."""
-    if any('\n' in c or '\r' in c for c in row):
-        return False  # a quote left open: the rest of the file in one row, not a cut
-    try:
-        return next(records, None) is None
-    except InputError:
-        return False
+            data.decode('utf-8')
+        except UnicodeDecodeError as err:
+            raise not_utf8(p.source, err) from err
+    if data.startswith(_BOM):
+        data = data[len(_BOM):]
+    if b'\r' in data:
+        data = data.replace(b'\r\n', b'\n').replace(b'\r', b'\n')
+    pos = 0
+    for _ in range(p.first_line - 1):
+        pos = data.find(b'\n', pos) + 1
+    return data[pos:]
 
 
 def _bad_row(p: Probe, row: list[str], need: int, line: int) -> InputError:
@@ -494,145 +153,258 @@ def _bad_row(p: Probe, row: list[str], need: int, line: int) -> InputError:
                       f'stray {sep}?): {shown(row)}', line)
 
 
-def _numeric_cells(cells: list[str], cell: Cell) -> list[str]:
-    """Return the cells with a decimal comma turned into a point when the file uses one."""
-    if cell.decimal_comma:
-        return [c.replace(',', '.') for c in cells]
-    return cells
+def _odd_row(p: Probe, row: list[str], need: int, line: int,
+             cut: Callable[[], bool]) -> str | None:
+    """
+    Check a row whose number of cells is not the header's.
 
-
-def _bad_number(cells: list[str], lines: list[int], cell: Cell,
-                allow_empty: bool) -> InputError | None:
-    """Return an InputError for the first cell of the chunk that is not a finite number."""
-    for raw, text, line in zip(cells, _numeric_cells(cells, cell), lines):
-        if allow_empty and not text.strip():
-            continue
-        try:
-            ok = bool(np.isfinite(float(text.replace(UNICODE_MINUS, '-'))))
-        except ValueError:
-            ok = False
-        if not ok:
-            what = 'empty' if not raw.strip() else 'non-numeric'
-            return InputError(cell.path, f'{what} cell {shown(raw)} in column {cell.column!r}: '
-                              'expected a finite number', line)
+    :param cut: returns True when the row is the file's last and has no line break.
+    :returns: the note when the row is a last line cut short (to drop), else None (to keep).
+    :raises InputError: too few cells (but for a cut last line), or more non-empty cells than
+        the header has columns.
+    """
+    if len(row) < need:
+        if not any('\n' in c for c in row) and cut():
+            return (f'dropped the last line ({line}) of {p.label}: it has {len(row)} of {need} '
+                    'cells and no line break, so the file was cut short')
+        raise _bad_row(p, row, need, line)
+    if len(row) > len(p.header) and any(c.strip() for c in row[len(p.header):]):
+        raise _bad_row(p, row, need, line)
     return None
 
 
-def _convert(cells: list[str], lines: list[int], cell: Cell, allow_empty: bool) -> np.ndarray:
-    """Convert a chunk of cells to float64, raising InputError at the first bad cell."""
-    texts = _numeric_cells(cells, cell)
-    n_empty = 0
-    if allow_empty:
-        n_empty = sum(1 for c in texts if not c.strip())
-        if n_empty:
-            texts = [c if c.strip() else 'nan' for c in texts]
+def _regular(p: Probe, text: bytes, need: int, final_break: bool) -> _Rows | None:
+    """
+    Return the rows of a table that looks regular, one per line, or None to split it.
+
+    Regular: no quote, no line near the csv module's field limit, the last column wanted, and
+    as many separators as the lines times the header's. numpy, reading the last column, then
+    refuses any row with fewer cells, so none can have more: the rows stand once
+    :func:`_parse` has read them all.
+    """
+    broken = text.endswith(b'\n')
+    if b'"' in text or need != len(p.header) or (final_break and not broken):
+        return None
+    raw = np.frombuffer(text, dtype=np.uint8)
+    n = int(np.count_nonzero(raw == 10)) + (0 if broken else 1)
+    w = FIELD_LIMIT // 2  # a longer line leaves an aligned window of w bytes without a break
+    if (int(np.count_nonzero(raw == ord(p.dialect.separator))) != n * (need - 1)
+            or any(text.find(b'\n', lo, lo + w) < 0 for lo in range(0, len(text) - w + 1, w))):
+        return None
+    return _Rows(text, p.first_line + np.arange(n, dtype=np.int64), ())
+
+
+def _blank(row: list[str]) -> bool:
+    """Return True for a record the csv module skips: no cell, or one blank cell."""
+    return not row or (len(row) == 1 and not row[0].strip())
+
+
+def _plain_rows(p: Probe, text: bytes, need: int, final_break: bool) -> _Rows | None:
+    """
+    Return the rows of a table without quotes, split by counting separators; None if quoted.
+
+    Only lines with another number of separators than the header are looked at one by one:
+    blank ones are dropped, the others checked (:func:`_odd_row`).
+    """
+    width, sep = len(p.header), p.dialect.separator
+    raw = np.frombuffer(text, dtype=np.uint8)
+    ends = np.flatnonzero(raw == 10)
+    broken = text.endswith(b'\n')
+    if not broken:
+        ends = np.append(ends, len(text))
+    starts = np.concatenate([[0], ends[:-1] + 1])
+    if b'"' in text or width < 2 or int(np.max(ends - starts)) > FIELD_LIMIT:
+        return None
+    per_line = np.diff(np.searchsorted(np.flatnonzero(raw == ord(sep)), ends), prepend=0)
+    odd = np.flatnonzero(per_line != width - 1).tolist()
+    rows = {k: text[starts[k]:ends[k]].decode('utf-8').split(sep) for k in odd}
+    keep = np.ones(ends.shape[0], dtype=bool)
+    keep[[k for k in odd if _blank(rows[k])]] = False
+    # The last line that is not blank: only it can be a last line cut short.
+    last = int(np.flatnonzero(keep)[-1]) if keep.any() else -1
+    notes: list[str] = []
+    for k in odd:
+        if keep[k]:
+            note = _odd_row(p, rows[k], need, p.first_line + k,
+                            lambda k=k: not broken and k == last)
+            if note is not None:
+                notes.append(note)
+                keep[k] = False
+    kept = np.flatnonzero(keep)
+    if final_break and not broken and not notes and kept.size:
+        notes.append(_no_break_note(p, p.first_line + int(kept[-1])))
+        keep[kept[-1]] = False
+        kept = kept[:-1]
+    lines = p.first_line + kept.astype(np.int64)
+    if kept.shape[0] == keep.shape[0]:
+        return _Rows(text, lines, tuple(notes))
+    # Runs of consecutive kept lines, each copied whole.
+    cut_at = np.flatnonzero(np.diff(kept) != 1)
+    firsts = kept[np.r_[0, cut_at + 1]].tolist() if kept.size else []
+    lasts = kept[np.r_[cut_at, kept.size - 1]].tolist() if kept.size else []
+    body = b''.join(text[starts[a]:ends[b]] + b'\n' for a, b in zip(firsts, lasts))
+    return _Rows(body, lines, tuple(notes))
+
+
+def _no_break_note(p: Probe, line: int) -> str:
+    """Return the note on a last line dropped because the file has no final line break."""
+    return (f'dropped the last line ({line}) of {p.label}: it has no line break, so the file '
+            'was cut short and its last number may be too')
+
+
+def _quoted(cell: str, sep: str) -> str:
+    """Return ``cell`` as a CSV cell: quoted when it holds the separator, a quote or a break."""
+    if sep in cell or '"' in cell or '\n' in cell:
+        return '"' + cell.replace('"', '""') + '"'
+    return cell
+
+
+def _no_more(records: Iterator[tuple[int, list[str]]]) -> bool:
+    """Return True when no record follows (an unreadable one does follow)."""
     try:
-        out = np.array(texts, dtype=np.float64)
-    except ValueError as err:
+        return next(records, None) is None
+    except InputError:
+        return False
+
+
+def _csv_module_rows(p: Probe, text: bytes, need: int, final_break: bool) -> _Rows:
+    """Return the rows of any table, split by the csv module (quotes, long lines)."""
+    sep = p.dialect.separator
+    records = csv_rows(io.StringIO(text.decode('utf-8'), newline=''), sep, p.label,
+                       p.first_line)
+    broken = text.endswith(b'\n')
+    rows: list[tuple[int, list[str]]] = []
+    notes: list[str] = []
+    for line, row in records:
+        if len(row) != len(p.header):
+            note = _odd_row(p, row, need, line, lambda: not broken and _no_more(records))
+            if note is not None:
+                notes.append(note)
+                break
+        rows.append((line, row))
+    if final_break and not broken and not notes and rows:
+        notes.append(_no_break_note(p, rows.pop()[0]))
+    body = ''.join(sep.join(_quoted(c, sep) for c in row) + '\n' for _, row in rows)
+    return _Rows(body.encode('utf-8'), np.array([line for line, _ in rows], dtype=np.int64),
+                 tuple(notes))
+
+
+def _empty_cells(sep: str) -> re.Pattern[bytes]:
+    """Return the pattern of an empty (or blank) cell in rows separated by ``sep``."""
+    s = re.escape(sep.encode())
+    blank = b' \t\x0b\x0c'.replace(sep.encode(), b'')
+    return re.compile(rb'(?:\A|(?<=[\n' + s + rb']))[' + blank + rb']*(?=[\n' + s + rb'])')
+
+
+def _parse(p: Probe, rows: _Rows, numbers: Mapping[int, Number],
+           direct: bool = False) -> np.ndarray | None:
+    """
+    Return the ``numbers`` columns parsed by numpy (fields ``c<index>``), None when it fails.
+
+    int64 columns are parsed as float64 when a cell is not an integer (e.g. written ``1.5e9``).
+
+    :param direct: the rows are all the file's lines from :attr:`Probe.first_line` on, so
+        numpy may read the file itself (on disk) when the text needs no change.
+    """
+    text = rows.text
+    if p.dialect.decimal_comma:
+        text = text.replace(b',', b'.')
+    if not text.isascii():
+        text = text.replace(UNICODE_MINUS.encode(), b'-')
+    if b'_' in text:
+        text = _GROUPING.sub(b'', text)
+    if any(n.empty_nan for n in numbers.values()):
+        text = _empty_cells(p.dialect.separator).sub(
+            b'nan', text if text.endswith(b'\n') else text + b'\n')
+    # numpy reads a file on disk faster than the same text in memory.
+    path = direct and text is rows.text and p.source.member is None
+    integers = any(n.integer for n in numbers.values())
+    for as_float in ((False, True) if integers else (False,)):
+        fields = [(f'c{i}', np.int64 if n.integer and not as_float else np.float64)
+                  for i, n in numbers.items()]
         try:
-            out = np.array([c.replace(UNICODE_MINUS, '-') for c in texts], dtype=np.float64)
-        except ValueError:
-            bad = _bad_number(cells, lines, cell, allow_empty)
-            if bad is None:
-                raise
-            raise bad from err
-    finite = np.isfinite(out)
-    if not finite.all() and (int((~finite).sum()) != n_empty or np.isinf(out).any()):
-        bad = _bad_number(cells, lines, cell, allow_empty)
-        if bad is not None:
-            raise bad
+            out = np.loadtxt(str(p.source.path) if path else io.BytesIO(text),
+                             delimiter=p.dialect.separator, comments=None, quotechar='"',
+                             dtype=fields, usecols=list(numbers), ndmin=1,
+                             skiprows=p.first_line - 1 if path else 0,
+                             encoding='utf-8-sig' if path else 'utf-8')
+        except (ValueError, OverflowError):
+            continue
+        return out if out.shape == rows.lines.shape else None
+    return None
+
+
+def _cells(p: Probe, rows: _Rows, columns: Iterable[int]) -> dict[int, list[str]]:
+    """Return the cells of ``columns`` as the file writes them, one per row."""
+    out: dict[int, list[str]] = {i: [] for i in columns}
+    reader = csv.reader(io.StringIO(rows.text.decode('utf-8'), newline=''),
+                        delimiter=p.dialect.separator, quotechar='"')
+    for row in reader:
+        for i, cells in out.items():
+            cells.append(row[i])
     return out
 
 
-def to_float(cells: list[str], lines: list[int], cell: Cell) -> np.ndarray:
-    """Convert a chunk of cells to float64; raise InputError at a non-numeric cell."""
-    return _convert(cells, lines, cell, False)
+def _cell(p: Probe, i: int) -> Cell:
+    """Return how messages name column ``i`` of ``p``."""
+    return Cell(p.label, p.header[i] if i < len(p.header) else f'#{i + 1}',
+                p.dialect.decimal_comma)
 
 
-def to_float_or_nan(cells: list[str], lines: list[int], cell: Cell) -> np.ndarray:
-    """Convert a chunk of cells to float64, empty cells to NaN; raise at a non-numeric cell."""
-    return _convert(cells, lines, cell, True)
-
-
-def _check_readings(out: np.ndarray, cells: list[str], lines: list[int], cell: Cell) -> None:
-    """Raise InputError at the first reading beyond ±:data:`MAX_READING` (NaN passes)."""
-    big = np.flatnonzero(np.abs(out) > MAX_READING)
-    if big.size:
-        i = int(big[0])
-        raise InputError(cell.path, f'reading {shown(cells[i])} in column {cell.column!r} is '
-                         f'beyond ±{MAX_READING:g}: expected a phone sensor reading', lines[i])
-
-
-def to_reading(cells: list[str], lines: list[int], cell: Cell) -> np.ndarray:
-    """Convert sensor readings like :func:`to_float`; refuse any beyond ±:data:`MAX_READING`."""
-    out = to_float(cells, lines, cell)
-    _check_readings(out, cells, lines, cell)
-    return out
-
-
-def to_reading_or_nan(cells: list[str], lines: list[int], cell: Cell) -> np.ndarray:
-    """Convert sensor readings like :func:`to_float_or_nan`; refuse any beyond the limit."""
-    out = to_float_or_nan(cells, lines, cell)
-    _check_readings(out, cells, lines, cell)
-    return out
-
-
-def to_int(cells: list[str], lines: list[int], cell: Cell) -> np.ndarray:
+def read_columns(p: Probe, wanted: Mapping[int, Converter],
+                 meter: ProgressMeter | None = None, final_break: bool = False) -> Columns:
     """
-    Convert a chunk of cells to int64 exactly; cells written as floats are rounded.
+    Read the data rows of a probed file and convert the ``wanted`` columns (see the module doc).
 
-    Epoch nanoseconds do not fit a float64 exactly, so integers are parsed as integers.
-    """
-    try:
-        return np.array(cells, dtype=np.int64)
-    except (ValueError, OverflowError):
-        values = np.round(to_float(cells, lines, cell))
-    big = np.flatnonzero(~(np.abs(values) < 2.0**63))
-    if big.size:
-        i = int(big[0])
-        raise InputError(cell.path, f'cell {shown(cells[i])} in column {cell.column!r} is out of '
-                         'range: expected an integer that fits 64 bits (below 9.2e18)', lines[i])
-    return values.astype(np.int64)
-
-
-#: Converters the fast path knows -> (parsed as int64, magnitude limit). Empty cells (the
-#: ``_or_nan`` converters' NaN) make numpy fail, so those files take the slow path.
-_PLAIN: dict[Converter, tuple[bool, float | None]] = {
-    to_float: (False, None), to_float_or_nan: (False, None),
-    to_reading: (False, MAX_READING), to_reading_or_nan: (False, MAX_READING),
-    to_int: (True, None)}
-
-
-def read_small(p: Probe, max_rows: int = 10000) -> list[tuple[int, tuple[str, ...]]]:
-    """
-    Return ``(line, cells)`` of the data rows of a small metadata file.
+    A file whose last line has no line break was cut short when that line lacks cells, or,
+    with ``final_break``, whatever it holds (the cut may fall inside its last number): that
+    row is dropped and :attr:`Columns.notes` says so.
 
     :param p: the file, probed.
-    :param max_rows: stop after this many rows.
+    :param wanted: column index -> converter (:data:`~.cells.to_float`,
+        :data:`~.cells.to_reading`, :data:`~.cells.to_int`, ..., or a function of the cells);
+        checked, and its errors raised, in this order.
+    :param meter: progress, or ``None``.
+    :param final_break: the app ends every line, the last too, with a line break (Sensor
+        Logger, MATLAB; phyphox does not).
+    :returns: the converted columns and each row's 1-based line.
+    :raises InputError: the file is not UTF-8, a row is too short (but for a cut last line) or
+        longer than the header, a cell does not convert, or there is no data row.
     """
-    out: list[tuple[int, tuple[str, ...]]] = []
-    try:
-        with p.source.open_text() as f:
-            records = _csv_rows(f, p.dialect.separator, p.label)
-            next(records, None)
-            for line, row in records:
-                out.append((line, tuple(c.strip() for c in row)))
-                if len(out) >= max_rows:
-                    break
-    except UnicodeDecodeError as err:
-        raise _not_utf8(p.source, err) from err
-    return out
-
-
-def parse_number(text: str, decimal_comma: bool) -> float:
-    """Return ``text`` as a float, honouring a decimal comma; raise ValueError otherwise."""
-    text = text.replace(UNICODE_MINUS, '-')
-    return float(text.replace(',', '.') if decimal_comma else text)
-
-
-def header_summary(probes: Sequence[Probe], limit: int = 8) -> str:
-    """Return ``file: [headers]`` for a few probed files, for error messages."""
-    parts = [f'{p.label}: {shown(list(p.header[:12]))}' for p in probes[:limit]]
-    if len(probes) > limit:
-        parts.append(f'... and {len(probes) - limit} more files')
-    return '; '.join(parts)
+    text = _data_text(p, meter)
+    need = max(wanted) + 1
+    numbers = {i: c for i, c in wanted.items() if isinstance(c, Number)}
+    rows = _regular(p, text, need, final_break) if p.first_line and numbers else None
+    parsed = _parse(p, rows, numbers, direct=True) if rows is not None else None
+    if parsed is None:
+        # Not regular, or a cell numpy refuses: split the lines one by one (which refuses a
+        # bad row at its line), then parse again.
+        rows = None
+        if p.first_line:
+            rows = (_plain_rows(p, text, need, final_break)
+                    or _csv_module_rows(p, text, need, final_break))
+        if rows is None or rows.lines.shape[0] == 0:
+            raise InputError(p.label, 'no data rows after the header: expected at least one '
+                             'sample', p.header_line + 1)
+        parsed = _parse(p, rows, numbers, direct=rows.text is text) if numbers else None
+    del text
+    cells: dict[int, list[str]] = {}
+    values: dict[int, np.ndarray] = {}
+    for i, convert in wanted.items():
+        got = parsed[f'c{i}'] if parsed is not None and i in numbers else None
+        if isinstance(convert, Number) and got is not None and convert.fits(got):
+            values[i] = convert.finish(got)
+            continue
+        cells = cells or _cells(p, rows, wanted)
+        lines = rows.lines.tolist()
+        if not isinstance(convert, Number):
+            values[i] = convert(cells[i], lines, _cell(p, i))
+            continue
+        check_cells(convert, cells[i], lines, _cell(p, i))
+        if got is not None:
+            values[i] = convert.finish(got)
+    if numbers and parsed is None:
+        raise InputError(p.label, 'unreadable numbers: numpy could not parse the cells, but no '
+                         'cell is refused one by one; expected the numbers of a phone export',
+                         p.first_line)
+    return Columns(values=values, lines=rows.lines, notes=rows.notes)

@@ -5,7 +5,8 @@ Each minute: :data:`DRIVE_S` of driving (speed up to :data:`SPEED` m/s along the
 turning at a slowly varying rate, then slowing down), and the rest of the minute standing
 still. The IMU readings follow from the motion exactly (forward acceleration on y, centripetal
 on -x, gravity on z), plus fixed biases and white noise from a seeded generator. Samples are
-made in chunks, so an hour at 100 Hz never sits in memory at once.
+made in chunks, so an hour at 100 Hz never sits in memory at once. The soak harness
+(:mod:`soak_harness`) and the one-hour data of the benchmarks (:mod:`hour_data`) use it.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ DRIVE_S = 45.0
 #: Cruise speed, m/s.
 SPEED = 0.3
 #: Ramp time to and from the cruise speed, s (0.3 m/s²: a gentler ramp, under 3 x
-#: zupt_accel_std_max, can pass for a stop; see the README's known limits).
+#: zupt_accel_std_max, can pass for a stop; see docs/drift_control.md).
 RAMP_S = 1.0
 #: Rest before the first minute (the calibration window), s.
 LEAD_S = 3.0

@@ -1,5 +1,7 @@
 """
-The node's ``nav_msgs/Path``, kept serialised: publishing it costs a copy, not a conversion.
+The ``nav_msgs/Path`` kept serialised: publishing it costs a copy, not a conversion.
+
+The node publishes it and ``track`` writes it to its bag, with the same thinning rule.
 
 rclpy converts every ``PoseStamped`` of a Path from Python to C at each publish: about 3.4 µs a
 pose, 34 ms for a 10 000-pose Path, 170 ms of CPU per second at the default 5 Hz. The poses of

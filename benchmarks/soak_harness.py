@@ -1,13 +1,15 @@
 """
-The soak: a long stream through the real node in-process, with its resources measured.
+The soak harness: a long stream through the real node in-process, with its resources measured.
 
-:func:`run_soak` feeds the soak motion (:mod:`imu_planar_odom.sim.soak`: drive, stop once a
-minute) to a ``tracker`` with ``imu_qos: reliable`` on a private Context, beside a feeder that
-reuses one Imu message and a collector that only counts (so the harness itself does not grow;
-it takes the Path raw, as its decoding belongs to a viewer in another process).
-Per block of :data:`BLOCK` samples it records the process CPU time and the resident memory.
+:func:`run_soak` feeds the soak motion (:mod:`soak_motion`: drive, stop once a minute) to a
+``tracker`` with ``imu_qos: reliable`` on a private Context, beside a feeder that reuses one
+Imu message and a collector that only counts (so the harness itself does not grow; it takes
+the Path raw, as its decoding belongs to a viewer in another process). Per block of
+:data:`BLOCK` samples it records the process CPU time and the resident memory. Imported from
+``benchmarks/`` (``bench_soak.py``) and by ``test/test_soak_short.py`` with ``benchmarks/`` on
+``sys.path``.
 
-**Flat cost** (the project's one definition, also in ``benchmarks/`` and the README): the
+**Flat cost** (the project's one definition, used by ``bench_soak.py`` and docs/operations.md): the
 CPU time per sample of the last :data:`BLOCK` samples within 1.2 times that of the first
 :data:`BLOCK` samples after calibration with the Path already at its cap
 (:attr:`SoakResult.flat_ratio`). **Flat memory**: resident memory at the end within 10 % of its
@@ -22,10 +24,10 @@ import os
 import time
 
 from imu_planar_odom.core.tracker import Status
+from imu_planar_odom.io.path_buffer import pose_count
 from imu_planar_odom.ros.conversions import fill_imu, new_imu
 from imu_planar_odom.ros.loopback import RELIABLE_ALL
-from imu_planar_odom.ros.path_buffer import pose_count
-from imu_planar_odom.sim.soak import soak_chunks
+from soak_motion import soak_chunks
 
 #: Samples per measured block.
 BLOCK = 10_000
