@@ -1,7 +1,7 @@
 """
 ``csv2bag`` on the one-hour phyphox export against a naive converter, and the CSV reader.
 
-In one run (these machines are shared and noisy: compare the ratios):
+In one run (a shared machine's speed drifts: compare the ratios, not the times):
 
 - the naive converter: the export parsed with the :mod:`csv` module, one
   ``sensor_msgs/msg/Imu`` object per sample, rosbags' ``serialize_cdr`` and ``Writer.write``

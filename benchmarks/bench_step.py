@@ -5,8 +5,8 @@ For each algorithm (and the node's default, zupt on): the cost of one
 :meth:`~imu_planar_odom.core.tracker.PlanarTracker.step` with the Odometry fill, early and late
 in ten minutes at 1 kHz (flat = 1.00), and the cost of one
 :meth:`~imu_planar_odom.core.covariance.ErrorCovariance.step` alone (goal <= 20 us per
-sample). Prints what it measured in this run (these machines are shared and noisy: the
-covariance figure is the best of three passes). Run with ``make benchmark``.
+sample). Prints what it measured in this run (a shared machine's speed drifts: the covariance
+figure is the best of three passes). Run with ``make benchmark``.
 """
 
 from __future__ import annotations

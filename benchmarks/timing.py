@@ -1,7 +1,7 @@
 """
 Best-of timing for ratios measured side by side.
 
-These machines are shared and their speed drifts over seconds to minutes. Timing one
+A shared machine's speed drifts over seconds to minutes. Timing one
 contender's runs as a block and then the other's lets such a drift between the blocks move
 the ratio; :func:`best_interleaved` runs the contenders in rounds, each once per round, so a
 drift reaches all of them alike.

@@ -767,10 +767,9 @@ def test_out_of_range_times_are_refused_at_their_line(phyphox: Path, sensorlogge
     """
     Times that no bag stamp holds are refused at their line, not wrapped round or crashed on.
 
-    Before: a 19-digit epoch-ns time beyond int64 was cast to -2**63 and silently dropped (or
-    shown as that number); a negative epoch time was dropped; a phyphox time of 9.9E300 s
-    overflowed to a garbage stamp; a meta/time.csv START at 1.7E19 s raised OverflowError (a
-    traceback); ``--start-time`` after 2038 ended in a message naming no file or a traceback.
+    The cases: a 19-digit epoch-ns time beyond int64 (not cast to -2**63), a negative epoch
+    time, a phyphox time of 9.9E300 s, a meta/time.csv START at 1.7E19 s (no OverflowError),
+    and ``--start-time`` after 2038 (a message naming the file, no traceback).
     """
     gyro = sensorlogger / 'Gyroscope.csv'
     text = gyro.read_text()
@@ -808,10 +807,9 @@ def test_absurd_readings_are_refused_at_their_line(phyphox: Path, tmp_path: Path
     """
     A reading beyond ±1e6 (no phone measures it) is refused at its line.
 
-    Before: 1E308 passed the reader and overflowed the noise estimate, and csv2bag said
-    ``error: gyro_cov: need a finite symmetric covariance ...`` (no file), or interpolating
-    between 1E308 and -1E308 gave ``error: accel: sample 99 ... is not finite`` (no file), while
-    track printed numpy RuntimeWarnings.
+    1E308 must not reach the noise estimate (``error: gyro_cov: ...`` naming no file) nor
+    the interpolation between 1E308 and -1E308 (``error: accel: sample 99 ... is not
+    finite``), and track prints no numpy RuntimeWarning.
     """
     gyro, accel = phyphox / 'Gyroscope.csv', phyphox / 'Accelerometer.csv'
     text = gyro.read_text()
@@ -829,8 +827,8 @@ def test_matlab_and_sensorlog_time_overflows(tmp_path: Path,
     """
     Overflowing MATLAB and SensorLog times are refused at their line.
 
-    Before: a MATLAB timetable hour of 20 digits, and a SensorLog first-row accelerometer stamp
-    of 1e300 s, raised OverflowError (a traceback). Now each is refused at its line.
+    A MATLAB timetable hour of 20 digits and a SensorLog first-row accelerometer stamp of
+    1e300 s raise no OverflowError (a traceback): each is refused at its line.
     """
     matlab = tmp_path / 'matlab'
     matlab.mkdir()
@@ -861,9 +859,9 @@ def test_bag_reader_turns_any_damage_into_one_bag_error(recording: ImuRecording,
     """
     Any damage to an MCAP is one BagError line naming the bag.
 
-    Before: damaged MCAP bytes could raise MemoryError, OverflowError, struct.error or
-    KeyError out of rosbags (a traceback from track), and an unreadable metadata.yaml gave a
-    BagError of several lines. Now every damage is one BagError line naming the bag.
+    Damaged MCAP bytes can make rosbags raise MemoryError, OverflowError, struct.error or
+    KeyError, and an unreadable metadata.yaml a message of several lines: each becomes one
+    BagError line naming the bag, never a traceback from track.
     """
     good = tmp_path / 'good'
     write_imu_bag(good, recording)
@@ -886,8 +884,8 @@ def test_messages_stay_short_and_say_why(sensorlogger: Path, tmp_path: Path,
     """
     Messages stay short and say why: a quote left open.
 
-    Before: a quote left open made the rest of the file one cell, all of it in the message.
-    Now the message shows the row cut short and says the quote is not closed.
+    A quote left open makes the rest of the file one cell: the message shows the row cut
+    short and says the quote is not closed, not the whole cell.
     """
     gyro = sensorlogger / 'Gyroscope.csv'
     edit_lines(gyro, lambda lines: lines.__setitem__(25, '"' + lines[25]))
@@ -901,8 +899,8 @@ def test_unreadable_file_is_refused_naming_it(sensorlogger: Path, tmp_path: Path
     """
     A file the OS cannot read is refused naming it.
 
-    Before: the OSError escaped the readers: csv2bag said ``error: [Errno 5] Input/output
-    error`` (no file, exit 1) and track printed a traceback. ``/proc/self/mem`` is a regular
+    The OSError must not escape the readers (``error: [Errno 5] Input/output error`` naming
+    no file, or a traceback from track). ``/proc/self/mem`` is a regular
     file whose read fails with EIO; a file without read permission does the same for a user
     that is not root.
     """

@@ -11,7 +11,7 @@ import threading
 
 from hypothesis import given, HealthCheck, settings
 from hypothesis import strategies as st
-from imu_planar_odom.io.bag_reader import list_topics, read_imu_bag
+from imu_planar_odom.io.bag_reader import read_imu_bag
 from imu_planar_odom.io.bag_writer import OFFERED_QOS, write_imu_bag, write_odometry_bag
 from imu_planar_odom.io.errors import OptionError, OutputError, TerminatedError
 from imu_planar_odom.io.noise import estimate_rest_covariance
@@ -75,7 +75,6 @@ def test_imu_round_trip_mcap_ros2(tmp_path: Path) -> None:
     assert summary.message_count == len(rec)
     assert summary.first_stamp_ns == int(rec.stamp_ns[0])
     assert summary.last_stamp_ns == int(rec.stamp_ns[-1])
-    assert summary.duration_s == pytest.approx(rec.duration_s)
 
     msgs = list(read_ros2_messages(str(mcap_file(out))))
     assert len(msgs) == len(rec)
@@ -114,7 +113,9 @@ def test_imu_round_trip_read_imu_bag(tmp_path: Path) -> None:
     np.testing.assert_array_equal(bag.covariances.accel, ACCEL_COV)
     np.testing.assert_array_equal(bag.covariances.gyro, GYRO_COV)
     assert bag.covariances.orientation[0, 0] == -1.0
-    assert list_topics(out) == {'/imu': 'sensor_msgs/msg/Imu'}
+    with Reader(out) as reader:
+        assert [(c.topic, c.msgtype) for c in reader.connections] == [
+            ('/imu', 'sensor_msgs/msg/Imu')]
 
 
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from imu_planar_odom.io.bag_reader import ImuBag, list_topics, read_imu_bag
+from imu_planar_odom.io.bag_reader import ImuBag, read_imu_bag
 from imu_planar_odom.io.bag_writer import write_odometry_bag
 from imu_planar_odom.io.errors import BagError
 from mcap.writer import CompressionType, Writer as McapWriter
@@ -266,11 +266,11 @@ def test_reader_several_imu_topics(tmp_path: Path) -> None:
     assert bag.recording.accel[:, 2].tolist() == [9.81, 10.81, 11.81]
     with pytest.raises(BagError, match='std_msgs/msg/String, not sensor_msgs/msg/Imu'):
         read_imu_bag(out, topic='/chatter')
-    with pytest.raises(BagError, match='no topic /nope; topics present: /a/imu'):
+    with pytest.raises(BagError) as info:
         read_imu_bag(out, topic='/nope')
-    assert list_topics(out) == {'/a/imu': 'sensor_msgs/msg/Imu',
-                                '/b/imu': 'sensor_msgs/msg/Imu',
-                                '/chatter': 'std_msgs/msg/String'}
+    assert str(info.value).endswith(
+        'no topic /nope; topics present: /a/imu (sensor_msgs/msg/Imu), /b/imu '
+        '(sensor_msgs/msg/Imu), /chatter (std_msgs/msg/String)')
 
 
 def test_reader_empty_imu_topic(tmp_path: Path) -> None:
@@ -310,5 +310,3 @@ def test_reader_not_a_bag(tmp_path: Path) -> None:
     junk.write_bytes(b'not an mcap file at all')
     with pytest.raises(BagError, match='cannot open'):
         read_imu_bag(junk)
-    with pytest.raises(BagError, match='not a rosbag2 directory'):
-        list_topics(folder)

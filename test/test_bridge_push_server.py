@@ -38,7 +38,7 @@ T0 = 1_700_000_000_000_000_000
 class Served:
     """A push server on a free loopback port, in its own loop thread; samples and logs kept."""
 
-    def __init__(self, **config: Any) -> None:
+    def __init__(self, platform: str = 'android', **config: Any) -> None:
         self.emitted: list[tuple[int, tuple, tuple]] = []
         self.logs: list[tuple[str, str]] = []
         log = self.logs.append
@@ -46,7 +46,7 @@ class Served:
                                   lambda t, a, g: self.emitted.append((t, a, g)),
                                   lambda level, message: log((level, message)))
         cfg = PushServerConfig(**{'port': 0, 'token': TOKEN, **config})
-        self.server = PushServer(cfg, PushParser('android'), pipeline, time.time_ns,
+        self.server = PushServer(cfg, PushParser(platform), pipeline, time.time_ns,
                                  lambda level, message: log((level, message)))
         self.loop = asyncio.new_event_loop()
         started = threading.Event()
@@ -223,12 +223,14 @@ def test_a_truncated_gzip_body_is_400() -> None:
 
 
 def test_a_second_session_is_409_until_the_first_is_silent() -> None:
-    with served(session_timeout=0.3) as s:
+    with served(platform='auto', session_timeout=0.3) as s:
         assert post(s.port, batch(0, 'first'))[0] == 200
+        assert s.server.parser.platform_decision == 'android'
         status, response = post(s.port, batch(0, 'second'))
         assert status == 409 and b"session 'first' is active" in response
         assert s.counts()['refused_session_conflict'] == 1
         s.wait_for(lambda: s.server.session_id is None, 'the first session to time out')
+        assert s.server.parser.platform_decision is None  # the next session decides afresh
         assert post(s.port, batch(0, 'second'))[0] == 200
         assert s.counts()['sessions'] == 2
         assert any("session 'first' silent" in m for _, m in s.logs)
@@ -245,7 +247,7 @@ def test_repeated_and_out_of_order_message_ids() -> None:
         assert c['duplicate'] == 2 and c['reordered'] == 1 and c['missing'] == 0
         # 5 is held for 4, which never comes: given up after reorder_timeout, then 4 is late.
         assert post(s.port, batch(5))[0] == 200
-        s.wait_for(lambda: s.server.order.missing == 1, 'messageId 4 given up')
+        s.wait_for(lambda: s.server.order.counts()['missing'] == 1, 'messageId 4 given up')
         assert post(s.port, batch(4))[0] == 200
         c = s.counts()
         assert c['too_late'] == 1 and c['missing'] == 1
@@ -265,7 +267,7 @@ def test_nan_samples_and_old_samples_are_dropped_and_counted() -> None:
         text = json.dumps({'messageId': 1, 'sessionId': 's1', 'deviceId': 'd',
                            'payload': ents}).replace('NaN', 'null').encode()
         assert post(s.port, text)[0] == 200
-        s.wait_for(lambda: s.server.accepted == 2, 'the second batch')
+        s.wait_for(lambda: s.server.counts()['accepted'] == 2, 'the second batch')
         c = s.counts()
         assert c['nonfinite'] == 2
         merged = s.call(lambda: s.server.pipeline.merger.counters.as_dict())

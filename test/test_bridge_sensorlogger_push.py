@@ -12,8 +12,9 @@ import json
 import math
 from typing import Any
 
+from imu_planar_odom.bridge.pipeline import Sample
 from imu_planar_odom.bridge.sensorlogger_push import (HOLD_NS, PushBatch, PushError,
-                                                      PushParser, Sample)
+                                                      PushParser, read_document)
 from imu_planar_odom.io.phone_csv.merge import add_streams, make_stream, Stream
 import numpy as np
 import pytest
@@ -35,6 +36,11 @@ def body(payload: list[Any], message_id: int = 0, session: str = 's1',
     """Return the bytes of one push: UTF-8 JSON."""
     return json.dumps({'messageId': message_id, 'sessionId': session, 'deviceId': device,
                        'payload': payload}).encode()
+
+
+def parse(parser: PushParser, raw: bytes) -> PushBatch:
+    """Check a push body and take it into the parser's session, as the server does."""
+    return parser.apply(read_document(raw))
 
 
 def array(samples: list[Sample]) -> np.ndarray:
@@ -66,12 +72,13 @@ def test_android_face_up_auto() -> None:
     gyr = [(t + 3 * MS, 0.001, -0.002, 0.5) for t, *_ in acc]
     parser = PushParser()
     assert parser.platform_decision is None
-    batch = parser.parse(body([entry('totalacceleration', *a) for a in acc]
-                              + [entry('gyroscope', *w) for w in gyr]))
+    doc = read_document(body([entry('totalacceleration', *a) for a in acc]
+                             + [entry('gyroscope', *w) for w in gyr]))
+    assert (doc.message_id, doc.session_id, doc.device_id) == (0, 's1', 'phone-1')
+    batch = parser.apply(doc)
     assert parser.platform_decision == 'android' and parser.accel_scale == 1.0
     assert batch.accel == acc and batch.gyro == gyr
     assert batch.foreign == {} and batch.dropped_nonfinite == 0 and batch.unpaired == 0
-    assert (batch.message_id, batch.session_id, batch.device_id) == (0, 's1', 'phone-1')
 
 
 @pytest.mark.parametrize('unit', ['g', 'm/s2'])
@@ -81,8 +88,8 @@ def test_ios_unstandardised_face_up_auto(unit: str) -> None:
     sent = [(t, -x * factor, -y * factor, -z * factor) for t, x, y, z in ros]
     gyr = [(t, 0.01, 0.02, -0.3) for t, *_ in ros]
     parser = PushParser('auto')
-    batch = parser.parse(body([entry('totalacceleration', *a) for a in sent]
-                              + [entry('gyroscope', *w) for w in gyr]))
+    batch = parse(parser, body([entry('totalacceleration', *a) for a in sent]
+                               + [entry('gyroscope', *w) for w in gyr]))
     assert parser.platform_decision == 'ios'
     assert parser.accel_scale == (G if unit == 'g' else 1.0)
     np.testing.assert_allclose(array(batch.accel), array(ros), rtol=0, atol=1e-12)
@@ -93,9 +100,9 @@ def test_upright_portrait_decided_on_y() -> None:
     upright = [(T0_NS + k * 10 * MS, 0.2, 9.7, 0.9) for k in range(10)]
     ios = [(t, -x, -y, -z) for t, x, y, z in upright]
     android = PushParser()
-    android.parse(body([entry('totalacceleration', *a) for a in upright]))
+    parse(android, body([entry('totalacceleration', *a) for a in upright]))
     apple = PushParser()
-    out = apple.parse(body([entry('totalacceleration', *a) for a in ios]))
+    out = parse(apple, body([entry('totalacceleration', *a) for a in ios]))
     assert (android.platform_decision, apple.platform_decision) == ('android', 'ios')
     assert out.accel == upright
 
@@ -104,20 +111,17 @@ def test_decision_kept_for_the_session_and_reset() -> None:
     parser = PushParser()
     ros = face_up(10, T0_NS)
     ios = [(t, -x / G, -y / G, -z / G) for t, x, y, z in ros]
-    parser.parse(body([entry('totalacceleration', *a) for a in ios]))
+    parse(parser, body([entry('totalacceleration', *a) for a in ios]))
     assert parser.platform_decision == 'ios'
     # The phone is turned face-down: still the same session, still flipped and scaled.
     down = [(t + BATCH_NS, -x, -y, -z) for t, x, y, z in ios]
-    out = parser.parse(body([entry('totalacceleration', *a) for a in down], message_id=1))
+    out = parse(parser, body([entry('totalacceleration', *a) for a in down], message_id=1))
     assert parser.platform_decision == 'ios'
     np.testing.assert_allclose([a[3] for a in out.accel], [-a[3] for a in ros], atol=1e-12)
     parser.reset()
     assert parser.platform_decision is None and parser.accel_scale is None
-    parser.parse(body([entry('totalacceleration', *a) for a in ros]))
+    parse(parser, body([entry('totalacceleration', *a) for a in ros]))
     assert parser.platform_decision == 'android'
-    # A new sessionId is a new session: decided afresh.
-    parser.parse(body([entry('totalacceleration', *a) for a in ios], session='s2'))
-    assert parser.platform_decision == 'ios' and parser.session_id == 's2'
 
 
 def test_explicit_platform() -> None:
@@ -125,10 +129,10 @@ def test_explicit_platform() -> None:
     ios = [(t, -x, -y, -z) for t, x, y, z in ros]
     android = PushParser('android')
     assert android.platform_decision == 'android'
-    assert android.parse(body([entry('totalacceleration', *a) for a in ios])).accel == ios
+    assert parse(android, body([entry('totalacceleration', *a) for a in ios])).accel == ios
     apple = PushParser('ios')
     assert apple.platform_decision == 'ios' and apple.accel_scale is None
-    assert apple.parse(body([entry('totalacceleration', *a) for a in ios])).accel == ros
+    assert parse(apple, body([entry('totalacceleration', *a) for a in ios])).accel == ros
     assert apple.accel_scale == 1.0
     apple.reset()
     assert apple.platform_decision == 'ios'
@@ -168,7 +172,7 @@ def accel_gravity_run(accel_lag_ns: int, gravity_lag_ns: int, sign: float = 1.0
                 for t in grav_ns]
              + [(t, entry('gyroscope', t, 0.0, 0.0, 0.1)) for t in acc_ns])
     parser = PushParser()
-    batches = [parser.parse(body(p, message_id=i)) for i, p in enumerate(in_batches(timed))]
+    batches = [parse(parser, body(p, message_id=i)) for i, p in enumerate(in_batches(timed))]
     lin = make_stream('accelerometer', 'lin', np.array(acc_ns), np.array(acc_ns),
                       np.array([linear(t) for t in acc_ns]), np.arange(len(acc_ns)), 't', 'ns')
     grav = make_stream('gravity', 'grav', np.array(grav_ns), np.array(grav_ns),
@@ -220,7 +224,7 @@ def test_accelerometer_without_gravity_waits_then_is_dropped() -> None:
     dropped = 0
     for k in range(15):
         t = T0_NS + k * BATCH_NS
-        out = parser.parse(body([entry('accelerometer', t + j * 10 * MS, 0.1, 0.0, 0.0)
+        out = parse(parser, body([entry('accelerometer', t + j * 10 * MS, 0.1, 0.0, 0.0)
                                  for j in range(20)], message_id=k))
         assert out.accel == []
         dropped += out.unpaired
@@ -236,13 +240,13 @@ def test_total_acceleration_is_preferred() -> None:
                + [entry('accelerometer', t, 0.0, 0.0, 0.0) for t, *_ in acc]
                + [entry('gravity', t, 0.0, 0.0, 9.8) for t, *_ in acc])
     parser = PushParser()
-    out = parser.parse(body(payload))
+    out = parse(parser, body(payload))
     assert out.accel == acc
     assert out.foreign == {'accelerometer': 20, 'gravity': 20}
     # Once the session sends it, a batch with only accelerometer + gravity gives nothing.
     later = [entry('accelerometer', T0_NS + BATCH_NS, 0.0, 0.0, 0.0),
              entry('gravity', T0_NS + BATCH_NS, 0.0, 0.0, 9.8)]
-    out = parser.parse(body(later, message_id=1))
+    out = parse(parser, body(later, message_id=1))
     assert out.accel == [] and out.foreign == {'accelerometer': 1, 'gravity': 1}
 
 
@@ -334,8 +338,7 @@ ERRORS = [
 def test_push_errors(raw: bytes, message: str) -> None:
     parser = PushParser()
     with pytest.raises(PushError) as info:
-        parser.parse(raw)
-    assert info.value.status == 400
+        parse(parser, raw)
     assert str(info.value) == info.value.message == message
     assert '\n' not in message
 
@@ -345,9 +348,9 @@ def test_an_invalid_batch_leaves_the_state_untouched() -> None:
     ios = [(t, -x, -y, -z) for t, x, y, z in face_up(10, T0_NS)]
     bad = [entry('totalacceleration', *a) for a in ios] + [entry('gyroscope', 'now', 0, 0, 0)]
     with pytest.raises(PushError, match=r'^payload\[10\]\.time: '):
-        parser.parse(body(bad))
-    assert parser.platform_decision is None and parser.session_id is None
-    parser.parse(body([entry('totalacceleration', *a) for a in face_up(10, T0_NS)]))
+        parse(parser, body(bad))
+    assert parser.platform_decision is None
+    parse(parser, body([entry('totalacceleration', *a) for a in face_up(10, T0_NS)]))
     assert parser.platform_decision == 'android'
 
 
@@ -362,7 +365,7 @@ def test_nonfinite_values_dropped_and_counted() -> None:
            '{"name": "gravity", "time": 4, "values": {"x": null, "y": 0, "z": 9.8}}',
            '{"name": "gyroscope", "time": 5, "values": {"x": 1e400, "y": 0, "z": 0}}']
     raw = text.replace('"payload": [', '"payload": [' + ', '.join(bad) + ', ').encode()
-    out = PushParser().parse(raw)
+    out = parse(PushParser(), raw)
     assert out.dropped_nonfinite == 5
     assert out.gyro == [(T0_NS + k, 0.1, 0.2, 0.3) for k in range(3)]
     assert out.accel == [] and out.foreign == {}
@@ -380,7 +383,7 @@ def test_foreign_sensors_counted_not_parsed() -> None:
         {'name': 'Gyroscope', 'time': T0_NS, 'values': {'x': 0.0, 'y': 0.0, 'z': 1.0}},
         entry('totalacceleration', T0_NS, 0.0, 0.0, 9.8),
     ]
-    out = PushParser().parse(body(payload))
+    out = parse(PushParser(), body(payload))
     assert out.foreign == {'location': 1, 'camera': 2, 'battery': 1, 'orientation': 1,
                            'gyroscopeuncalibrated': 1}
     assert out.gyro == [(T0_NS, 0.0, 0.0, 1.0)]  # names are matched case-insensitively
@@ -389,6 +392,6 @@ def test_foreign_sensors_counted_not_parsed() -> None:
 
 def test_empty_payload() -> None:
     parser = PushParser()
-    out = parser.parse(body([], message_id=7))
-    assert out == PushBatch(7, 's1', 'phone-1', [], [], {}, 0, 0)
+    out = parse(parser, body([], message_id=7))
+    assert out == PushBatch([], [], {}, 0, 0)
     assert parser.platform_decision is None

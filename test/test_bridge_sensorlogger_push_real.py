@@ -16,7 +16,8 @@ import os
 from pathlib import Path
 from typing import Any
 
-from imu_planar_odom.bridge.sensorlogger_push import PushParser, Sample
+from imu_planar_odom.bridge.pipeline import Sample
+from imu_planar_odom.bridge.sensorlogger_push import PushParser, read_document
 from imu_planar_odom.io.phone_csv import read_recording
 from imu_planar_odom.io.phone_csv.dialect import probe
 from imu_planar_odom.io.phone_csv.inputs import expand_inputs
@@ -97,7 +98,7 @@ def parse_all(bodies: list[bytes], platform: str = 'auto'
     foreign: Counter[str] = Counter()
     nonfinite = unpaired = 0
     for b in bodies:
-        out = parser.parse(b)
+        out = parser.apply(read_document(b))
         accel += out.accel
         gyro += out.gyro
         foreign.update(out.foreign)

@@ -36,6 +36,7 @@ def test_covariance_grows_and_covers_the_error() -> None:
     err, tr, *_ = _errors(loop(), 1, seed=5)
     # The heading only grows uncertain; the position's covariance may shrink as a loop closes
     # (a speed error returns the track to its start), so it need not be monotone.
-    assert np.all(np.diff(tr.var_yaw) >= 0)
-    assert tr.var_xy[-1] > tr.var_xy[len(tr) // 4] > 0
-    assert np.all(err <= 3.0 * np.sqrt(tr.var_xy) + 1e-3)
+    var_xy = np.linalg.eigvalsh(tr.cov.pose_matrix()[:, :2, :2])[:, -1]  # the larger one, m²
+    assert np.all(np.diff(tr.cov.yaw_yaw) >= 0)
+    assert var_xy[-1] > var_xy[len(tr) // 4] > 0
+    assert np.all(err <= 3.0 * np.sqrt(var_xy) + 1e-3)

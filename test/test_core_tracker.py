@@ -207,9 +207,10 @@ def test_random_faulty_streams_give_finite_ordered_poses(seed: int, algorithm: i
     tr, c = result.trajectory, result.counters
     assert c.received == n and len(result.biases) == c.calibrations
     assert len(tr) == c.calibrations + c.integrated
-    for column in (tr.x, tr.y, tr.yaw, tr.v, tr.d, tr.var_xy, tr.var_yaw, tr.var_v):
+    cov = tr.cov
+    for column in (tr.x, tr.y, tr.yaw, tr.v, tr.d, cov.x_x, cov.y_y, cov.yaw_yaw, cov.v_v):
         assert np.isfinite(column).all()
-    assert np.all(tr.var_xy >= 0.0) and np.all(tr.var_v >= 0.0)
+    assert np.all(cov.x_x >= 0.0) and np.all(cov.y_y >= 0.0) and np.all(cov.v_v >= 0.0)
     same = np.diff(tr.segment) == 0
     assert np.all(np.diff(tr.stamp_ns)[same] > 0)
     assert np.all(np.diff(tr.segment) >= 0)

@@ -315,7 +315,7 @@ def test_covariance_is_psd_and_grows_driving_straight(algorithm: int) -> None:
     t_prev = np.concatenate([[0.0], t[:-1]])
     want = (model.var_b_fwd * np.sum(dt * t) ** 2
             + model.sigma_fwd ** 2 * np.sum(dt ** 2 * (t[-1] - t_prev) ** 2)
-            + (dt[-1] * out.v[-1]) ** 2)
+            + (dt[-1] * out['v'][-1]) ** 2)
     assert along[-1] == pytest.approx(want, rel=1e-9)
 
 
@@ -346,8 +346,7 @@ def test_monte_carlo_of_the_recursion_matches(algorithm: int) -> None:
         est = integrate(algorithm, dt, a_fwd + rng.normal(0.0, model.sigma_fwd, n) - b[0],
                         a_left + rng.normal(0.0, model.sigma_left, n) - b[1],
                         w_z + rng.normal(0.0, model.sigma_w, n) - b[2], start)
-        errors[r] = np.stack([est.x - truth.x, est.y - truth.y, est.yaw - truth.yaw,
-                              est.v - truth.v], -1)[checks]
+        errors[r] = np.stack([est[k] - truth[k] for k in ('x', 'y', 'yaw', 'v')], -1)[checks]
     # Algorithm 3's velocity is known exactly at the start (Algorithm 1's too: v0 given).
     pred = _covariances(model, dt, a_fwd, a_left, w_z, start)
     for j, k in enumerate(checks):
@@ -465,7 +464,7 @@ def _noise_free_error(name: str, sampling: Sampling, first: int, algorithm: int,
     np.testing.assert_array_equal(rec.stamp_ns, stamps)
     out = integrate(algorithm, *_body_inputs(rec, first, algorithm, (0.0, 0.0, 0.0)))
     truth = truth_at(motion, rec.stamp_ns[first + 1:], sampling.motion_start_ns)
-    return np.stack([out.x - truth.x, out.y - truth.y], -1)
+    return np.stack([out['x'] - truth.x, out['y'] - truth.y], -1)
 
 
 def _body_inputs(rec: object, first: int, algorithm: int, bias: tuple[float, float, float]
@@ -473,7 +472,7 @@ def _body_inputs(rec: object, first: int, algorithm: int, bias: tuple[float, flo
     """Return dt (s), a_fwd, a_left (m/s²), w_z (rad/s) after sample ``first``, less ``bias``."""
     m = axis_map(_plain_config(algorithm).forward_axis)
     dt = np.diff(rec.stamp_ns[first:]) * 1e-9
-    a_fwd, a_left = m.to_body_arrays(rec.accel[first + 1:, 0], rec.accel[first + 1:, 1])
+    a_fwd, a_left = m.to_body(rec.accel[first + 1:, 0], rec.accel[first + 1:, 1])
     return dt, a_fwd - bias[0], a_left - bias[1], rec.gyro[first + 1:, 2] - bias[2]
 
 
@@ -506,8 +505,7 @@ def _simulated_nees(name: str, algorithms: tuple[int, ...]) -> dict[str, np.ndar
     Return per algorithm the NEES (runs x moments) of the position on seeded simulations.
 
     'raw <a>': the full model against the truth; 'random <a>': the model without the timing
-    term against the error less the noise-free run's (the stochastic part alone);
-    'heuristic <a>': |e|² / var_xy of the old diagonal.
+    term against the error less the noise-free run's (the stochastic part alone).
     """
     dur = SCENARIOS[name].motion().duration
     out: dict[str, list] = {}
@@ -522,7 +520,7 @@ def _simulated_nees(name: str, algorithms: tuple[int, ...]) -> dict[str, np.ndar
             first = int(np.searchsorted(rec.stamp_ns, b.end_ns))
             window = slice(int(np.searchsorted(rec.stamp_ns, b.start_ns)), first + 1)
             m = axis_map(_plain_config(alg).forward_axis)
-            a_fwd, a_left = m.to_body_arrays(rec.accel[window, 0], rec.accel[window, 1])
+            a_fwd, a_left = m.to_body(rec.accel[window, 0], rec.accel[window, 1])
             model = from_samples(a_fwd, a_left, rec.gyro[window, 2], alg)
             inputs = _body_inputs(rec, first, alg, (b.a_fwd, b.a_left, b.w_z))
             est, cov, random = _propagate(model, *inputs)

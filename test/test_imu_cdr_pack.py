@@ -27,7 +27,7 @@ STAMPS = np.array([0, 1, 999_999_999, 1_000_000_000, 1_719_687_296_123_456_789,
 
 def reference_payload(stamp: int, frame_id: str, accel: np.ndarray, gyro: np.ndarray,
                       accel_cov: np.ndarray, gyro_cov: np.ndarray) -> bytes:
-    """Return rosbags' serialisation of the Imu message ``write_imu_bag`` used to build."""
+    """Return rosbags' serialisation of the Imu message ``write_imu_bag`` would build."""
     sec, nanosec = divmod(int(stamp), 1_000_000_000)
     msg = T[IMU](
         header=T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](

@@ -88,7 +88,8 @@ def test_serialized_odometry_decodes_to_what_was_written(odom_frame: str,
         np.testing.assert_array_equal(msg.pose.covariance, pose)
         np.testing.assert_array_equal(msg.twist.covariance, twist)
         np.testing.assert_array_equal(odom.pose_covariance, pose)
-        # The bytes are those rclpy writes for the message they decode to.
+        # Every field decodes as written (above); the length is that of rclpy's serialisation
+        # of the decoded message (its padding bytes are unspecified, so they are not compared).
         assert len(serialize_message(msg)) == len(odom.fill(stamp_ns, state, _cov(scale)))
 
 

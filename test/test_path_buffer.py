@@ -3,7 +3,7 @@ The serialised Path: rosbags' CDR of the same Path byte for byte, and what rclpy
 
 rclpy's own ``serialize_message`` leaves its padding bytes uninitialised (they differ run to
 run), so the byte-for-byte reference is rosbags' serialiser, which zeroes them; rclpy must
-decode the bytes to the message the node used to build.
+decode the bytes to the message rclpy would build from the same poses.
 """
 
 from __future__ import annotations

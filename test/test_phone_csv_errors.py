@@ -308,14 +308,14 @@ def test_bom_is_ignored(tmp_path: Path) -> None:
     assert len(read_recording([folder])) == 20
 
 
-def test_progress_reports_bytes(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    from imu_planar_odom.io.phone_csv import table
-    monkeypatch.setattr(table, 'PROGRESS_STEP', 200)
+def test_progress_reports_bytes(tmp_path: Path) -> None:
     folder = write_ph(tmp_path / 'p')
     calls: list[tuple[int, int]] = []
     read_recording([folder], progress=lambda done, total: calls.append((done, total)))
-    total = sum(f.stat().st_size for f in folder.iterdir())
-    assert len(calls) > 3
+    sizes = [(folder / n).stat().st_size for n in ('Accelerometer.csv', 'Gyroscope.csv')]
+    total = sum(sizes)
+    # After each file, then the end.
+    assert calls == [(sizes[0], total), (total, total), (total, total)]
     assert all(t == total for _, t in calls)
     assert [d for d, _ in calls] == sorted(d for d, _ in calls)
     assert calls[-1] == (total, total)

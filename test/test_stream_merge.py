@@ -1,8 +1,9 @@
-"""The live merge equals csv2bag's merge, whatever the bursts (groundwork of the phone bridge)."""
+"""The bridge's live merge gives csv2bag's merge of the same samples, whatever the bursts."""
 
 from __future__ import annotations
 
-from imu_planar_odom.io.phone_csv.merge import build_recording, Stream, StreamingMerger
+from imu_planar_odom.bridge.live_merge import StreamingMerger
+from imu_planar_odom.io.phone_csv.merge import build_recording, Stream
 from imu_planar_odom.sim.phone import Sampling
 from imu_planar_odom.sim.scenarios import simulate_scenario
 import numpy as np

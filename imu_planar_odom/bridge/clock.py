@@ -1,57 +1,10 @@
 """
 Phone clock to ROS clock: a robust offset, slewed, never stepped once settled.
 
-A phone stamps its samples on its own clock (UTC, or time since boot); the bridge must publish
-them on the ROS clock of the receiving computer. :class:`ClockMapper` maps a phone stamp to ROS
-time by adding an offset (ROS − phone, ns) estimated from when the samples arrive.
-
-**Estimate.** Each observation (a sample, or a batch: its newest phone stamp and its arrival
-time on the ROS clock) gives ``arrival − phone`` = the true offset + the network delay, and the
-delay is only ever positive. The estimate is the minimum of these over the last
-:data:`WINDOW_S` of phone time: stalls and queueing are ignored, and what remains is the
-smallest delay of the window (about a millisecond on a LAN). The one-way latency that *every*
-packet pays is part of the estimate; no one-way method can tell it from the offset. Once the
-drift is known (below), each raw offset is carried forward by it to the newest observation
-before the minimum is taken: without that, while the clocks drift apart, the minimum of a
-window lags the offset by up to ``drift × window`` (30 ppm × 20 s = 0.6 ms).
-
-**Applied offset.** During the settling period (:data:`SETTLE_S` of phone time from the first
-observation) the applied offset is the estimate itself, and it may jump. Afterwards it only
-moves toward the estimate by slewing, at most ``max_slew`` ns per ns of phone time (default
-:data:`MAX_SLEW` = 1 ms/s = 1000 ppm: far above a phone clock's ~30 ppm, or 0.1 s per hour, so
-the drift is followed, and small enough that spacing errors stay < 0.1 %), and only once the
-estimate has moved more than :data:`DEADBAND_S` from the current target: between such
-retargets the spacing is exactly the phone's. So once settled the
-spacing of two mapped stamps equals the phone's to within ``max_slew`` times the phone's
-spacing (plus 1 ns of integer rounding, and 1 more per observation in between);
-``max_slew=0`` gives exactly the phone's spacing, the offset frozen at its settled value.
-
-**Monotonic.** Since ``max_slew < 1``, :meth:`ClockMapper.to_ros` is increasing in the phone
-stamp, strictly for any phone step over a few ns (the integer rounding above), i.e. for any
-real sample spacing. Once an observation at or after a phone stamp has been made, that
-stamp's mapping is final (for :data:`HISTORY_S`); a stamp newer than the newest observation is
-mapped by extrapolating the current slew and may still move with later observations. Stamps
-mapped *before* :attr:`ClockMapper.settled` are provisional: the offset may still step down at
-the end of settling, so a bridge that needs monotonic stamps from the start holds (or drops)
-its first :data:`SETTLE_S` of samples.
-
-**Clock steps.** A phone that re-syncs NTP or starts a new session steps its clock. An
-observation more than :data:`STEP_THRESHOLD_S` *below* the applied offset cannot be a delay:
-the step is flagged at once. One more than that *above* it may be a network stall: it is
-flagged once every observation over :data:`STEP_CONFIRM_S` of phone time has been that far
-above (a stall shorter than ``STEP_THRESHOLD_S + STEP_CONFIRM_S`` never is). Observations that
-far off are left out of the estimate. When flagged, :meth:`ClockMapper.observe` returns True
-and :attr:`ClockMapper.reset_needed` is set until :meth:`ClockMapper.reset`: the bridge
-restarts its merge, resets the mapper and observes the sample again.
-
-**Drift.** The minimum of each block of :data:`DRIFT_BLOCK_S` of phone time is kept over the
-last :data:`DRIFT_SPAN_S`; their least-squares slope is the drift, in ppm (µs of offset change
-per s of phone time; positive: the ROS clock gains on the phone's), once they span
-:data:`DRIFT_MIN_S`. :meth:`ClockMapper.describe` puts offset and drift on one log line.
-
-Mode ``phone_raw`` (``stamps: phone_raw``, for a phone synced to NTP) publishes the phone's
-stamps untouched: :meth:`ClockMapper.to_ros` returns its argument, while the offset (which
-should then be the network latency) and the drift are still estimated for the log.
+:class:`ClockMapper` maps a phone stamp (phone clock, ns) to ROS time (ROS clock, ns) by adding
+an offset (ROS − phone, ns) estimated from when the samples arrive. The estimate, the slew, the
+monotonicity, clock steps, the drift and mode ``phone_raw``: docs/phone_bridge.md, *The clock
+mapping*.
 """
 
 from __future__ import annotations
@@ -97,53 +50,33 @@ class ClockMapper:
     """
     Map phone stamps (phone clock, ns) to ROS time (ROS clock, ns); see the module docstring.
 
+    The other tunings are the module constants (:data:`SETTLE_S`, :data:`DEADBAND_S`, ...).
+
     :param mode: ``'offset'`` (add the estimated offset) or ``'phone_raw'`` (stamps untouched).
     :param window_s: window of the minimum, s of phone time.
-    :param settle_s: settling period, s of phone time from the first observation.
     :param max_slew: largest slew of the applied offset after settling, ns per ns of phone
         time, in [0, 1): the spacing of mapped stamps equals the phone's to within it.
-    :param step_threshold_s: distance of a raw offset from the applied one taken for a clock
-        step, s.
-    :param step_confirm_s: how long a raw offset that far above must persist, s of phone time.
-    :param drift_block_s: blocks the drift is fitted to, s of phone time.
-    :param drift_span_s: span of blocks kept for the drift, s of phone time.
-    :param drift_min_s: span of blocks needed before a drift is reported, s of phone time.
-    :param deadband_s: the estimate must move this far from the current target before the
-        applied offset is retargeted, s (0: follow every change of the estimate).
     :raises ValueError: on an unknown mode or a parameter out of range.
     """
 
     def __init__(self, mode: str = 'offset', *, window_s: float = WINDOW_S,
-                 settle_s: float = SETTLE_S, max_slew: float = MAX_SLEW,
-                 step_threshold_s: float = STEP_THRESHOLD_S,
-                 step_confirm_s: float = STEP_CONFIRM_S, drift_block_s: float = DRIFT_BLOCK_S,
-                 drift_span_s: float = DRIFT_SPAN_S, drift_min_s: float = DRIFT_MIN_S,
-                 deadband_s: float = DEADBAND_S) -> None:
+                 max_slew: float = MAX_SLEW) -> None:
         if mode not in MODES:
             raise ValueError(f'unknown clock mode {mode!r}: expected one of {", ".join(MODES)}')
         if not 0.0 <= max_slew < 1.0:
             raise ValueError(f'max_slew must be in [0, 1) ns per ns, got {max_slew}')
-        for name, value in (('window_s', window_s), ('step_threshold_s', step_threshold_s),
-                            ('drift_block_s', drift_block_s)):
-            if not value > 0.0:
-                raise ValueError(f'{name} must be > 0 s, got {value}')
-        for name, value in (('settle_s', settle_s), ('step_confirm_s', step_confirm_s),
-                            ('drift_min_s', drift_min_s), ('deadband_s', deadband_s)):
-            if not value >= 0.0:
-                raise ValueError(f'{name} must be >= 0 s, got {value}')
-        if not drift_span_s >= drift_min_s:
-            raise ValueError(f'drift_span_s ({drift_span_s}) must be >= drift_min_s '
-                             f'({drift_min_s})')
+        if not window_s > 0.0:
+            raise ValueError(f'window_s must be > 0 s, got {window_s}')
         self._mode = mode
         self._window_ns = _ns(window_s)
-        self._settle_ns = _ns(settle_s)
+        self._settle_ns = _ns(SETTLE_S)
         self._max_slew = float(max_slew)
-        self._deadband_ns = _ns(deadband_s)
-        self._step_ns = _ns(step_threshold_s)
-        self._confirm_ns = _ns(step_confirm_s)
-        self._block_ns = _ns(drift_block_s)
-        self._span_ns = _ns(drift_span_s)
-        self._drift_min_ns = _ns(drift_min_s)
+        self._deadband_ns = _ns(DEADBAND_S)
+        self._step_ns = _ns(STEP_THRESHOLD_S)
+        self._confirm_ns = _ns(STEP_CONFIRM_S)
+        self._block_ns = _ns(DRIFT_BLOCK_S)
+        self._span_ns = _ns(DRIFT_SPAN_S)
+        self._drift_min_ns = _ns(DRIFT_MIN_S)
         self._history_ns = _ns(max(HISTORY_S, window_s))
         self.resets = 0
         self._clear()
@@ -218,9 +151,7 @@ class ClockMapper:
         """
         Return the drift of ROS − phone, ppm (µs per s of phone time), or None.
 
-        Positive: the ROS clock gains on the phone's. The least-squares slope of the minima of
-        the blocks of ``drift_block_s`` over the last ``drift_span_s``; None until they span
-        ``drift_min_s``.
+        Positive: the ROS clock gains on the phone's; None until :data:`DRIFT_MIN_S` of blocks.
         """
         return self._drift_ppm
 
@@ -272,7 +203,7 @@ class ClockMapper:
         return self._reset_needed
 
     def _is_off(self, phone_ns: int, raw: int) -> bool:
-        """Whether ``raw`` is a clock step's (or a stall's), flagging a step; see the module."""
+        """Whether ``raw`` is a clock step's (or a stall's), flagging a step (see the doc)."""
         deviation = raw - self._applied_ns(phone_ns)
         if deviation > self._step_ns:
             if self._above_since_ns is None:
@@ -316,7 +247,7 @@ class ClockMapper:
             self._block_min = (t, raw)
 
     def _fit_drift(self) -> None:
-        """Fit the slope of the block minima, ppm, once they span ``drift_min_s``."""
+        """Fit the slope of the block minima, ppm, once they span :data:`DRIFT_MIN_S`."""
         t0, r0 = self._blocks[0]
         self._drift_span_ns = self._blocks[-1][0] - t0
         if len(self._blocks) < 3 or self._drift_span_ns < max(self._drift_min_ns, 1):

@@ -1,18 +1,8 @@
 """
 Sensor Logger batches back in ``messageId`` order: repeated ones dropped, late ones awaited.
 
-Sensor Logger numbers its pushes (``messageId``, +1 per batch within a session). Over Wi-Fi a
-batch can arrive after the next one (each POST is its own request) or twice (a retry).
-:class:`MessageOrder` releases batches in ``messageId`` order:
-
-* the next expected id is released at once, with any held batches that follow it;
-* a later id is held until the missing ones arrive, or until it has waited ``wait_ns``: then
-  the missing ids are given up (``missing``) and the held batches released. This is the only
-  latency it adds, and only while an id is missing;
-* an id already released or held is a repeat (``duplicate``); one below the next expected id
-  that was given up arrives too late (``too_late``): both are dropped.
-
-A new session (:meth:`MessageOrder.reset`) starts from the id of its first batch.
+:class:`MessageOrder` holds a batch until the ids before it arrive or ``wait_ns`` has passed,
+and counts what it drops or gives up; the rules: docs/phone_bridge.md, *Batch order*.
 """
 
 from __future__ import annotations
@@ -35,10 +25,7 @@ class MessageOrder(Generic[T]):
 
     def __init__(self, wait_ns: int) -> None:
         self.wait_ns = int(wait_ns)
-        self.duplicate = 0
-        self.too_late = 0
-        self.missing = 0
-        self.reordered = 0
+        self._counts = dict.fromkeys(('duplicate', 'too_late', 'missing', 'reordered'), 0)
         self.reset()
 
     def reset(self) -> None:
@@ -47,11 +34,6 @@ class MessageOrder(Generic[T]):
         self._held: dict[int, tuple[int, T]] = {}
         self._released: set[int] = set()
         self._released_order: deque[int] = deque()
-
-    @property
-    def held(self) -> int:
-        """Return the number of batches waiting for an earlier id."""
-        return len(self._held)
 
     def offer(self, message_id: int, item: T, arrival_ns: int) -> list[T]:
         """
@@ -64,14 +46,14 @@ class MessageOrder(Generic[T]):
         if self._next is None:
             self._next = message_id
         if message_id in self._released or message_id in self._held:
-            self.duplicate += 1
+            self._counts['duplicate'] += 1
             return []
         if message_id < self._next:
-            self.too_late += 1
+            self._counts['too_late'] += 1
             return []
         self._held[message_id] = (arrival_ns, item)
         if message_id > self._next:
-            self.reordered += 1
+            self._counts['reordered'] += 1
         return self._release()
 
     def due(self, now_ns: int) -> list[T]:
@@ -82,7 +64,7 @@ class MessageOrder(Generic[T]):
         if now_ns - oldest < self.wait_ns:
             return []
         first = min(self._held)
-        self.missing += first - self._next
+        self._counts['missing'] += first - self._next
         self._next = first
         return self._release()
 
@@ -103,6 +85,5 @@ class MessageOrder(Generic[T]):
             self._released.discard(self._released_order.popleft())
 
     def counts(self) -> dict[str, int]:
-        """Return the counters by name."""
-        return {'duplicate': self.duplicate, 'too_late': self.too_late,
-                'missing': self.missing, 'reordered': self.reordered}
+        """Return the counters by name (duplicate, too_late, missing, reordered)."""
+        return dict(self._counts)

@@ -1,39 +1,25 @@
 """
 phyphox's remote access, polled: the accelerometer (with g) and the gyroscope, UTC-stamped.
 
-:class:`PhyphoxPoller` reads ``/config`` and ``/time``, then ``/get`` every ``poll_period``
-for the values after the last received, and hands each answer's new samples, stamped
-(:mod:`~imu_planar_odom.bridge.phyphox_timebase`), to a :class:`PhyphoxSink`. It keeps going
-through pauses, outages and bad answers, and restarts the sink when the measurement is another
-one. The protocol and these rules: ``docs/phyphox_protocol.md``.
+:class:`PhyphoxPoller` reads ``/config``, ``/time`` and ``/get`` every ``poll_period``, and
+hands each answer's new samples, stamped (:mod:`~imu_planar_odom.bridge.phyphox_timebase`), to
+a :class:`PhyphoxSink`, through pauses, outages, bad answers and restarts:
+docs/phyphox_protocol.md, *Polling* and *Restarts*.
 """
 
 from __future__ import annotations
 
 import asyncio
 from collections.abc import Callable, Sequence
-import logging
 from typing import Protocol
 
 import aiohttp
 from imu_planar_odom.bridge.phyphox_protocol import (
     decode_json, get_query, GetAnswer, new_rows, parse_config, parse_get, parse_time,
-    PhyphoxConfig, PhyphoxError, same_experiment, Sample, SHOW_MAX, Status, TimeEvent,
-    went_backwards)
+    PhyphoxConfig, PhyphoxError, same_experiment, SHOW_MAX, Status, TimeEvent, went_backwards)
 from imu_planar_odom.bridge.phyphox_timebase import TimeBase
+from imu_planar_odom.bridge.pipeline import Log, Sample
 import yarl
-
-#: ``log(level, message)``, level ``'debug'``, ``'info'``, ``'warn'`` or ``'error'``.
-Log = Callable[[str, str], None]
-
-_LOGGER = logging.getLogger(__name__)
-_LEVELS = {'debug': logging.DEBUG, 'info': logging.INFO, 'warn': logging.WARNING,
-           'error': logging.ERROR}
-
-
-def _log_to_logging(level: str, message: str) -> None:
-    """Log through :mod:`logging` (the default ``log`` of :class:`PhyphoxPoller`)."""
-    _LOGGER.log(_LEVELS.get(level, logging.INFO), message)
 
 
 class PhyphoxSink(Protocol):
@@ -41,11 +27,10 @@ class PhyphoxSink(Protocol):
 
     def add(self, accel: Sequence[Sample], gyro: Sequence[Sample], arrival_ns: int) -> object:
         """
-        Take the new samples of one answer (at least one), each sensor in stamp order.
+        Take the new samples of one answer (at least one), like :meth:`.BridgePipeline.add`.
 
-        :param accel: accelerometer, ``(UTC epoch ns, x, y, z)``, m/s² with g, phone frame.
-        :param gyro: gyroscope, ``(UTC epoch ns, x, y, z)``, rad/s, phone frame.
-        :param arrival_ns: ``now_ns()`` when the answer arrived, ns.
+        ``accel`` (m/s² with g) and ``gyro`` (rad/s) each in stamp order, ``(UTC epoch ns, x,
+        y, z)``, phone frame; ``arrival_ns``: ``now_ns()`` when the answer arrived, ns.
         """
 
     def restart(self, reason: str) -> object:
@@ -78,15 +63,14 @@ class PhyphoxPoller:
     :param now_ns: the receiving clock, ns (the arrival time of each answer).
     :param poll_period: period of the ``/get`` requests, s.
     :param timeout: limit of each request, s.
-    :param log: ``log(level, message)``, level ``'debug'``, ``'info'``, ``'warn'`` or
-        ``'error'``.
+    :param log: ``log(level, message)`` (:data:`~imu_planar_odom.bridge.pipeline.Log`).
     :param max_backoff: longest wait between retries after failures, s.
     :param time_check_period: how often ``/time`` is read again while measuring, s.
     :raises ValueError: a URL that is not http(s)://host[:port], or a period out of range.
     """
 
     def __init__(self, url: str, sink: PhyphoxSink, now_ns: Callable[[], int], *,
-                 poll_period: float = 0.1, timeout: float = 5.0, log: Log = _log_to_logging,
+                 poll_period: float = 0.1, timeout: float = 5.0, log: Log = lambda *_: None,
                  max_backoff: float = 2.0, time_check_period: float = 2.0) -> None:
         parsed = yarl.URL(url.strip())
         if parsed.scheme not in ('http', 'https') or not parsed.host:
@@ -175,10 +159,8 @@ class PhyphoxPoller:
                 await self._reload_time()
             await self._poll()
         except _ConfigRetry:
-            self._failures += 1  # logged already
-            return False
+            pass  # logged already
         except _Unreachable as err:
-            self._failures += 1
             self._counts['errors'] += 1
             if self._outage_since is None:
                 self._outage_since = asyncio.get_running_loop().time()
@@ -188,24 +170,24 @@ class PhyphoxPoller:
                                   'in the foreground, with remote access on, on this network? '
                                   f'Retrying every {self.max_backoff:g} s at most')
             self._outage_failures += 1
-            return False
         except PhyphoxError as err:
-            self._failures += 1
             self._problem('warn', f'phyphox: bad answer, ignored: {err.message}')
-            return False
-        self._failures = 0
-        self._last_problem = None
-        if self._outage_since is not None:
-            down = asyncio.get_running_loop().time() - self._outage_since
-            self._log('info', f'phyphox at {self.url} answers again after {down:.1f} s '
-                              f'({self._outage_failures} failed requests)')
-            self._outage_since = None
-            self._config_due = self._time_due = True  # the app may have been restarted
-        return True
+        else:
+            self._failures = 0
+            self._last_problem = None
+            if self._outage_since is not None:
+                down = asyncio.get_running_loop().time() - self._outage_since
+                self._log('info', f'phyphox at {self.url} answers again after {down:.1f} s '
+                                  f'({self._outage_failures} failed requests)')
+                self._outage_since = None
+                self._config_due = self._time_due = True  # the app may have been restarted
+            return True
+        self._failures += 1
+        return False
 
-    def _problem(self, level: str, message: str) -> None:
-        """Count a bad answer; log it unless it repeats the last problem logged."""
-        self._counts['bad_answers'] += 1
+    def _problem(self, level: str, message: str, counter: str = 'bad_answers') -> None:
+        """Count a bad answer under ``counter``; log it unless it repeats the last problem."""
+        self._counts[counter] += 1
         if message != self._last_problem:
             self._log(level, message)
             self._last_problem = message
@@ -244,10 +226,7 @@ class PhyphoxPoller:
         try:
             return parse_config(decode_json(body, '/config'))
         except PhyphoxError as err:
-            self._counts['config_errors'] += 1
-            if err.message != self._last_problem:
-                self._log('error', f'phyphox: {err.message}')
-                self._last_problem = err.message
+            self._problem('error', f'phyphox: {err.message}', 'config_errors')
             raise _ConfigRetry(err.message) from err
 
     async def _load_config(self) -> None:

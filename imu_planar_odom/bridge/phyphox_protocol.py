@@ -1,13 +1,10 @@
 """
 phyphox's remote access, read: the answers of ``/config``, ``/get`` and ``/time``, parsed.
 
-phyphox serves the experiment open on the phone over HTTP once "Allow remote access" is on.
-This module holds what the answers mean and nothing that waits: the sensors' buffers of
-``/config`` (the accelerometer with g, the gyroscope), the query of a ``/get`` and its answer
-aligned into rows ``(t, x, y, z)`` (experiment time in s; m/s² or rad/s, phone frame), the
-rows not received before, and the time-reference events of ``/time``. Malformed answers raise
-:class:`PhyphoxError`, naming the endpoint and the field. The protocol, as the apps implement
-it: ``docs/phyphox_protocol.md``.
+What the answers mean, and nothing that waits: the sensors' buffers, the ``/get`` query and its
+answer aligned into rows ``(t, x, y, z)`` (experiment time, s; m/s² or rad/s, phone frame), the
+rows not received before, the ``/time`` events. Malformed answers raise :class:`PhyphoxError`,
+naming the endpoint and the field. The protocol: docs/phyphox_protocol.md.
 """
 
 from __future__ import annotations
@@ -19,9 +16,6 @@ from typing import Any
 from urllib.parse import quote
 
 from imu_planar_odom.bridge.json_text import load, show
-
-#: One sample: (stamp, UTC epoch ns; x, y, z in m/s² or rad/s, phone frame).
-Sample = tuple[int, float, float, float]
 
 #: One aligned row of an answer: (t, experiment time s; x, y, z), possibly non-finite.
 Row = tuple[float, float, float, float]
@@ -72,13 +66,11 @@ def decode_json(body: bytes, what: str) -> Any:
 @dataclass(frozen=True)
 class SensorBuffers:
     """
-    The buffers one sensor input of the experiment writes.
+    The buffers one sensor input of the experiment writes, by name.
 
     :param source: the input's source (``'accelerometer'``, ``'gyroscope'``).
-    :param t: buffer of the experiment time, s.
-    :param x: buffer of x (m/s² or rad/s, phone frame).
-    :param y: buffer of y.
-    :param z: buffer of z.
+    :param t: buffer of the experiment time, s; ``x``, ``y``, ``z`` those of the values (m/s²
+        or rad/s, phone frame).
     """
 
     source: str
@@ -102,14 +94,12 @@ class PhyphoxConfig:
     :param title: the experiment's title.
     :param accel: the accelerometer's buffers (acceleration with g, m/s²).
     :param gyro: the gyroscope's buffers (rad/s).
-    :param sources: the sources of all inputs, in order.
     """
 
     crc32: str
     title: str
     accel: SensorBuffers
     gyro: SensorBuffers
-    sources: tuple[str, ...]
 
 
 def _input_buffers(i: int, entry: Any) -> tuple[str, dict[str, str]]:
@@ -181,7 +171,7 @@ def parse_config(doc: Any) -> PhyphoxConfig:
     for what in (ACCEL_SOURCE, GYRO_SOURCE):
         if what not in chosen:
             raise _missing_sensor(title, what, sources)
-    return PhyphoxConfig(crc, title, chosen[ACCEL_SOURCE], chosen[GYRO_SOURCE], sources)
+    return PhyphoxConfig(crc, title, chosen[ACCEL_SOURCE], chosen[GYRO_SOURCE])
 
 
 def same_experiment(a: PhyphoxConfig, b: PhyphoxConfig) -> bool:
@@ -206,13 +196,9 @@ def app_nudge(threshold: float) -> float:
 
 def request_threshold(last_t: float) -> float:
     """
-    Return the threshold to send for the values after ``last_t``: the app's nudge taken off.
+    Return the threshold to send for the values after ``last_t`` (s): the app's nudge taken off.
 
-    The app then sends the values after about ``last_t`` (never after more: its nudge of the
-    smaller number is at most as large), and at worst some already received again, which
-    :func:`new_rows` drops.
-
-    :param last_t: the greatest experiment time received, s.
+    At worst some values already received come again, which :func:`new_rows` drops.
     """
     return last_t - app_nudge(last_t)
 
@@ -222,14 +208,13 @@ def get_query(accel: SensorBuffers, gyro: SensorBuffers,
     """
     Return the query of a ``/get`` for both sensors (no leading ``?``).
 
-    ``accX=<thr>|acc_time&accY=...&accZ=...&acc_time=<thr>`` per sensor, with the literal
-    ``|`` and the names percent-encoded; a threshold of None asks for the whole buffers
-    (``full``). Thresholds are written with :func:`repr` (they are >= 0 and < 1e16 s, so the
-    text has no ``+``, which the apps would read as a space).
+    ``accX=<thr>|acc_time&accY=...&accZ=...&acc_time=<thr>`` per sensor, as
+    docs/phyphox_protocol.md, *Protocol*, says.
 
     :param accel: the accelerometer's buffers.
     :param gyro: the gyroscope's buffers.
-    :param thresholds: per sensor, the greatest experiment time received (s), or None.
+    :param thresholds: per sensor, the greatest experiment time received (s), or None (the
+        whole buffers: ``full``).
     """
     parts = []
     for buffers, last_t in ((accel, thresholds[0]), (gyro, thresholds[1])):

@@ -1,12 +1,9 @@
 """
 phyphox's experiment time to UTC epoch ns, by the START events of ``/time`` or by arrival.
 
-A sample at experiment time ``t`` (s) is stamped by the latest START event at or before it:
-``round(systemTime·1e9) − round(experimentTime·1e9) + round(t·1e9)`` ns, the arithmetic of
-the CSV reader (:mod:`imu_planar_odom.io.phone_csv.phyphox`), so a recording without pauses
-gets the stamps ``csv2bag --start-time <first START>`` gives its export. An app without
-``/time`` is anchored at the arrival of an answer instead (:meth:`TimeBase.add_arrival_anchor`).
-How the stamps follow pauses, clears and the app's precision: ``docs/phyphox_protocol.md``.
+:class:`TimeBase` stamps with the CSV reader's arithmetic
+(:mod:`imu_planar_odom.io.phone_csv.phyphox`), or anchors an app without ``/time`` at the
+arrival of an answer. The rules: docs/phyphox_protocol.md, *Stamps*.
 """
 
 from __future__ import annotations
@@ -14,7 +11,8 @@ from __future__ import annotations
 from bisect import bisect_right
 from collections.abc import Iterable, Sequence
 
-from imu_planar_odom.bridge.phyphox_protocol import Row, Sample, TimeEvent
+from imu_planar_odom.bridge.phyphox_protocol import Row, TimeEvent
+from imu_planar_odom.bridge.pipeline import Sample
 
 
 def start_anchor_ns(event: TimeEvent) -> int:
@@ -25,21 +23,6 @@ def start_anchor_ns(event: TimeEvent) -> int:
     anchors ``meta/time.csv``.
     """
     return int(round(event.system_time * 1e9)) - int(round(event.experiment_time * 1e9))
-
-
-def experiment_to_utc_ns(events: Sequence[TimeEvent], t: float) -> int | None:
-    """
-    Map experiment time to UTC epoch ns by the latest START event at or before it.
-
-    ``start_anchor_ns(start) + round(t·1e9)``, the CSV reader's arithmetic (a time before the
-    first START takes the first).
-
-    :param events: the ``/time`` events, in order.
-    :param t: experiment time, s.
-    :returns: UTC epoch ns, or None without a START event.
-    """
-    anchor = TimeBase(events).anchor_ns(t)
-    return None if anchor is None else anchor + int(round(t * 1e9))
 
 
 class TimeBase:
@@ -98,7 +81,7 @@ class TimeBase:
 
     def stamp_ns(self, t: float) -> int:
         """
-        Return the UTC epoch ns of experiment time ``t``.
+        Return the UTC epoch ns of experiment time ``t`` (s): ``anchor_ns(t) + round(t·1e9)``.
 
         :raises RuntimeError: no segment yet.
         """

@@ -1,26 +1,12 @@
 """
 From phone samples in bursts to Imu samples on the ROS clock, in stamp order (no ROS here).
 
-Both sources (Sensor Logger's push, phyphox's remote access) hand a :class:`BridgePipeline`
-what they got at once: the new accelerometer and gyroscope samples (phone clock, UTC epoch ns;
-m/s² with gravity and rad/s, phone frame, ROS convention) and when they arrived (ROS clock,
-ns). The pipeline
-
-1. observes the clock: the newest phone stamp of the burst against its arrival
-   (:class:`~imu_planar_odom.bridge.clock.ClockMapper`); a phone clock step restarts it;
-2. merges the two sensors onto the gyroscope's stamps, the accelerometer interpolated
-   (:class:`~imu_planar_odom.io.phone_csv.merge.StreamingMerger`: the rule ``csv2bag`` uses,
-   :func:`~imu_planar_odom.io.phone_csv.merge.merge_onto_gyro`, on the window it buffers);
-3. maps each merged stamp to ROS time and hands it to ``emit`` in stamp order.
-
-**Latency** (documented in the README): a gyroscope sample waits for the next accelerometer
-sample (one accelerometer period, plus the phone's batching delay). In mode ``offset`` the
-first :data:`~imu_planar_odom.bridge.clock.SETTLE_S` of a session are held back until the
-clock has settled, then published at once, so that the published stamps never step and stay
-in order; in mode ``phone_raw`` nothing is held.
-
-**Order.** A merged sample whose ROS stamp is not after the last published one (a new
-session on a phone whose clock is behind) is dropped and counted (``not_after_last``).
+Both sources hand a :class:`BridgePipeline` each burst: the new accelerometer and gyroscope
+samples and their arrival time. It observes the clock
+(:class:`~imu_planar_odom.bridge.clock.ClockMapper`), merges the sensors as ``csv2bag`` does
+(:class:`~imu_planar_odom.bridge.live_merge.StreamingMerger`) and emits each merged sample on
+the ROS clock in stamp order. The steps, the hold-back and the drops: docs/phone_bridge.md,
+*The pipeline*.
 """
 
 from __future__ import annotations
@@ -29,10 +15,14 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from imu_planar_odom.bridge.clock import ClockMapper
-from imu_planar_odom.io.phone_csv.merge import MergedSample, StreamingMerger
+from imu_planar_odom.bridge.live_merge import MergedSample, StreamingMerger
 
-#: One sample: (stamp ns, x, y, z), phone clock; m/s² or rad/s, phone frame.
+#: One sample: (stamp, phone clock, UTC epoch ns; x, y, z, phone frame: m/s² or rad/s, or the
+#: unit the app sent before conversion).
 Sample = tuple[int, float, float, float]
+
+#: ``log(level, message)``, level ``'debug'``, ``'info'``, ``'warn'`` or ``'error'``.
+Log = Callable[[str, str], None]
 
 #: ``emit(ros_stamp_ns, (ax, ay, az), (wx, wy, wz))``: one merged sample, ROS clock.
 Emit = Callable[[int, tuple[float, float, float], tuple[float, float, float]], None]
@@ -56,7 +46,7 @@ class PipelineCounters:
 
 class BridgePipeline:
     """
-    Clock, merge, publish in stamp order; see the module docstring.
+    Clock, merge, publish in stamp order (docs/phone_bridge.md, *The pipeline*).
 
     :param clock: the phone-to-ROS clock mapper (its mode decides ``offset`` or ``phone_raw``).
     :param emit: called once per published sample, in stamp order.
@@ -64,7 +54,7 @@ class BridgePipeline:
     """
 
     def __init__(self, clock: ClockMapper, emit: Emit,
-                 log: Callable[[str, str], None] = lambda level, message: None) -> None:
+                 log: Log = lambda level, message: None) -> None:
         self.clock = clock
         self.merger = StreamingMerger()
         self.counters = PipelineCounters()

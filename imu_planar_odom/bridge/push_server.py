@@ -1,35 +1,11 @@
 """
 The HTTP server for Sensor Logger's HTTP Push (aiohttp; no ROS here).
 
-Sensor Logger POSTs one JSON batch per batch period to the URL typed into the app. The server
-faces a Wi-Fi network, so every request passes these checks, in this order, and a refused
-one publishes nothing and counts in :attr:`PushServer.refused`:
-
-====  ========================  ==================================================================
-code  counter                   when
-====  ========================  ==================================================================
-503   ``too_many_connections``  more than ``max_connections`` connections open at once
-401   ``unauthorized``          the token is missing or wrong (``Authorization: Bearer <token>``
-                                or ``?token=<token>``, compared in constant time); after
-                                repeated failures from one address each answer is delayed more
-                                (:data:`FAIL_DELAY_S` doubling, up to :data:`FAIL_DELAY_MAX_S`)
-415   ``unsupported_media``     a content type other than ``application/json``, or a
-                                content encoding other than gzip or deflate
-413   ``too_large``             a body over ``max_batch_bytes``: refused from its
-                                ``Content-Length`` unread, or once that many bytes were read,
-                                also after gzip or deflate decoding (never inflated beyond it)
-408   ``timeout``               the body took longer than ``read_timeout`` to arrive
-400   ``bad_request``           not JSON, or not Sensor Logger's schema (the field is named)
-409   ``session_conflict``      a second ``sessionId`` while another session is active (one is
-                                accepted once the old one has been silent ``session_timeout``)
-====  ========================  ==================================================================
-
-Wrong paths get 404 and other methods 405 (aiohttp's router). An accepted batch gets 200 with
-``{"status": "ok"}``. Batches are taken in ``messageId`` order
-(:class:`~imu_planar_odom.bridge.ordering.MessageOrder`): a repeat gets 200 and is dropped
-(``duplicate``), one given up after ``reorder_timeout`` is dropped when it comes
-(``too_late``). Idle connections are closed after ``read_timeout``. The token never reaches a
-log: the access log (:class:`PushServer` ``access_log``) shows the path with ``token=***``.
+:class:`PushServer` checks each connection and POST in the order of :data:`REFUSALS` (a
+refused one publishes nothing and is counted), takes the batches in ``messageId`` order
+(:class:`~imu_planar_odom.bridge.ordering.MessageOrder`) and hands them to a
+:class:`~imu_planar_odom.bridge.pipeline.BridgePipeline`. Every answer and its counter:
+docs/phone_bridge.md, *Refusals: what every request gets*.
 """
 
 from __future__ import annotations
@@ -48,7 +24,7 @@ import zlib
 from aiohttp import web
 from aiohttp.abc import AbstractAccessLogger
 from imu_planar_odom.bridge.ordering import MessageOrder
-from imu_planar_odom.bridge.pipeline import BridgePipeline
+from imu_planar_odom.bridge.pipeline import BridgePipeline, Log
 from imu_planar_odom.bridge.sensorlogger_push import (PushDocument, PushError, PushParser,
                                                       read_document)
 
@@ -80,16 +56,10 @@ class PushServerConfig:
     """
     How the push server listens and what it accepts.
 
-    :param host: address to bind (checked by the node: not loopback needs a token).
-    :param port: TCP port (0: any free one; :attr:`PushServer.port` tells which).
-    :param path: URL path the app POSTs to.
-    :param token: shared secret, or None to accept any client (loopback only).
-    :param max_batch_bytes: largest body, bytes, after decoding.
-    :param session_timeout: silence that ends a session, s.
-    :param reorder_timeout: wait for a missing ``messageId``, s.
-    :param read_timeout: longest body transfer and idle connection, s.
-    :param max_connections: connections served at once.
-    :param ssl_context: serve HTTPS with it (None: plain HTTP).
+    The fields are the ``phone_bridge`` parameters of the same names, with their units
+    (:mod:`imu_planar_odom.params.bridge`), but ``host`` (``bind_address``, checked by the
+    node), ``token`` (None: any client, loopback only) and ``ssl_context`` (None: plain HTTP).
+    :attr:`PushServer.port` tells which port ``port`` 0 got.
     """
 
     host: str = '127.0.0.1'
@@ -120,14 +90,15 @@ class _Guard(asyncio.Protocol):
     """
 
     def __init__(self, owner: PushServer, inner: asyncio.Protocol | None) -> None:
-        self._owner, self._inner = owner, inner
+        self._owner, self._refuse = owner, inner is None
+        self._inner = asyncio.Protocol() if inner is None else inner
         self.transport: asyncio.BaseTransport | None = None
         self.last_ns = time.monotonic_ns()
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         """Accept (or refuse with 503) a new connection."""
         self.transport = transport
-        if self._inner is None:
+        if self._refuse:
             transport.write(b'HTTP/1.1 503 Service Unavailable\r\nContent-Length: 0\r\n'
                             b'Connection: close\r\n\r\n')
             transport.close()
@@ -138,33 +109,29 @@ class _Guard(asyncio.Protocol):
     def data_received(self, data: bytes) -> None:
         """Pass data on; note the activity."""
         self.last_ns = time.monotonic_ns()
-        if self._inner is not None:
-            self._inner.data_received(data)
+        self._inner.data_received(data)
 
     def eof_received(self) -> bool | None:
         """Pass the end of input on."""
-        return self._inner.eof_received() if self._inner is not None else None
+        return self._inner.eof_received()
 
     def connection_lost(self, exc: Exception | None) -> None:
         """Forget the connection."""
         self._owner._open.discard(self)
-        if self._inner is not None:
-            self._inner.connection_lost(exc)
+        self._inner.connection_lost(exc)
 
     def pause_writing(self) -> None:
         """Pass flow control on."""
-        if self._inner is not None:
-            self._inner.pause_writing()
+        self._inner.pause_writing()
 
     def resume_writing(self) -> None:
         """Pass flow control on."""
-        if self._inner is not None:
-            self._inner.resume_writing()
+        self._inner.resume_writing()
 
 
 class PushServer:
     """
-    Serve Sensor Logger's HTTP Push into a :class:`BridgePipeline`; see the module docstring.
+    Serve Sensor Logger's HTTP Push into a :class:`BridgePipeline` (docs/phone_bridge.md).
 
     Runs in one asyncio loop (the node's thread): :meth:`start`, then :meth:`stop`.
 
@@ -176,8 +143,7 @@ class PushServer:
     """
 
     def __init__(self, config: PushServerConfig, parser: PushParser, pipeline: BridgePipeline,
-                 now_ns: Callable[[], int],
-                 log: Callable[[str, str], None] = lambda level, message: None) -> None:
+                 now_ns: Callable[[], int], log: Log = lambda level, message: None) -> None:
         self.config = config
         self.parser = parser
         self.pipeline = pipeline
@@ -186,12 +152,9 @@ class PushServer:
         self.order: MessageOrder[tuple[PushDocument, int]] = MessageOrder(
             int(config.reorder_timeout * 1e9))
         self.refused = dict.fromkeys(REFUSALS, 0)
-        self.accepted = 0
+        self._counts = dict.fromkeys(('accepted', 'sessions', 'idle_closed', 'nonfinite',
+                                      'unpaired'), 0)
         self.foreign: dict[str, int] = {}
-        self.nonfinite = 0
-        self.unpaired = 0
-        self.sessions = 0
-        self.idle_closed = 0
         self.session_id: str | None = None
         self._last_ns = 0
         self._failures: dict[str, int] = {}
@@ -281,7 +244,7 @@ class PushServer:
             idle_ns = self.config.read_timeout * 1e9
             for guard in list(self._open):
                 if now - guard.last_ns > idle_ns and guard.transport is not None:
-                    self.idle_closed += 1
+                    self._counts['idle_closed'] += 1
                     guard.transport.close()
 
     # -- sessions ------------------------------------------------------------------------
@@ -308,21 +271,21 @@ class PushServer:
                                f'{self.config.session_timeout:g} s of silence)')
             self._end_session(f'session {self.session_id!r} replaced by {doc.session_id!r}')
         self.session_id = doc.session_id
-        self.sessions += 1
+        self._counts['sessions'] += 1
         self._log('info', f'session {doc.session_id!r} from device {doc.device_id!r} started '
                           f'(messageId {doc.message_id})')
 
     # -- requests ------------------------------------------------------------------------
 
     async def _handle(self, request: web.Request) -> web.Response:
-        """Check one POST and take its batch; see the module docstring for the order."""
+        """Check one POST (in the order of :data:`REFUSALS`) and take its batch."""
         try:
             await self._authorize(request)
             body = await self._read_body(request)
             try:
                 doc = read_document(body)
             except PushError as err:
-                raise _Refused(err.status, 'bad_request', err.message) from err
+                raise _Refused(400, 'bad_request', err.message) from err
             now = time.monotonic_ns()
             self._check_session(doc, now)
         except _Refused as err:
@@ -366,7 +329,7 @@ class PushServer:
         raise _Refused(401, 'unauthorized', f'{what}; {n} failures in a row from {remote}')
 
     async def _read_body(self, request: web.Request) -> bytes:
-        """Return the decoded body, refusing 415, 413 or 408 as the module docstring says."""
+        """Return the decoded body, refusing 415 (type, encoding), 413 (size) or 408 (time)."""
         if request.content_type != 'application/json':
             raise _Refused(415, 'unsupported_media', f'content type {request.content_type!r}: '
                            'expected application/json')
@@ -419,18 +382,16 @@ class PushServer:
     def _take(self, doc: PushDocument, arrival_ns: int) -> None:
         """Apply one released batch: parse into the session, hand the samples on."""
         batch = self.parser.apply(doc)
-        self.accepted += 1
+        self._counts['accepted'] += 1
         for name, n in batch.foreign.items():
             self.foreign[name] = self.foreign.get(name, 0) + n
-        self.nonfinite += batch.dropped_nonfinite
-        self.unpaired += batch.unpaired
+        self._counts['nonfinite'] += batch.dropped_nonfinite
+        self._counts['unpaired'] += batch.unpaired
         self.pipeline.add(batch.accel, batch.gyro, arrival_ns)
 
     def counts(self) -> dict[str, Any]:
         """Return every counter by name (refusals, order, samples), for logs and tests."""
-        out: dict[str, Any] = {'accepted': self.accepted, 'sessions': self.sessions,
-                               'idle_closed': self.idle_closed, 'nonfinite': self.nonfinite,
-                               'unpaired': self.unpaired}
+        out: dict[str, Any] = dict(self._counts)
         out.update({f'refused_{k}': v for k, v in self.refused.items()})
         out.update(self.order.counts())
         out['foreign'] = dict(self.foreign)

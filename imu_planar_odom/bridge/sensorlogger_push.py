@@ -1,41 +1,11 @@
 """
 Sensor Logger's HTTP push: one POSTed JSON batch to accelerometer and gyroscope samples.
 
-Sensor Logger POSTs, once every batch period, ``{"messageId": n, "sessionId": "...",
-"deviceId": "...", "payload": [{"name": ..., "time": <UTC epoch ns>, "values": {"x": ..,
-"y": .., "z": ..}}, ...]}``. Names, units and axes are those of the CSV export of the same name
-(:mod:`imu_planar_odom.io.phone_csv.sensorlogger`), and so are the rules:
-
-* ``totalacceleration`` is the acceleration with gravity and is preferred: once a session has
-  sent it, ``accelerometer`` and ``gravity`` are not used (they are counted in ``foreign``).
-* Until then ``accelerometer`` (linear, no gravity) plus ``gravity`` is summed on the
-  accelerometer's stamps, gravity linearly interpolated, only inside the span gravity covers
-  (:func:`imu_planar_odom.io.phone_csv.merge.add_streams`). Gravity is kept across batches
-  (the last :data:`HOLD_NS` of it), so accelerometer samples that arrive a batch after the
-  gravity around them still find it; accelerometer samples later than the last gravity
-  sample wait for the next batch (at most :data:`HOLD_NS` behind the newest stamp), then are
-  dropped and counted (``unpaired``), as are those before the session's first gravity
-  sample.
-* ``gyroscope`` is the calibrated rate, rad/s, passed on as is.
-* Un-standardised iOS accelerations have the opposite sign on all three axes and are flipped;
-  if their median norm is below :data:`~imu_planar_odom.io.phone_csv.merge.WITH_G_MIN` they
-  are in g and scaled by :data:`~imu_planar_odom.io.phone_csv.options.STANDARD_GRAVITY`.
-  The push carries no platform: ``platform='ios'`` means un-standardised iOS, ``'android'``
-  axes as written (Android, or iOS with standardisation on), and ``'auto'`` decides once per
-  session from the first batch that yields accelerations with gravity, by the sign of
-  gravity (:func:`gravity_sign`): negative means un-standardised iOS. The unit (g or m/s²) is
-  decided from the same samples.
-
-Other sensors (``location``, ``battery``, ``camera`` frames as base64, ...) are counted by name
-in ``foreign`` and never parsed beyond their name. Samples of the four sensors above whose
-values are not finite (``NaN``, ``Infinity``, or ``null``, which is what JavaScript's
-``JSON.stringify`` writes for them) are dropped and counted. Anything else that does not fit
-the schema raises :class:`PushError` (HTTP 400) and leaves the parser's state untouched. A
-batch whose ``sessionId`` differs from the previous one starts a new session
-(:meth:`PushParser.reset`).
-
-Pure Python: no HTTP here; the output is in stream order per sensor, for
-:class:`imu_planar_odom.io.phone_csv.merge.StreamingMerger`.
+:func:`read_document` checks a body against the schema (no state); :class:`PushParser` takes
+the checked batches of one session into accelerations with gravity (m/s², ROS/Android
+convention) and rates (rad/s), phone frame, in stream order per sensor. Names, units and axes
+are those of the CSV export (:mod:`imu_planar_odom.io.phone_csv.sensorlogger`); the schema and
+the rules: docs/phone_bridge.md, *What a batch holds*. No HTTP here.
 """
 
 from __future__ import annotations
@@ -45,6 +15,7 @@ import math
 from typing import Any
 
 from imu_planar_odom.bridge.json_text import load, show
+from imu_planar_odom.bridge.pipeline import Sample
 from imu_planar_odom.io.phone_csv.merge import add_streams, median_norm, Stream, WITH_G_MIN
 from imu_planar_odom.io.phone_csv.options import STANDARD_GRAVITY
 from imu_planar_odom.io.phone_csv.sensorlogger import ACCEL, GRAVITY, GYRO, TOTAL
@@ -63,32 +34,24 @@ HOLD_NS = 2_000_000_000
 #: Largest valid ``time``, ns (int64).
 MAX_TIME_NS = (1 << 63) - 1
 
-#: One sample: (stamp, UTC epoch ns; x, y, z in the sensor's unit, phone frame).
-Sample = tuple[int, float, float, float]
-
 
 class PushError(Exception):
     """
-    A push body that is not Sensor Logger's schema: answer it with HTTP :attr:`status`.
+    A push body that is not Sensor Logger's schema: answered with HTTP 400.
 
     :param message: one line naming the field (``payload[3].time``) and the value.
-    :param status: the HTTP status to answer with (400, bad request).
     """
 
-    def __init__(self, message: str, status: int = 400) -> None:
+    def __init__(self, message: str) -> None:
         super().__init__(message)
         self.message = message
-        self.status = status
 
 
 @dataclass(frozen=True)
 class PushBatch:
     """
-    One push, parsed.
+    One push, taken into its session.
 
-    :param message_id: Sensor Logger's ``messageId`` (counts up within a session).
-    :param session_id: its ``sessionId``.
-    :param device_id: its ``deviceId``.
     :param accel: specific force with gravity, ``(stamp_ns, x, y, z)``, UTC epoch ns and m/s²,
         phone frame, ROS/Android convention (+9.81 on z face-up), in stream order; it may hold
         accelerometer samples of the previous batch that waited for gravity.
@@ -99,26 +62,11 @@ class PushBatch:
     :param unpaired: accelerometer samples dropped because no gravity sample covered them.
     """
 
-    message_id: int
-    session_id: str
-    device_id: str
     accel: list[Sample]
     gyro: list[Sample]
     foreign: dict[str, int] = field(default_factory=dict)
     dropped_nonfinite: int = 0
     unpaired: int = 0
-
-
-def _decode(body: bytes) -> Any:
-    """
-    Return the JSON document of a push body.
-
-    :raises PushError: empty, not UTF-8 (or -16/-32) text, or not JSON.
-    """
-    try:
-        return load(body)
-    except ValueError as err:
-        raise PushError(f'body: {err}; expected a JSON object') from err
 
 
 def _member(obj: dict[str, Any], key: str, where: str, types: tuple[type, ...],
@@ -145,16 +93,10 @@ def _axis(values: dict[str, Any], axis: str, where: str, unit: str) -> float:
 
     :raises PushError: the axis is missing or not a number.
     """
-    name = f'{where}.values.{axis}'
-    if axis not in values:
-        raise PushError(f'{name}: missing; expected a number ({unit})')
-    value = values[axis]
-    if value is None:
-        return math.nan
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise PushError(f'{name}: expected a number ({unit}), got {show(value)}')
+    value = _member(values, axis, f'{where}.values', (int, float, type(None)),
+                    f'a number ({unit})')
     try:
-        return float(value)
+        return math.nan if value is None else float(value)
     except OverflowError:
         return math.nan
 
@@ -202,9 +144,13 @@ def read_document(body: bytes) -> PushDocument:
     """
     Check a push body against the schema and sort its entries by sensor (no state).
 
-    :raises PushError: invalid JSON, or a field missing or of the wrong type.
+    :raises PushError: empty, not UTF-8 (or -16/-32) text, not JSON, or a field missing or of
+        the wrong type.
     """
-    doc = _decode(body)
+    try:
+        doc = load(body)
+    except ValueError as err:
+        raise PushError(f'body: {err}; expected a JSON object') from err
     if not isinstance(doc, dict):
         raise PushError(f'body: expected a JSON object, got {show(doc)}')
     message_id = _member(doc, 'messageId', '', (int,), 'an integer')
@@ -237,7 +183,7 @@ def gravity_sign(values: np.ndarray) -> float:
 
 class PushParser:
     """
-    Parse Sensor Logger push bodies of one session at a time (see the module docstring).
+    Parse Sensor Logger push bodies of one session at a time (docs/phone_bridge.md).
 
     :param platform: ``'auto'`` (decided from the sign of gravity), ``'android'`` (axes as
         written: Android, or iOS with standardisation on) or ``'ios'`` (un-standardised iOS:
@@ -259,7 +205,6 @@ class PushParser:
         self._use_total = False
         self._gravity: list[Sample] = []
         self._pending: list[Sample] = []
-        self._session: str | None = None
 
     @property
     def platform_decision(self) -> str | None:
@@ -271,32 +216,14 @@ class PushParser:
         """Return the factor the accelerations are multiplied by (g -> m/s²), or ``None``."""
         return self._scale
 
-    @property
-    def session_id(self) -> str | None:
-        """Return the ``sessionId`` of the current session (``None`` before the first batch)."""
-        return self._session
-
-    def parse(self, body: bytes) -> PushBatch:
-        """
-        Parse one push body: :func:`read_document`, then :meth:`apply`.
-
-        :param body: the POSTed bytes (UTF-8 JSON).
-        :returns: the batch's accelerations with gravity (m/s², ROS convention) and rates.
-        :raises PushError: invalid JSON or schema (status 400); the state is left unchanged.
-        """
-        return self.apply(read_document(body))
-
     def apply(self, parsed: PushDocument) -> PushBatch:
         """
         Take one checked document into the session: gravity, platform, unit.
 
         :param parsed: a body read by :func:`read_document` (the server checks its session
-            and ``messageId`` in between).
+            and ``messageId`` in between, and calls :meth:`reset` when a session ends).
         :returns: the batch's accelerations with gravity (m/s², ROS convention) and rates.
         """
-        if self._session is not None and parsed.session_id != self._session:
-            self.reset()
-        self._session = parsed.session_id
         foreign = dict(parsed.foreign)
         samples = parsed.samples
         unpaired = 0
@@ -312,8 +239,7 @@ class PushParser:
             self._gravity = []
         else:
             raw, unpaired = self._add_gravity(samples[ACCEL], samples[GRAVITY])
-        return PushBatch(parsed.message_id, parsed.session_id, parsed.device_id,
-                         self._to_ros(raw), list(samples[GYRO]), foreign,
+        return PushBatch(self._to_ros(raw), list(samples[GYRO]), foreign,
                          parsed.dropped_nonfinite, unpaired)
 
     def _add_gravity(self, accel: list[Sample],
@@ -378,6 +304,4 @@ class PushParser:
         if self._decision == 'android':
             return list(raw)
         scale = self._scale
-        if scale == 1.0:
-            return [(t, -x, -y, -z) for t, x, y, z in raw]
         return [(t, -x * scale, -y * scale, -z * scale) for t, x, y, z in raw]

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from datetime import datetime, timezone
 from decimal import Decimal, InvalidOperation
 
@@ -69,6 +69,15 @@ def parse_start_time(text: str) -> int:
     if ns < 0:
         raise ValueError(f'start time {text!r} is before 1970-01-01T00:00:00Z')
     return ns
+
+
+def parse_args(parser: argparse.ArgumentParser, argv: Sequence[str] | None
+               ) -> argparse.Namespace | int:
+    """Return the parsed ``argv``, or the exit code argparse ended with (0 for ``--help``, 2)."""
+    try:
+        return parser.parse_args(argv)
+    except SystemExit as err:
+        return err.code if isinstance(err.code, int) else 2
 
 
 def argtype(parse: Callable[[str], object], name: str) -> Callable[[str], object]:

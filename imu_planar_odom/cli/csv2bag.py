@@ -1,17 +1,15 @@
 """
 ``csv2bag``: convert a phone-app IMU export (CSV) into a rosbag2 MCAP bag of sensor_msgs/Imu.
 
-Layered like rosbags' own tools: the library function is
-:func:`imu_planar_odom.io.convert.csv2bag` (read the export into memory, then write the bag);
-:func:`command` validates the options, runs it, prints the summary and turns errors into one
-``error: ...`` line and an exit code; :func:`main` is the argparse front end.
+:func:`command` validates the options, runs the library function
+:func:`imu_planar_odom.io.convert.csv2bag`, prints the summary or one ``error: ...`` line and
+returns an exit code; :func:`main` is the argparse front end.
 """
 
 from __future__ import annotations
 
 import argparse
 from collections.abc import Callable, Mapping, Sequence
-from datetime import datetime, timezone
 import math
 from pathlib import Path
 import sys
@@ -19,14 +17,15 @@ import textwrap
 from typing import TextIO
 
 from imu_planar_odom.cli.arguments import (
-    ACCEL_UNITS, argtype, FORMAT_CHOICES, GYRO_UNITS, parse_columns, parse_start_time,
-    TIME_UNITS)
+    ACCEL_UNITS, argtype, FORMAT_CHOICES, GYRO_UNITS, parse_args, parse_columns,
+    parse_start_time, TIME_UNITS)
 from imu_planar_odom.cli.progress import Progress
 from imu_planar_odom.io.bag_writer import (
     BagSummary, OFFERED_QOS, validate_frame_id, validate_topic)
 from imu_planar_odom.io.convert import csv2bag
 from imu_planar_odom.io.errors import IoError
 from imu_planar_odom.io.noise import REST_WINDOW_S
+from imu_planar_odom.io.phone_csv.merge import format_utc
 from imu_planar_odom.io.recording import GAP_FACTOR, gap_stats, ImuRecording
 from imu_planar_odom.io.signals_and_staging import (
     check_output, exits_on_signals, INTERRUPTS, outputs_text, report)
@@ -35,7 +34,6 @@ import numpy as np
 EXIT_OK = 0
 EXIT_FAILURE = 1
 EXIT_USAGE = 2
-EXIT_SIGINT = 130
 
 _Reader = Callable[..., ImuRecording]
 
@@ -103,7 +101,8 @@ def format_summary(rec: ImuRecording, summary: BagSummary, fmt: str, units: str,
         ('duration', f'{rec.duration_s:.3f} s'),
         ('units', units),
         ('time base', rec.time_base or '-'),
-        ('first stamp', _utc(summary.first_stamp_ns)),
+        ('first stamp', f'{format_utc(summary.first_stamp_ns, 9)} '
+                        f'({summary.first_stamp_ns} ns since epoch)'),
         ('gaps', gaps),
         ('covariance', covariance),
         ('topic', f'{summary.topic} (sensor_msgs/msg/Imu; QoS {_qos_text()})'),
@@ -117,13 +116,6 @@ def format_summary(rec: ImuRecording, summary: BagSummary, fmt: str, units: str,
         for key, value in lines)
 
 
-def _utc(ns: int) -> str:
-    """Return UTC epoch ns as ISO 8601 with nanoseconds and a Z."""
-    sec, frac = divmod(ns, 1_000_000_000)
-    dt = datetime.fromtimestamp(sec, tz=timezone.utc)
-    return dt.strftime('%Y-%m-%dT%H:%M:%S') + f'.{frac:09d}Z ({ns} ns since epoch)'
-
-
 def command(inputs: Sequence[Path | str], out: Path, *, fmt: str = 'auto',
             columns: Mapping[str, str] | None = None, accel_unit: str = 'm/s2',
             gyro_unit: str = 'rad/s', time_unit: str = 's', start_time_ns: int | None = None,
@@ -134,26 +126,11 @@ def command(inputs: Sequence[Path | str], out: Path, *, fmt: str = 'auto',
     """
     Run ``csv2bag``, print a summary or one ``error: ...`` line, and return an exit code.
 
-    Parameters are those of :func:`imu_planar_odom.io.convert.csv2bag`; ``quiet`` suppresses
-    progress and the summary.
+    The other parameters are those of :func:`imu_planar_odom.io.convert.csv2bag`.
 
-    :param inputs: the export's files or folder.
-    :param out: the rosbag2 directory to create.
-    :param fmt: ``'auto'`` or a format name.
-    :param columns: generic column mapping.
-    :param accel_unit: generic accelerometer unit.
-    :param gyro_unit: generic gyroscope unit.
-    :param time_unit: generic time unit.
-    :param start_time_ns: UTC epoch ns of relative time 0, or None.
-    :param topic: the Imu topic.
-    :param frame_id: ``header.frame_id``.
-    :param accel_cov: 3x3 covariance, (m/s²)², or None to estimate.
-    :param gyro_cov: 3x3 covariance, (rad/s)², or None to estimate.
-    :param force: replace an existing ``out``.
-    :param quiet: print nothing but errors.
+    :param quiet: print nothing but errors (no progress, no summary).
     :param stdout: where the summary goes (default sys.stdout).
     :param stderr: where errors and progress go (default sys.stderr).
-    :param reader: the CSV reader (default :func:`imu_planar_odom.io.phone_csv.read_recording`).
     :returns: 0 on success; 2 for bad input, bad options or an existing output; 1 for other
         failures; 130 on SIGINT; 128 + signal number on SIGTERM (143), with one ``error:``
         line naming what was not written. Nothing is left at ``out`` (and an existing one is
@@ -306,11 +283,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--topic', default='/imu', help='Imu topic (default: /imu)')
     parser.add_argument('--frame-id', default='imu_link',
                         help='header.frame_id of the phone frame (default: imu_link)')
-    parser.add_argument('--accel-cov', type=accel_cov,
-                        metavar='VAR_OR_3VARS',
+    parser.add_argument('--accel-cov', type=accel_cov, metavar='VAR_OR_3VARS',
                         help='accelerometer variance(s), (m/s^2)^2 (default: estimated)')
-    parser.add_argument('--gyro-cov', type=gyro_cov,
-                        metavar='VAR_OR_3VARS',
+    parser.add_argument('--gyro-cov', type=gyro_cov, metavar='VAR_OR_3VARS',
                         help='gyroscope variance(s), (rad/s)^2 (default: estimated)')
     parser.add_argument('--force', action='store_true', help='replace an existing OUT_BAG')
     parser.add_argument('--quiet', action='store_true', help='print only errors')
@@ -328,11 +303,9 @@ def main(argv: list[str] | None = None) -> int:
     :returns: the exit code (0 ok, 2 usage or input errors, 130/143 interrupted; see
         ``--help``).
     """
-    parser = build_parser()
-    try:
-        args = parser.parse_args(argv)
-    except SystemExit as err:
-        return err.code if isinstance(err.code, int) else EXIT_USAGE
+    args = parse_args(build_parser(), argv)
+    if isinstance(args, int):
+        return args
     return command(args.inputs, args.output, fmt=args.format, columns=args.columns,
                    accel_unit=args.accel_unit, gyro_unit=args.gyro_unit,
                    time_unit=args.time_unit, start_time_ns=args.start_time, topic=args.topic,

@@ -18,6 +18,7 @@ from pathlib import Path
 import shutil
 import sys
 
+from imu_planar_odom.cli.arguments import parse_args
 from imu_planar_odom.io.signals_and_staging import (
     exits_on_signals, INTERRUPTS, outputs_text, report, signals_deferred)
 from imu_planar_odom.sim.phone import PhoneModel, Sampling
@@ -177,11 +178,9 @@ def build_parser() -> argparse.ArgumentParser:
 @exits_on_signals
 def main(argv: list[str] | None = None) -> int:
     """Parse arguments and write the recording; return the exit code (130/143 interrupted)."""
-    parser = build_parser()
-    try:
-        args = parser.parse_args(argv)
-    except SystemExit as err:
-        return err.code if isinstance(err.code, int) else EXIT_USAGE
+    args = parse_args(build_parser(), argv)
+    if isinstance(args, int):
+        return args
     checks = [(1.0 <= args.rate <= 10000.0, f'--rate must be in [1, 10000] Hz, got {args.rate:g}'),
               (0.0 <= args.rest <= 600.0, f'--rest must be in [0, 600] s, got {args.rest:g}'),
               (0.0 <= args.rest_after <= 600.0,

@@ -15,11 +15,12 @@ import sys
 from typing import Callable, Sequence, TYPE_CHECKING
 
 from imu_planar_odom.cli.arguments import (
-    ACCEL_UNITS, argtype, FORMAT_CHOICES, GYRO_UNITS, parse_columns, parse_start_time,
-    TIME_UNITS)
+    ACCEL_UNITS, argtype, FORMAT_CHOICES, GYRO_UNITS, parse_args, parse_columns,
+    parse_start_time, TIME_UNITS)
 from imu_planar_odom.cli.progress import Progress
 from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.errors import ConfigError
+from imu_planar_odom.core.frames import FORWARD_AXES
 from imu_planar_odom.io.errors import InputError, IoError
 from imu_planar_odom.io.signals_and_staging import (
     exits_on_signals, INTERRUPTS, outputs_text, report, StagedFiles)
@@ -309,7 +310,7 @@ def build_parser() -> argparse.ArgumentParser:
         if f.name == 'algorithm':
             extra['choices'] = (1, 2, 3)
         if f.name == 'forward_axis':
-            extra['choices'] = ('+y', '-y', '+x', '-x')
+            extra['choices'] = FORWARD_AXES
         if kind is bool:
             extra = {'action': argparse.BooleanOptionalAction}
         parser.add_argument(_CORE_FLAGS[f.name], default=getattr(defaults, f.name),
@@ -354,11 +355,9 @@ def build_parser() -> argparse.ArgumentParser:
 @exits_on_signals
 def main(argv: list[str] | None = None) -> int:
     """Run ``track`` with ``argv`` (default ``sys.argv[1:]``); return the exit code."""
-    parser = build_parser()
-    try:
-        args = parser.parse_args(argv)
-    except SystemExit as err:
-        return err.code if isinstance(err.code, int) else EXIT_USAGE
+    args = parse_args(build_parser(), argv)
+    if isinstance(args, int):
+        return args
     try:
         cfg = TrackerConfig(**{f.name: getattr(args, f.name) for f in fields(TrackerConfig)})
     except ConfigError as err:

@@ -1,38 +1,10 @@
 """
 Algorithms 1 and 2 of Umek and Kos and Algorithm 3, a planar strapdown: one step per sample.
 
-Inputs are bias-corrected body quantities (base_link: x forward, y left, z up): forward and
-leftward specific force a_fwd, a_left in m/s², and yaw rate w_z in rad/s about +z. Time steps
-``dt`` are in s (from the stamps, never a nominal rate). Positions are in m in ``odom``; the
-heading alpha is the yaw of base_link in odom, counter-clockwise from odom +x, unwrapped.
-Complex numbers stand for planar vectors: ``x + i·y``.
-
-Algorithm 1 (accelerometer a_fwd + gyroscope w_z, eqs. 2-3, 6-7)::
-
-    v[n]     = v[n-1] + dt·a_fwd[n]              signed speed along base_link +x
-    alpha[n] = alpha[n-1] + dt·w_z[n]
-    r[n]     = r[n-1] + dt·v[n]·e^{i·alpha[n]}
-    d[n]     = d[n-1] + dt·|v[n]|
-
-Algorithm 2 (accelerometer only, eqs. 4-7)::
-
-    V[n]     = V[n-1] + dt·(a_fwd[n] + i·a_left[n])·e^{i·alpha[n-1]}
-    alpha[n] = arg V[n] if |V[n]| > min_speed else alpha[n-1]
-    r[n]     = r[n-1] + dt·V[n]
-    d[n]     = d[n-1] + dt·|V[n]|
-
-Algorithm 3 (planar strapdown, beyond the paper: motion in any direction)::
-
-    alpha[n] = alpha[n-1] + dt·w_z[n]            heading from the gyro, as Algorithm 1
-    V[n]     = V[n-1] + dt·(a_fwd[n] + i·a_left[n])·e^{i·alpha[n]}
-    r[n]     = r[n-1] + dt·V[n]
-    d[n]     = d[n-1] + dt·|V[n]|
-
-``(a_fwd + i·a_left)·e^{i·alpha}`` is the paper's Rot(alpha - pi/2) applied to (a_x, a_y) for a
-phone with +y forward. Algorithm 2 cannot represent reversing: its speed is |V| >= 0 and its
-heading is the direction of travel, so driving backwards reads as turning around. Algorithm 3
-follows a phone slid sideways or an omnidirectional robot crabbing: its body velocity
-``V·e^{-i·alpha}`` has a forward part ``v`` and a leftward part ``v_left``.
+Inputs are bias-corrected body quantities (base_link: x forward, y left, z up): a_fwd, a_left
+in m/s², w_z in rad/s about +z, and ``dt`` in s from the stamps. Positions are in m in odom,
+the heading alpha in rad, counter-clockwise from odom +x, unwrapped; complex numbers stand for
+planar vectors. The equations: docs/equations.md, *The algorithms*.
 """
 
 from __future__ import annotations
@@ -73,27 +45,6 @@ class PlanarState:
 
 #: The fields of :class:`PlanarState`, in order.
 STATE_FIELDS = tuple(f.name for f in dataclasses.fields(PlanarState))
-
-
-@dataclass(frozen=True)
-class StateArrays:
-    """
-    The fields of :class:`PlanarState` after each of N samples, as (N,) arrays (same units).
-
-    :param x: m, odom; ``y`` likewise.
-    :param yaw: rad, unwrapped.
-    :param v: m/s; ``v_left`` m/s.
-    :param yaw_rate: rad/s about +z.
-    :param d: m.
-    """
-
-    x: np.ndarray
-    y: np.ndarray
-    yaw: np.ndarray
-    v: np.ndarray
-    yaw_rate: np.ndarray
-    d: np.ndarray
-    v_left: np.ndarray
 
 
 class Algorithm1:
@@ -218,14 +169,15 @@ def make_algorithm(number: int, start: PlanarState | None = None,
 
 def integrate(number: int, dt: np.ndarray, a_fwd: np.ndarray, a_left: np.ndarray,
               w_z: np.ndarray, start: PlanarState | None = None,
-              min_speed: float = 0.01) -> StateArrays:
+              min_speed: float = 0.01) -> dict[str, np.ndarray]:
     """
     Run algorithm ``number``'s :meth:`step` over arrays of bias-corrected samples.
 
     :param dt: (N,) time steps, s; ``a_fwd``, ``a_left`` (N,) m/s², base_link; ``w_z`` (N,)
         rad/s about +z.
     :param start: the state before the first sample (default: origin, at rest).
-    :returns: the state after each sample.
+    :returns: the state after each sample: each field of :class:`PlanarState` (same units)
+        as an (N,) array, by name.
     """
     step = make_algorithm(number, start, min_speed).step
     values = attrgetter(*STATE_FIELDS)
@@ -233,7 +185,7 @@ def integrate(number: int, dt: np.ndarray, a_fwd: np.ndarray, a_left: np.ndarray
         np.asarray(dt, np.float64).tolist(), np.asarray(a_fwd, np.float64).tolist(),
         np.asarray(a_left, np.float64).tolist(), np.asarray(w_z, np.float64).tolist())]
     cols = np.array(rows, dtype=np.float64).reshape(len(rows), len(STATE_FIELDS)).T
-    return StateArrays(**dict(zip(STATE_FIELDS, cols)))
+    return dict(zip(STATE_FIELDS, cols))
 
 
 def _wrap(angle: float) -> float:

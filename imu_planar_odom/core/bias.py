@@ -1,16 +1,11 @@
 """
 Rest-window bias estimation (the paper's "averaging signals in the resting time interval").
 
-The biases are the means of a_fwd, a_left (m/s², base_link) and w_z (rad/s, about +z) over the
-first window of ``rest_duration`` seconds in which the phone is still: every accelerometer axis
-has a standard deviation <= ``rest_accel_std_max``, and every gyroscope axis a standard
-deviation <= ``rest_gyro_std_max`` and a mean magnitude <= ``rest_gyro_bias_max`` (turning at
-a constant rate reads steady, but it is not rest; a constant velocity cannot be told from rest).
-A window that is not still slides on sample by sample; calibration never averages motion.
-
-:class:`RestWindowEstimator` decides sample by sample (the node, and the offline tools through
-the same pipeline) and reports a :class:`RestBias`. This module is one replaceable piece: the
-pipeline only needs a :class:`RestBias`.
+:class:`RestWindowEstimator` finds the first still window of ``rest_duration`` s, sample by
+sample (the node, and the offline tools through the same pipeline), and reports a
+:class:`RestBias`: the means of a_fwd, a_left (m/s², base_link) and w_z (rad/s, about +z),
+with their standard errors and the window's noise. The stillness tests: docs/equations.md,
+*Frames* (biases).
 """
 
 from __future__ import annotations
@@ -78,13 +73,6 @@ class RestBias:
     def a_fwd_std(self) -> float:
         """Per-sample noise of a_fwd, m/s² (the phone axis named by ``forward_axis``)."""
         return float(math.hypot(*self.accel_std[:2]) / math.sqrt(2.0))
-
-    @property
-    def a_fwd_lr_std(self) -> float:
-        """Long-run noise of a_fwd, m/s² (:attr:`accel_lr_std`; else the per-sample one)."""
-        if self.accel_lr_std is None:
-            return self.a_fwd_std
-        return float(math.hypot(*self.accel_lr_std[:2]) / math.sqrt(2.0))
 
     def describe(self) -> str:
         """Return a one-line summary with units, for logs."""
@@ -167,11 +155,6 @@ class RestWindowEstimator:
         self._shift: tuple[float, ...] | None = None
         self._s1 = [0.0] * 6
         self._s2 = [0.0] * 6
-
-    @property
-    def window_samples(self) -> int:
-        """Return the number of samples in the current window."""
-        return len(self._win)
 
     def add(self, stamp_ns: int, ax: float, ay: float, az: float,
             wx: float, wy: float, wz: float) -> RestBias | None:

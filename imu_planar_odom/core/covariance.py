@@ -1,60 +1,12 @@
 """
 The Odometry covariance: one error-state recursion, ``P <- F·P·Fᵀ + G·Q·Gᵀ``, per sample.
 
-The error state (estimate minus truth, :data:`STATE`) is::
-
-    (x, y, yaw, v_x, v_y, b_fwd, b_left, b_wz)
-
-position in m (odom), heading alpha in rad, velocity in m/s (Algorithms 2 and 3: the world
-velocity V in odom; Algorithm 1: its signed forward speed in ``v_x``, ``v_y`` unused), and the
-errors of the subtracted biases: forward and leftward specific force in m/s² (base_link), yaw
-rate in rad/s about +z. The bias errors are constant over a segment; their variance is the
-standard error of the estimate squared (the rest window's, or a stop's). The process noise is
-white accelerometer noise on base_link x and y, σ_f and σ_l per sample (m/s²; the *long-run*
-value of :mod:`imu_planar_odom.core.noise`, since merged phone data is serially correlated and
-sums are what matter), and white gyro noise σ_w (rad/s), ``Q = diag(σ_f², σ_l², σ_w²)``.
-
-``F`` and ``G`` linearise one step of :mod:`imu_planar_odom.core.algorithms` about the
-estimated trajectory, with u = e^{i·alpha} (complex numbers are planar vectors), ñ the body
-noise n_f + i·n_l, δb = δb_f + i·δb_l, m the gyro noise and h the time step:
-
-- Algorithm 1: ``δv += h·(n_f - δb_f)``, ``δalpha += h·(m - δb_w)``,
-  ``δr += h·(u·δv + i·v·u·δalpha)`` (after the heading and speed updates, as the algorithm).
-- Algorithm 3: ``δalpha`` as Algorithm 1, ``δV += h·(u·(ñ - δb) + i·A·δalpha)`` with the world
-  acceleration A = (a_fwd + i·a_left)·u, ``δr += h·δV``.
-- Algorithm 2: ``δV += h·(u_prev·(ñ - δb) + i·A_prev·δalpha_prev)`` (rotated by the heading
-  before the step), then the heading arg V: ``δalpha = (V_x·δV_y - V_y·δV_x)/|V|²`` while
-  |V| > ``min_speed``, else held; ``δr += h·δV``. Near ``min_speed`` the heading error is of
-  the order of the velocity error over the speed, and the linearisation only indicative.
-
-A zero-velocity update (:meth:`ErrorCovariance.zupt`) zeroes the velocity rows and columns: the
-phone is known to rest, and the pose estimate is not corrected by it, so its error is what it
-was. When a stop ends, :meth:`ErrorCovariance.restart` keeps the pose block and restarts the
-bias block, independent of it, at the biases' new variances.
-
-One term is not noise: the rectangle rule integrates each step with its end values, so the
-pose published at stamp t_n is that of about t_n + dt (for instantaneous samples), an error
-h·V along the velocity. Its outer product (h·V)(h·V)ᵀ, times ``NoiseModel.timing_samples``
-squared, is added to the published (x, y) block, with h the last step that integrated
-something. It is a mean-square term, gone at rest and never carried in P.
-
-The published twist is in base_link: for Algorithm 3 the body velocity e^{-i·alpha}·V, whose
-error also carries the heading error (-i·v_body·δalpha); for Algorithm 2 the speed |V|. The
-yaw rate is the bias-corrected gyro, variance σ_w² + var(δb_w), and its error m_n - δb_w is
-correlated with the state. Unobserved: v_left for Algorithms 1 and 2, the yaw rate for
-Algorithm 2 (it differentiates arg V), :data:`UNOBSERVED_VARIANCE`.
-
-Assumptions, stated: the noise is white at the long-run level (so it is right for sums over
-more than a few samples), the bias is constant over the segment, the errors stay small enough
-for the linearisation (the heading error well under a radian), the phone lies level, the rest
-window ends before the samples that are integrated, and the motion is smooth on the scale of a
-sample: a yaw rate that steps between two samples (a simulated track of straights and arcs)
-leaves a heading error of up to dt·Δw that no noise term describes.
-
-Checked (``test/test_covariance.py``) against a dense reference recursion written from the
-equations, a Monte-Carlo of the algorithms themselves, and the normalised estimation error
-squared of the position on 50 seeded simulations (Algorithms 1 and 3; the mean NEES at 10
-moments lies in the two-sided 95 % chi-square band), with and without zero-velocity updates.
+The error state (:data:`STATE`) is position (m, odom), heading (rad), velocity (m/s) and the
+errors of the subtracted biases (m/s², base_link; rad/s); the process noise (:data:`NOISE`) is
+white accelerometer and gyro noise at the long-run level of :mod:`imu_planar_odom.core.noise`.
+:class:`ErrorCovariance` holds P and writes F and G per step; :class:`OdometryCovariance` is
+what is published. The equations, the zero-velocity update, the timing term and the
+assumptions: docs/equations.md, *The covariance recursion*.
 """
 
 from __future__ import annotations
@@ -183,17 +135,6 @@ class OdometryCovariance(NamedTuple):
     v_w: ArrayOrFloat
     vl_w: ArrayOrFloat
     w_w: ArrayOrFloat
-
-    @property
-    def var_xy(self) -> ArrayOrFloat:
-        """
-        Return the larger eigenvalue of the (x, y) block, m².
-
-        Put on both x and y of a diagonal, it bounds the full block (for callers that publish
-        one variance for x and y).
-        """
-        half = 0.5 * (self.x_x - self.y_y)
-        return 0.5 * (self.x_x + self.y_y) + (half * half + self.x_y * self.x_y) ** 0.5
 
     def pose_matrix(self) -> np.ndarray:
         """Return the (x, y, yaw) covariance, shape (3, 3) or (N, 3, 3)."""

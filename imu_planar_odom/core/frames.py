@@ -1,18 +1,9 @@
 """
 The phone (IMU) frame and base_link, as named by ``forward_axis`` (REP-103).
 
-Phone frame, as ``sensor_msgs/Imu`` carries it: x to the right edge, y to the top edge, z out of
-the screen. base_link: x forward = the phone axis named by ``forward_axis``, y left, z up (the
-phone lies face-up, so both frames share +z and the yaw rate w_z needs no mapping).
-
-=============  ===========  ===========  =======================
-forward_axis   a_fwd        a_left       base_link -> imu_link yaw
-=============  ===========  ===========  =======================
-``+y``         a_y          -a_x         -90°
-``-y``         -a_y         a_x          +90°
-``+x``         a_x          a_y          0°
-``-x``         -a_x         -a_y         180°
-=============  ===========  ===========  =======================
+Phone frame: x to the right edge, y to the top edge, z out of the screen; base_link: x forward
+(the phone axis named by ``forward_axis``), y left, z up. The a_fwd, a_left and mount yaw
+of each forward axis: docs/equations.md, *Frames*.
 """
 
 from __future__ import annotations
@@ -23,6 +14,7 @@ import math
 import numpy as np
 
 FORWARD_AXES = ('+y', '-y', '+x', '-x')
+ArrayOrFloat = np.ndarray | float
 
 
 @dataclass(frozen=True)
@@ -40,12 +32,8 @@ class AxisMap:
     ly: float
     mount_yaw: float
 
-    def to_body(self, ax: float, ay: float) -> tuple[float, float]:
+    def to_body(self, ax: ArrayOrFloat, ay: ArrayOrFloat) -> tuple[ArrayOrFloat, ArrayOrFloat]:
         """Return (a_fwd, a_left) in m/s² (base_link) from phone-frame (a_x, a_y) in m/s²."""
-        return self.fx * ax + self.fy * ay, self.lx * ax + self.ly * ay
-
-    def to_body_arrays(self, ax: np.ndarray, ay: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Vectorised :meth:`to_body`: arrays of a_x, a_y (m/s²) to arrays a_fwd, a_left."""
         return self.fx * ax + self.fy * ay, self.lx * ax + self.ly * ay
 
 

@@ -1,22 +1,10 @@
 """
 What an operator sees: input rate and jitter, silence, and the diagnostic level (no ROS here).
 
-:class:`InputMonitor` keeps, per received message, its arrival (a monotonic clock, ns) and its
-stamp over the last :data:`RATE_WINDOW_S`; :meth:`InputMonitor.stats` turns them into the
-input rate (Hz, from the stamps of what arrived: lost messages lower it, a fast replay does
-not raise it) and the stamp jitter (standard deviation of the steps over their median, %).
-Per message it costs one append; the statistics are computed when asked (about 1 Hz).
-
-:func:`assess` maps the tracker's situation to a level, by these rules:
-
-* **OK** while tracking or stationary (and while calibrating for less than
-  :data:`CALIBRATION_LATE_S`);
-* **WARN** for a tilted rest, an input rate below :data:`RATE_FACTOR` times the rate measured
-  during calibration, a jitter above :data:`JITTER_MAX` of the period, samples dropped in the
-  last period, no calibration after :data:`CALIBRATION_LATE_S` of data, or no data yet;
-* **ERROR** for no input for :data:`SILENCE_S` after data had arrived, or a face-down phone.
-
-The message names every condition that holds, worst first.
+:class:`InputMonitor` keeps the arrival (monotonic clock, ns) and stamp of each message of the
+last :data:`RATE_WINDOW_S`, at one append per message, and computes the rate and jitter when
+asked (about 1 Hz); :func:`assess` maps the tracker's :class:`Situation` to a level and a
+message. The levels and their thresholds: docs/operations.md, *Diagnostics*.
 """
 
 from __future__ import annotations
@@ -57,7 +45,7 @@ class InputStats:
 
 
 class InputMonitor:
-    """Arrivals and stamps of the last :data:`RATE_WINDOW_S`; see the module docstring."""
+    """Arrivals and stamps of the last :data:`RATE_WINDOW_S`: the input rate and jitter."""
 
     def __init__(self) -> None:
         self._window_ns = int(RATE_WINDOW_S * 1e9)
@@ -76,20 +64,20 @@ class InputMonitor:
         self._stamps.append(stamp_ns)
         self.last_ns = arrival_ns
         self.last_stamp_ns = stamp_ns
-        old = arrival_ns - self._window_ns
-        arrivals = self._arrivals
-        while arrivals[0] < old:
+        self._forget_before(arrival_ns - self._window_ns)
+
+    def _forget_before(self, old_ns: int) -> None:
+        """Drop the messages that arrived before ``old_ns`` (monotonic clock, ns)."""
+        arrivals, stamps = self._arrivals, self._stamps
+        while arrivals and arrivals[0] < old_ns:
             arrivals.popleft()
-            self._stamps.popleft()
+            stamps.popleft()
 
     def stats(self, now_ns: int) -> InputStats:
         """Return the rate, jitter and silence as of ``now_ns`` (monotonic clock, ns)."""
         if self.last_ns is None:
             return InputStats(None, None, None)
-        old = now_ns - self._window_ns
-        while self._arrivals and self._arrivals[0] < old:
-            self._arrivals.popleft()
-            self._stamps.popleft()
+        self._forget_before(now_ns - self._window_ns)
         rate = jitter = None
         if len(self._stamps) >= 3:
             dt = np.diff(np.sort(np.fromiter(self._stamps, dtype=np.int64,

@@ -1,30 +1,11 @@
 """
 The noise level that governs sums of a sensor's samples: the long-run standard deviation.
 
-Dead reckoning integrates samples, and the bias is the mean of a rest window: both are sums,
-and the variance of a sum of n samples of a stationary noise with autocovariance γ_j is
-``n·σ_lr²`` (for n much longer than the correlation), with the long-run variance::
-
-    σ_lr² = γ_0 + 2·Σ_{j>=1} γ_j = σ²·(1 + 2·ρ_1 + 2·ρ_2 + ...)
-
-For white noise σ_lr = σ, the per-sample standard deviation. Phone data is not white from
-sample to sample: a phone low-pass filters its accelerometer, and a merged recording has the
-accelerometer linearly interpolated onto the gyroscope's stamps. Interpolating at a fraction
-f between two samples of white noise σ gives a per-sample variance ``σ²·(f² + (1 - f)²)``, as
-low as σ²/2, but a lag-one correlation that restores the sum: σ_lr = σ exactly. On the
-simulated iPhone (raw σ 0.012 m/s², f = 0.44) the per-sample standard deviation after the
-merge is about 0.009 m/s², the long-run one 0.012: the per-sample figure would make the
-integrals and the bias standard error look about twice too certain (in variance).
-
-:func:`long_run_std` estimates σ_lr from a still window (the signal constant, so the samples
-minus their mean are the noise) with the truncated (rectangular-kernel) sum over ``lags``
-lags. Linear interpolation is a moving average of order one, so one lag would do; the default
-of two also covers a short phone filter. A Bartlett (Newey-West) kernel would weigh lag one by
-only 1 - 1/(L + 1) and under-state exactly this case; the truncated sum is unbiased for any
-correlation shorter than ``lags`` samples but may come out small or negative for a noisy
-window, so it is clamped at ``floor`` times the per-sample standard deviation. Removing the
-mean takes about 2·lags + 1 samples' worth of variance out of the lag sums (they sum to zero
-over all lags), so the estimate is scaled by n / (n - 2·lags - 1), the analogue of ddof.
+Dead reckoning and rest-window means are sums, and merged phone data is serially correlated,
+so the per-sample standard deviation under-states their noise. :func:`long_run_std` estimates
+the level that governs them from a still window (a truncated sum over ``lags`` autocovariance
+lags, clamped at ``floor`` times the per-sample level). Why, and the estimator:
+docs/equations.md, *The noise level of sums*.
 """
 
 from __future__ import annotations
@@ -102,7 +83,7 @@ def long_run_std(x: np.ndarray, lags: int = DEFAULT_LAGS, floor: float = DEFAULT
 
     Use it wherever a per-sample noise is integrated or averaged: the white-noise term of the
     dead-reckoning covariance (σ per sample), and the standard error of a rest-window bias
-    (σ_lr / √n). See the module docstring for the estimator.
+    (σ_lr / √n). The estimator: docs/equations.md, *The noise level of sums*.
 
     :param x: (n,) samples of a still signal (any unit u); their mean is removed.
     :param lags: autocovariance lags summed, >= 0 (0 gives the plain sample std, ddof 1).

@@ -1,14 +1,9 @@
 """
 Offline tracking: the pipeline of :mod:`imu_planar_odom.core.tracker` over whole recordings.
 
-- :func:`track_arrays` loops over :meth:`~imu_planar_odom.core.tracker.PlanarTracker.step`,
-  the node's own per-sample pipeline, and collects its poses into a :class:`Trajectory`
-  (stamps in ns; x, y in m in odom; heading in rad; speeds in m/s; the covariance), with the
-  biases, counts and log lines in an :class:`OfflineResult`;
-- :func:`integrate_with_bias` integrates from the first sample with biases the caller gives
-  (no calibration, no zero-velocity updates: the paper's fig. 4);
-- :func:`track_zero_drift` tracks with offsets fitted so that the velocity is zero at every
-  stop (:mod:`~.zero_drift`), or falls back to the rest-window track with a warning.
+:func:`track_arrays` runs the node's own per-sample pipeline and collects its poses;
+:func:`integrate_with_bias` integrates with biases the caller gives (the paper's fig. 4);
+:func:`track_zero_drift` tracks with the offsets of :mod:`~.zero_drift`.
 """
 
 from __future__ import annotations
@@ -20,11 +15,9 @@ from operator import attrgetter
 from imu_planar_odom.core.algorithms import STATE_FIELDS
 from imu_planar_odom.core.bias import RestBias
 from imu_planar_odom.core.config import TrackerConfig
-from imu_planar_odom.core.covariance import (COVARIANCE_FIELDS, NoiseModel, OdometryCovariance,
-                                             yaw_rate_variance)
+from imu_planar_odom.core.covariance import COVARIANCE_FIELDS, OdometryCovariance
 from imu_planar_odom.core.tracker import Counters, PlanarTracker, Status
-from imu_planar_odom.core.zero_drift import (describe_fallback, fit_zero_drift, integrate_fit,
-                                             ZeroDriftFit)
+from imu_planar_odom.core.zero_drift import fit_zero_drift, integrate_fit, ZeroDriftFit
 import numpy as np
 
 
@@ -39,13 +32,11 @@ class Trajectory:
     :param v: (N,) speed along base_link +x, m/s.
     :param yaw_rate: (N,) rad/s about +z.
     :param d: (N,) path length, m.
-    :param var_xy: (N,) variance of x and of y, m²; ``var_yaw`` rad²; ``var_v`` (m/s)²;
-        ``var_yaw_rate`` (rad/s)² (one value per calibration).
     :param segment: (N,) index of the calibration the row belongs to (0, 1, ... after resets).
     :param stationary: (N,) bool: the pose is held by a zero-velocity update (``zupt``).
     :param v_left: (N,) velocity along base_link +y, m/s (Algorithm 3; else 0).
-    :param cov: the full pose and twist covariance, fields of shape (N,)
-        (:mod:`imu_planar_odom.core.covariance`); the ``var_*`` columns are taken from it.
+    :param cov: the pose and twist covariance, fields of shape (N,)
+        (:class:`~imu_planar_odom.core.covariance.OdometryCovariance`).
     """
 
     stamp_ns: np.ndarray
@@ -55,22 +46,10 @@ class Trajectory:
     v: np.ndarray
     yaw_rate: np.ndarray
     d: np.ndarray
-    var_xy: np.ndarray
-    var_yaw: np.ndarray
-    var_v: np.ndarray
-    var_yaw_rate: np.ndarray
     segment: np.ndarray
-    stationary: np.ndarray | None = None
-    v_left: np.ndarray | None = None
-    cov: OdometryCovariance | None = None
-
-    def __post_init__(self) -> None:
-        """Fill the optional columns with their neutral values."""
-        n = self.stamp_ns.shape[0]
-        if self.stationary is None:
-            object.__setattr__(self, 'stationary', np.zeros(n, dtype=bool))
-        if self.v_left is None:
-            object.__setattr__(self, 'v_left', np.zeros(n))
+    stationary: np.ndarray
+    v_left: np.ndarray
+    cov: OdometryCovariance
 
     def __len__(self) -> int:
         """Return the number of rows."""
@@ -89,6 +68,8 @@ class OfflineResult:
     :param stops: one line per stop begun and ended (``zupt``), for the log.
     :param final_bias: the biases at the end (refined at the stops with ``zupt``), or
         ``None`` if nothing calibrated.
+    :param accepted: (N,) bool over the samples given: not dropped (NaN or inf, a zero stamp,
+        a stamp not after the previous one).
     """
 
     trajectory: Trajectory
@@ -97,11 +78,11 @@ class OfflineResult:
     messages: list[str] = field(default_factory=list)
     stops: list[str] = field(default_factory=list)
     final_bias: RestBias | None = None
+    accepted: np.ndarray | None = None
 
 
 #: The columns of a :class:`Trajectory` row, in the order :func:`track_arrays` collects them.
-_ROW = ('stamp_ns',) + STATE_FIELDS + ('var_xy', 'var_yaw', 'var_v', 'stationary', 'segment',
-                                       'var_yaw_rate') + COVARIANCE_FIELDS
+_ROW = ('stamp_ns',) + STATE_FIELDS + ('stationary', 'segment') + COVARIANCE_FIELDS
 
 
 def track_arrays(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
@@ -122,9 +103,10 @@ def track_arrays(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
     messages: list[str] = []
     stops: list[str] = []
     rows: list[tuple] = []
+    accepted: list[bool] = []
+    dropped = (Status.NON_FINITE, Status.ZERO_STAMP, Status.NOT_AFTER)
     state_values = attrgetter(*STATE_FIELDS)
     cov_values = attrgetter(*COVARIANCE_FIELDS)
-    rate_var = 0.0
     step = tracker.step
     calibrated, gap = Status.CALIBRATED, Status.GAP
     stamps = np.asarray(stamp_ns, dtype=np.int64).tolist()
@@ -133,19 +115,18 @@ def track_arrays(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
     for t, (ax, ay, az, wx, wy, wz) in zip(stamps, samples):
         u = step(t, ax, ay, az, wx, wy, wz)
         status = u.status
+        accepted.append(status not in dropped)
         if status is calibrated:
             biases.append(tracker.bias)
-            rate_var = yaw_rate_variance(NoiseModel.from_bias(tracker.bias, cfg.algorithm,
-                                                              cfg.min_speed))
         elif u.stop:
             stops.append(f'{t * 1e-9:.3f} s: {u.message}')
         elif u.message and status is not gap:
             messages.append(u.message)
         if u.state is not None:
-            rows.append((t, *state_values(u.state), u.var_xy, u.var_yaw, u.var_v,
-                         u.stationary, len(biases) - 1, rate_var, *cov_values(u.cov)))
+            rows.append((t, *state_values(u.state), u.stationary, len(biases) - 1,
+                         *cov_values(u.cov)))
     return OfflineResult(_trajectory(rows), biases, tracker.counters, messages, stops,
-                         tracker.bias)
+                         tracker.bias, np.array(accepted, dtype=bool))
 
 
 def _trajectory(rows: list[tuple]) -> Trajectory:
@@ -215,27 +196,24 @@ def track_zero_drift(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
                                'using the rest-window biases')
     if not rest.biases:
         return ZeroDriftResult(rest, None, '')
-    stamp_ns = np.asarray(stamp_ns, dtype=np.int64)
-    accel = np.asarray(accel, dtype=np.float64)
-    gyro = np.asarray(gyro, dtype=np.float64)
-    finite = np.isfinite(accel).all(axis=1) & np.isfinite(gyro).all(axis=1) & (stamp_ns > 0)
-    t, a, g = stamp_ns[finite], accel[finite], gyro[finite]
-    keep = np.ones(t.shape[0], dtype=bool)
-    keep[1:] = t[1:] > np.maximum.accumulate(t)[:-1]
-    t, a, g = t[keep], a[keep], g[keep]
+    keep = rest.accepted  # without time jumps: the samples the pipeline took, in order
+    t = np.asarray(stamp_ns, dtype=np.int64)[keep]
+    a = np.asarray(accel, dtype=np.float64)[keep]
+    g = np.asarray(gyro, dtype=np.float64)[keep]
     bias = rest.biases[0]
     start = int(np.searchsorted(t, bias.end_ns))
     fit = fit_zero_drift(t, a, g, rest_cfg, bias, start)
     if fit is None:
-        return ZeroDriftResult(rest, None, describe_fallback(cfg))
+        return ZeroDriftResult(rest, None, 'zero-drift: no still interval after the motion (the '
+                               'phone must rest at the end, for at least zupt_window '
+                               f'{cfg.zupt_window:g} s): using the rest-window biases')
     rows = integrate_fit(t, a, g, rest_cfg, fit, start)
     tr = rest.trajectory
     # The rest track has a row for every integrated sample (not for those after gaps).
     rows_keep = np.isin(rows['stamp_ns'], tr.stamp_ns)
     cols = {k: v[rows_keep] for k, v in rows.items()}
     at = np.searchsorted(tr.stamp_ns, cols['stamp_ns'])
-    for k in ('var_xy', 'var_yaw', 'var_v', 'var_yaw_rate', 'segment'):
-        cols[k] = getattr(tr, k)[at]
+    cols['segment'] = tr.segment[at]
     cols['cov'] = OdometryCovariance(*(np.asarray(getattr(tr.cov, f))[at]
                                        for f in COVARIANCE_FIELDS))
     cols['stationary'] = cols['stationary'].astype(bool)

@@ -1,10 +1,8 @@
 """
 Scoring a track against a ground truth: the accuracy numbers of ``track --truth`` and the demo.
 
-The truth is a reference track (t, x, y, yaw, d) on stamps of its own. Each pose of the track
-is paired with the truth at its stamp, linearly interpolated between the two truth rows around
-it (exact when the stamps coincide, as for ``simulate --truth``); poses outside the truth's time
-span are not scored and are counted. Positions are in m in odom, headings in rad (unwrapped).
+Positions in m in odom, headings in rad (unwrapped); how poses are paired with the truth:
+docs/recordings.md, *Scoring against a truth*.
 """
 
 from __future__ import annotations
@@ -84,15 +82,6 @@ class Score:
         if self.true_path_length_m <= 0.0:
             return math.nan
         return 100.0 * self.path_length_error_m / self.true_path_length_m
-
-    def describe(self) -> str:
-        """Return a one-line summary with units."""
-        return (f'position RMSE {self.rmse_m:.3f} m (max {self.max_error_m:.3f} m), end-point '
-                f'error {self.end_error_m:.3f} m, path length {self.path_length_m:.3f} m vs '
-                f'{self.true_path_length_m:.3f} m ({self.path_length_error_m:+.3f} m, '
-                f'{self.path_length_error_pct:+.1f} %), final heading error '
-                f'{self.heading_error_deg:+.2f} deg; {self.poses} poses scored'
-                + (f", {self.unscored} outside the truth's time span" if self.unscored else ''))
 
 
 def wrap_deg(angle_rad: float) -> float:

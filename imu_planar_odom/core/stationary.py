@@ -1,30 +1,11 @@
 """
 Stationary detection and zero-velocity updates (ZUPT): beyond the paper.
 
-A phone that stops can say so: over a short sliding window (``zupt_window`` s) its
-accelerometer shows only noise and its gyroscope no turn. That alone is not enough, since a
-smooth cruise at constant velocity reads exactly like rest to an IMU (and a slow steady turn
-is excluded by the gyro test), so a stop also needs the estimated speed at or below
-``zupt_speed``. :class:`StationaryDetector` is the IMU part; the pipeline
-(:class:`~imu_planar_odom.core.tracker.PlanarTracker`) adds the speed gate and the rest:
-
-- **Stop begins** (window still and speed ≤ ``zupt_speed``): the velocity is set to zero and
-  the pose holds. The velocity found at that moment is what the offset error integrated to
-  over the moving segment since the last stop, so it measures that error:
-  ``δ = v_stop / T`` (Algorithm 1, forward) or ``δ_b = V_stop / Σ dt·e^{i·alpha}`` (Algorithms 2
-  and 3, forward and leftward). It updates the accelerometer biases at once.
-- **While stationary**: the pose and heading hold; the samples are averaged.
-- **Stop ends** (the window is no longer still, or one sample leaves the noise: a horizontal
-  specific force over ``5·σ`` of the rest window's noise, or ``zupt_accel_std_max`` if that is
-  larger, or a yaw rate over ``zupt_gyro_max``): the
-  stop's means update a_fwd, a_left and w_z, leaving out the samples still in the window
-  (they may hold the onset of the motion); integration resumes from rest at the oldest sample
-  of the window, so the onset of the motion is integrated and not lost.
-
-Each bias is a scalar Kalman estimate (:class:`BiasEstimate`): a measurement is weighed by its
-variance against the current one, whose variance grows by :data:`BIAS_RANDOM_WALK` per second;
-a measurement more than :data:`CHANGE_SIGMAS` standard deviations away means the offset
-changed (a tilted stretch of track), and the old estimate is dropped.
+:class:`StationaryDetector` is the IMU part of the stop test (a still sliding window of
+``zupt_window`` s); the pipeline (:class:`~imu_planar_odom.core.tracker.PlanarTracker`) adds
+the speed gate, zeroes the velocity, and refines the biases, each a scalar Kalman estimate
+(:class:`BiasEstimate`), from the velocity at the stop and the stop's means
+(:class:`StillAverage`). The rules: docs/drift_control.md, *Stops: zero-velocity updates*.
 """
 
 from __future__ import annotations
@@ -57,12 +38,10 @@ class StationaryDetector:
     """
     Sliding-window IMU stillness test (constant cost per sample).
 
-    The window holds the fewest latest samples spanning ``zupt_window`` s. It is still when
-    the standard deviation of each accelerometer axis is at most ``zupt_accel_std_max``, the
-    means of the bias-corrected forward and leftward specific force are at most
-    :data:`MEAN_FACTOR` ``· zupt_accel_std_max`` in magnitude (a steady push reads as low
-    variance, but not as zero mean), and every bias-corrected yaw rate in it is at most
-    ``zupt_gyro_max`` in magnitude.
+    The window holds the fewest latest samples spanning ``zupt_window`` s (at least
+    :data:`MIN_WINDOW_SAMPLES`); its tests, on the accelerometer's spread, the bias-corrected
+    means (:data:`MEAN_FACTOR`) and the yaw rate: docs/drift_control.md, *Stops:
+    zero-velocity updates*.
     """
 
     def __init__(self, cfg: TrackerConfig) -> None:
@@ -84,6 +63,11 @@ class StationaryDetector:
         #: (forward, leftward) mean, m/s², of a window that is quiet and not turning but whose
         #: bias-corrected mean is too far from zero; else None (set by :meth:`add`).
         self.offset: tuple[float, float] | None = None
+
+    @property
+    def first_ns(self) -> int:
+        """Return the stamp of the window's oldest sample, ns."""
+        return self._win[0][0]
 
     @property
     def samples(self) -> list[tuple[int, float, float, float, float, float, float, bool]]:

@@ -1,26 +1,11 @@
 """
-The streaming pipeline the node runs: validate a sample, calibrate, then integrate.
+The per-sample pipeline the node runs: validate a sample, calibrate, then integrate.
 
-Per sample (stamps in integer ns, phone-frame m/s² and rad/s):
-
-1. Any NaN or inf: dropped (``non_finite``). A stamp of 0 (or before 1970: an unset
-   ``header.stamp``): dropped (``zero_stamp``).
-2. A stamp earlier than the previous accepted one by more than ``time_jump_reset``: a looping
-   bag or a restarted phone; calibration restarts from scratch, pose back to the origin
-   (``time_jumps``). Any other stamp not after the previous one: dropped (``not_after``).
-3. Calibrating: the sample goes to the rest-window estimator (which starts afresh after a
-   stamp gap longer than ``max_dt``). A face-down window is refused
-   (``face_down``) and the estimator waits for a face-up rest. Once still, the biases are fixed
-   and integration starts at the window's last stamp, at the origin with heading
-   ``initial_yaw``, at rest.
-4. Tracking: a step longer than ``max_dt`` is not integrated across; the sample becomes the new
-   time reference (``gaps``). Otherwise the bias-corrected body sample is integrated.
-5. With ``zupt``: stops are detected and applied (:mod:`imu_planar_odom.core.stationary`):
-   the tracker starts stationary after its calibration, holds the pose with zero velocity
-   while stationary (``stationary`` samples) and refines the biases at every stop.
-
-:func:`imu_planar_odom.core.offline.track_arrays` runs this same :meth:`PlanarTracker.step`
-over a whole recording.
+:class:`PlanarTracker` takes stamps in integer ns and phone-frame m/s² and rad/s, and returns
+an :class:`~imu_planar_odom.core.updates.Update` per sample; with ``zupt`` it also applies the
+stops of :mod:`imu_planar_odom.core.stationary`. :func:`imu_planar_odom.core.offline.
+track_arrays` runs the same :meth:`PlanarTracker.step` over a whole recording. The steps and
+what each refuses: docs/equations.md, *The pipeline, per sample*.
 """
 
 from __future__ import annotations
@@ -88,7 +73,6 @@ class PlanarTracker:
         self._algo = None
         self._cov: ErrorCovariance | None = None
         self._rest_cov: OdometryCovariance | None = None
-        self._held_fields: dict[str, object] = {}
         self._detector = StationaryDetector(self.cfg) if self.cfg.zupt else None
         self._stationary = False
         self._initial_rest = False
@@ -97,18 +81,8 @@ class PlanarTracker:
         self._offset_warned = False
         self._still = StillAverage()
         self._estimates: list[BiasEstimate] = []
-        self._segment_t = 0.0
-        self._segment_e = 0j
-        self._segment_v2 = 0.0
-        self._segment_s1 = 0j
-        self._segment_s3 = 0j
         self._spike_bias: RestBias | None = None
         self._spike = 0.0
-
-    @property
-    def holding(self) -> bool:
-        """Return True while a stop holds the pose (``zupt``)."""
-        return self._stationary
 
     @property
     def calibrated(self) -> bool:
@@ -165,20 +139,19 @@ class PlanarTracker:
         b = self.bias
         m = self._map
         wz_c = wz - b.w_z
-        detector = self._detector
-        if detector is None:
-            return self._integrate(stamp_ns, dt, m.fx * ax + m.fy * ay - b.a_fwd,
-                                   m.lx * ax + m.ly * ay - b.a_left, wz_c)
         a_fwd = m.fx * ax + m.fy * ay - b.a_fwd
         a_left = m.lx * ax + m.ly * ay - b.a_left
+        detector = self._detector
+        if detector is None:
+            return self._integrate(stamp_ns, dt, a_fwd, a_left, wz_c)
         still = detector.add(stamp_ns, ax, ay, az, wz, a_fwd, a_left, wz_c)
         if self._stationary:
             spike = self._spike_limit(b)
             if still is not False and abs(a_fwd) <= spike and abs(a_left) <= spike:
                 self._still.add(stamp_ns, ax, ay, az, wz)
                 c.stationary += 1
-                return Update(Status.STATIONARY, stamp_ns, self.state, **self._held_cov())
-            return self._end_stop(stamp_ns, dt)
+                return Update(Status.STATIONARY, stamp_ns, self.state, self._rest_cov)
+            return self._end_stop(stamp_ns, dt_ns)
         u = self._integrate(stamp_ns, dt, a_fwd, a_left, wz_c)
         if still is True and math.hypot(u.state.v, u.state.v_left) <= self.cfg.zupt_speed:
             return self._begin_stop(u)
@@ -220,24 +193,9 @@ class PlanarTracker:
         cov = self._cov.step(dt, state, a_fwd, a_left)
         self.state = state
         self.counters.integrated += 1
-        return Update(Status.INTEGRATED, stamp_ns, state, float(cov.var_xy),
-                      float(cov.yaw_yaw), float(cov.v_v), cov=cov)
+        return Update(Status.INTEGRATED, stamp_ns, state, cov)
 
     # -- zero-velocity updates -------------------------------------------------------------
-
-    def _held(self, s: PlanarState) -> PlanarState:
-        """Return ``s`` at rest: same pose and path length, zero velocity and yaw rate."""
-        return PlanarState(x=s.x, y=s.y, yaw=s.yaw, d=s.d)
-
-    def _held_cov(self) -> dict[str, object]:
-        """Return the Update covariance fields while stationary: the pose's, zero velocity."""
-        return self._held_fields
-
-    def _set_rest_cov(self, cov: OdometryCovariance) -> None:
-        """Keep the covariance at rest and the Update fields made of it (once per stop)."""
-        self._rest_cov = cov
-        self._held_fields = {'var_xy': float(cov.var_xy), 'var_yaw': float(cov.yaw_yaw),
-                             'var_v': 0.0, 'cov': cov}
 
     def _start_segment(self, state: PlanarState, fresh: bool) -> None:
         """
@@ -252,7 +210,7 @@ class PlanarTracker:
             self._cov = ErrorCovariance(model, state)
         else:
             self._cov.restart(model, state)
-        self._set_rest_cov(self._cov.current)
+        self._rest_cov = self._cov.current
         self._segment_t = 0.0
         self._segment_e = 0j
         self._segment_v2 = 0.0
@@ -266,17 +224,18 @@ class PlanarTracker:
         s = u.state
         changes, shift = self._velocity_correction(s, u.stamp_ns)
         self._stop_begin_ns = u.stamp_ns
-        held = self._held(s)
+        # At rest: the same pose and path length, zero velocity and yaw rate.
+        held = PlanarState(x=s.x, y=s.y, yaw=s.yaw, d=s.d)
         corrected = bool(self.cfg.zupt_pose_correction and shift)
         if corrected:
             held = replace(held, x=held.x - shift.real, y=held.y - shift.imag)
             changes += f'; pose corrected by {abs(shift):.4f} m for that drift'
-        self._set_rest_cov(self._cov.zupt(conditioned=corrected))
+        self._rest_cov = self._cov.zupt(conditioned=corrected)
         self.state = held
         self._stationary = True
         self._still = StillAverage()
         speed = math.hypot(s.v, s.v_left)
-        return Update(Status.STATIONARY, u.stamp_ns, held, **self._held_cov(), message=(
+        return Update(Status.STATIONARY, u.stamp_ns, held, self._rest_cov, message=(
             f'stop {c.stops}: speed {speed:.4f} m/s zeroed after {self._segment_t:.2f} s of '
             f'motion; {changes}'), stop='begin')
 
@@ -317,7 +276,7 @@ class PlanarTracker:
         return (f'velocity correction a_fwd {d_fwd:+.5f} m/s², a_left {d_left:+.5f} m/s² '
                 f'(now {self.bias.a_fwd:+.5f}, {self.bias.a_left:+.5f} m/s²)', shift)
 
-    def _end_stop(self, stamp_ns: int, dt: float) -> Update:
+    def _end_stop(self, stamp_ns: int, dt_ns: int) -> Update:
         """
         Fold the stop's means into the biases and resume integrating from rest.
 
@@ -360,19 +319,15 @@ class PlanarTracker:
         self._start_segment(self.state, fresh=False)
         self._detector.reset()
         # Replay the window's held samples from its oldest on: the motion's onset (only those
-        # held since the stop began; the ones before it were integrated already).
+        # held since the stop began; the ones before it were integrated already). The last
+        # one is this sample; held alone (a gap just before), it is integrated over dt_ns.
         m = self._map
-        u = None
         held = [w for w in window if w[0] >= self._stop_begin_ns]
-        prev = held[0][0] if held else stamp_ns
-        for t, ax, ay, az, wz, *_ in held[1:]:
+        prev = held[0][0] if len(held) > 1 else stamp_ns - dt_ns
+        for t, ax, ay, az, wz, *_ in held[1:] or held:
             u = self._integrate(t, (t - prev) * 1e-9, m.fx * ax + m.fy * ay - b.a_fwd,
                                 m.lx * ax + m.ly * ay - b.a_left, wz - b.w_z)
             prev = t
-        if u is None:  # nothing held to replay (a gap just before): integrate this sample
-            u = self._integrate(stamp_ns, dt, m.fx * window[-1][1] + m.fy * window[-1][2]
-                                - b.a_fwd, m.lx * window[-1][1] + m.ly * window[-1][2]
-                                - b.a_left, window[-1][4] - b.w_z)
         # All but the current sample were counted as stationary when they came.
         self.counters.integrated -= max(len(held) - 2, 0)
         span = (stamp_ns - self._stop_begin_ns) * 1e-9
@@ -386,8 +341,7 @@ class PlanarTracker:
                        f'{b.w_z - before.w_z:+.6f} rad/s; now a_fwd={b.a_fwd:+.5f}±'
                        f'{b.a_fwd_se:.5f}, a_left={b.a_left:+.5f}±{b.a_left_se:.5f} m/s², '
                        f'w_z={b.w_z:+.6f}±{b.w_z_se:.6f} rad/s{note}')
-        return Update(u.status, stamp_ns, u.state, u.var_xy, u.var_yaw, u.var_v, message,
-                      stop='end', cov=u.cov)
+        return Update(u.status, stamp_ns, u.state, u.cov, message, stop='end')
 
     def _apply_estimates(self) -> None:
         """Copy the Kalman estimates into :attr:`bias`."""
@@ -431,5 +385,5 @@ class PlanarTracker:
             self._initial_rest = initial_rest
             self._stop_begin_ns = stamp_ns
             self._still = StillAverage()
-        return Update(Status.CALIBRATED, stamp_ns, start, message=bias.describe(),
-                      stop='begin' if self._stationary else '', **self._held_cov())
+        return Update(Status.CALIBRATED, stamp_ns, start, self._rest_cov, bias.describe(),
+                      stop='begin' if self._stationary else '')

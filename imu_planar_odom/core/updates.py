@@ -58,9 +58,7 @@ class Update:
     :param stamp_ns: the sample's stamp, ns.
     :param state: the pose after the sample, for CALIBRATED (the start pose) and INTEGRATED;
         ``None`` otherwise.
-    :param var_xy: variance of x and of y, m² (the larger eigenvalue of their block);
-        ``var_yaw`` rad²; ``var_v`` (m/s)².
-    :param cov: the full covariance (:mod:`imu_planar_odom.core.covariance`) of the pose and
+    :param cov: the covariance (:mod:`imu_planar_odom.core.covariance`) of the pose and
         twist, for the states that carry a pose.
     :param message: a sentence for the log on refusals, resets and stops, else empty.
     :param stop: ``'begin'`` or ``'end'`` when a stop begins or ends at this sample, else
@@ -71,12 +69,9 @@ class Update:
     status: Status
     stamp_ns: int
     state: PlanarState | None = None
-    var_xy: float = 0.0
-    var_yaw: float = 0.0
-    var_v: float = 0.0
+    cov: OdometryCovariance | None = None
     message: str = ''
     stop: str = ''
-    cov: OdometryCovariance | None = None
     gap_s: float = 0.0
 
     @property

@@ -1,33 +1,11 @@
 """
 Drift-free accelerometer offsets fitted offline (``track --bias zero-drift``): beyond the paper.
 
-The paper set its accelerometer offset by hand until the velocity stopped drifting (6.2·10⁻³ g,
-more than 30 % from the mean measured at rest). This does it automatically, for a whole
-recording, and per moving segment:
-
-1. **Still intervals.** A sample is still when it lies in a window of ``zupt_window`` s whose
-   accelerometer axes each have a standard deviation of at most ``zupt_accel_std_max``, whose
-   bias-corrected forward and leftward means are at most three times that in magnitude, and
-   whose
-   bias-corrected yaw rates are all at most ``zupt_gyro_max`` (the stationary detector's
-   tests, :mod:`imu_planar_odom.core.stationary`). Runs of still samples at least
-   ``zupt_window`` long are candidates.
-2. **Which candidates are stops.** A cruise at constant velocity reads like rest, so only the
-   rest window's interval and a still interval that lasts to the end of the recording are
-   taken as stops at first (up to :data:`END_TAIL_S` of the recording may follow the last
-   one: the touch that ends a phone app's recording); a candidate in between becomes a stop
-   when the velocity fitted so far is at most ``zupt_speed`` there (repeated until nothing
-   changes). Samples after the last stop are held too.
-3. **Offsets.** Between two stops the velocity must be zero at both ends: with Algorithm 1 the
-   forward offset is the time mean of a_fwd over the segment, ``Σ dt·a_fwd / Σ dt``; with
-   Algorithms 2 and 3 the body offset ``b = Σ dt·a_b·e^{i·alpha} / Σ dt·e^{i·alpha}`` (a_b =
-   a_fwd + i·a_left, alpha the gyro heading) gives both the forward and the leftward one.
-   The gyro offset is the mean w_z of all still samples (face-up ones).
-4. **Integration.** Each moving segment is integrated from rest with its own offsets; the pose
-   holds during stops.
-
-A recording with no still interval after the motion cannot be fitted: the result falls back to
-the rest-window biases, with a warning.
+The paper set its accelerometer offset by hand until the velocity stopped drifting. This fits
+one per moving segment of a whole recording, so that the velocity is zero at every stop
+(:func:`fit_zero_drift`), and integrates with them (:func:`integrate_fit`); a recording with
+no still interval after the motion cannot be fitted. The method: docs/drift_control.md,
+*Zero-drift offsets*.
 """
 
 from __future__ import annotations
@@ -38,7 +16,7 @@ from imu_planar_odom.core.algorithms import integrate, PlanarState
 from imu_planar_odom.core.bias import RestBias
 from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.frames import axis_map
-from imu_planar_odom.core.stationary import MEAN_FACTOR
+from imu_planar_odom.core.stationary import StationaryDetector
 import numpy as np
 
 #: The last still interval counts as the rest at the end when at most this much of the
@@ -107,47 +85,30 @@ def _pct(fitted: float, rest: float) -> str:
 def still_mask(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray, cfg: TrackerConfig,
                bias: RestBias) -> np.ndarray:
     """
-    Return the samples that lie in a still window (step 1 of the module docstring).
+    Return the samples that lie in a still window of :class:`StationaryDetector`.
 
-    :param stamp_ns: (N,) int64 strictly increasing stamps, ns (no gaps over ``max_dt``
-        bridge a window).
+    :param stamp_ns: (N,) int64 strictly increasing stamps, ns (no window bridges a gap over
+        ``max_dt``).
     :param accel: (N, 3) m/s², phone frame; ``gyro`` (N, 3) rad/s.
     :param bias: the biases that correct the means and the yaw rate.
     """
-    n = stamp_ns.shape[0]
-    if n == 0:
-        return np.zeros(0, dtype=bool)
-    m = axis_map(cfg.forward_axis)
-    shifted = accel - accel[0]
-    fwd = m.fx * accel[:, 0] + m.fy * accel[:, 1] - bias.a_fwd
-    left = m.lx * accel[:, 0] + m.ly * accel[:, 1] - bias.a_left
-    turning = (np.abs(gyro[:, 2] - bias.w_z) > cfg.zupt_gyro_max).astype(np.int64)
-    data = np.column_stack([shifted, shifted * shifted, fwd, left])
-    c = np.vstack([np.zeros((1, data.shape[1])), np.cumsum(data, axis=0)])
-    ct = np.concatenate([[0], np.cumsum(turning)])
-    span = int(round(cfg.zupt_window * 1e9))
-    idx = np.arange(n)
-    start = np.searchsorted(stamp_ns, stamp_ns - span, side='right') - 1
-    gaps = np.flatnonzero(np.diff(stamp_ns) > cfg.max_dt_ns) + 1
-    floor = np.zeros(n, dtype=np.int64)
-    floor[gaps] = gaps
-    floor = np.maximum.accumulate(floor)
-    ok = (start >= floor) & (idx - start + 1 >= 5)
-    start = np.maximum(start, 0)
-    cnt = (idx - start + 1).astype(np.float64)
-    s = c[idx + 1] - c[start]
-    with np.errstate(invalid='ignore', divide='ignore'):
-        var = (s[:, 3:6] - s[:, 0:3] ** 2 / cnt[:, None]) / (cnt[:, None] - 1)
-    lim = cfg.zupt_accel_std_max
-    mean_lim = MEAN_FACTOR * lim
-    window_still = (ok & np.all(var <= lim * lim, axis=1)
-                    & (np.abs(s[:, 6]) <= mean_lim * cnt) & (np.abs(s[:, 7]) <= mean_lim * cnt)
-                    & (ct[idx + 1] - ct[start] == 0))
-    # Every sample of a still window is still: mark [start, end] of each.
-    marks = np.zeros(n + 1, dtype=np.int64)
-    ends = np.flatnonzero(window_still)
-    np.add.at(marks, start[ends], 1)
-    np.add.at(marks, ends + 1, -1)
+    fwd, left = _body(accel, cfg)
+    detector = StationaryDetector(cfg)
+    firsts, ends = [], []
+    prev = None
+    rows = zip(stamp_ns.tolist(), accel.tolist(), gyro[:, 2].tolist(),
+               (fwd - bias.a_fwd).tolist(), (left - bias.a_left).tolist())
+    for k, (t, (ax, ay, az), wz, f, lft) in enumerate(rows):
+        if prev is not None and t - prev > cfg.max_dt_ns:
+            detector.reset()
+        prev = t
+        if detector.add(t, ax, ay, az, wz, f, lft, wz - bias.w_z) is True:
+            firsts.append(detector.first_ns)
+            ends.append(k)
+    # Every sample of a still window is still: mark [first, end] of each.
+    marks = np.zeros(stamp_ns.shape[0] + 1, dtype=np.int64)
+    np.add.at(marks, np.searchsorted(stamp_ns, np.asarray(firsts, dtype=np.int64)), 1)
+    np.add.at(marks, np.asarray(ends, dtype=np.int64) + 1, -1)
     return np.cumsum(marks[:-1]) > 0
 
 
@@ -197,9 +158,7 @@ def _rests_at_end(stamp_ns: np.ndarray, accel: np.ndarray, last: int, cfg: Track
 
 def _body(accel: np.ndarray, cfg: TrackerConfig) -> tuple[np.ndarray, np.ndarray]:
     """Return the raw forward and leftward specific force, m/s² (base_link)."""
-    m = axis_map(cfg.forward_axis)
-    return (m.fx * accel[:, 0] + m.fy * accel[:, 1],
-            m.lx * accel[:, 0] + m.ly * accel[:, 1])
+    return axis_map(cfg.forward_axis).to_body(accel[:, 0], accel[:, 1])
 
 
 def _fit_segment(t: np.ndarray, fwd: np.ndarray, left: np.ndarray, w_z: np.ndarray,
@@ -264,21 +223,14 @@ def fit_zero_drift(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
                                                rest, w_bias)))
         fit = ZeroDriftFit(tuple(SegmentFit(int(stamp_ns[a]), int(stamp_ns[b]), f, lft)
                                  for a, b, f, lft in fits), w_bias, rest, stop_mask)
-        traj_v = _speeds(stamp_ns, accel, gyro, cfg, fit, start)
+        rows = integrate_fit(stamp_ns, accel, gyro, cfg, fit, start)
+        speed = np.zeros(n)  # |velocity|, m/s, at every sample under the fit
+        speed[start:] = np.hypot(rows['v'], rows['v_left'])
         added = [r for r in runs if r not in stops
-                 and float(np.abs(traj_v[r[0]:r[1] + 1]).max()) <= cfg.zupt_speed]
+                 and float(speed[r[0]:r[1] + 1].max()) <= cfg.zupt_speed]
         if not added:
             return fit
         stops = sorted(stops + added)
-
-
-def _speeds(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray, cfg: TrackerConfig,
-            fit: ZeroDriftFit, start: int) -> np.ndarray:
-    """Return |velocity| (m/s) at every sample under ``fit`` (0 before ``start``)."""
-    rows = integrate_fit(stamp_ns, accel, gyro, cfg, fit, start)
-    speed = np.zeros(stamp_ns.shape[0])
-    speed[start:] = np.hypot(rows['v'], rows['v_left'])
-    return speed
 
 
 def integrate_fit(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
@@ -316,16 +268,10 @@ def integrate_fit(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
         out = integrate(cfg.algorithm, dt[a:b], fwd[a:b] - b_fwd[a:b], left[a:b] - b_left[a:b],
                         wz[a:b], replace(state, v=0.0, v_left=0.0, yaw_rate=0.0), cfg.min_speed)
         for name in ('x', 'y', 'yaw', 'v', 'v_left', 'yaw_rate', 'd'):
-            cols[name][a:b] = getattr(out, name)
-        state = PlanarState(x=float(out.x[-1]), y=float(out.y[-1]), yaw=float(out.yaw[-1]),
-                            d=float(out.d[-1]))
+            cols[name][a:b] = out[name]
+        state = PlanarState(x=float(out['x'][-1]), y=float(out['y'][-1]),
+                            yaw=float(out['yaw'][-1]), d=float(out['d'][-1]))
         k = b
     cols['stamp_ns'] = t
     cols['stationary'] = ~moving
     return cols
-
-
-def describe_fallback(cfg: TrackerConfig) -> str:
-    """Return the warning for a recording that cannot be fitted."""
-    return ('zero-drift: no still interval after the motion (the phone must rest at the end, '
-            f'for at least zupt_window {cfg.zupt_window:g} s): using the rest-window biases')

@@ -1,16 +1,10 @@
 """
 Read ``sensor_msgs/msg/Imu`` messages from a rosbag2 bag into an :class:`ImuRecording`.
 
-Reads rosbag2 directories (``metadata.yaml`` plus MCAP or SQLite3 storage, any compression)
-and bare ``.mcap`` (or ``.db3``) storage files through rosbags' public reader
-(:class:`rosbags.highlevel.AnyReader`), so no ROS install is needed. Message definitions come
-from the bag when it embeds them, else from the Jazzy typestore. The reader yields the raw CDR
-payloads of the topic; those of one layout (one frame id) are decoded with numpy, a chunk of
-messages at a time (:mod:`~imu_planar_odom.io.imu_cdr`), any other by rosbags' deserialiser.
-
-A damaged bag (truncated or corrupted MCAP, unreadable metadata.yaml, unknown storage) raises
-:class:`BagError` with one line naming the bag: whatever rosbags' parsers raise on bytes they
-cannot make sense of (struct errors, absurd record sizes, bad message definitions) is caught.
+Through rosbags' public reader (:class:`rosbags.highlevel.AnyReader`); payloads of one layout
+are decoded by :mod:`~imu_planar_odom.io.imu_cdr`, a chunk at a time, any other by rosbags. A
+damaged bag raises :class:`BagError` with one line naming the bag. See docs/recordings.md,
+*Reading bags*.
 """
 
 from __future__ import annotations
@@ -20,6 +14,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 import functools
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from imu_planar_odom.io.errors import BagError
 from imu_planar_odom.io.imu_cdr import decode_imu_payloads
@@ -29,7 +24,9 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.interfaces import Connection
 from rosbags.rosbag2 import ReaderError
 from rosbags.typesys import get_typestore, Stores
-from rosbags.typesys.store import Typestore
+
+if TYPE_CHECKING:
+    from rosbags.typesys.store import Typestore
 
 IMU_TYPE = 'sensor_msgs/msg/Imu'
 
@@ -122,9 +119,9 @@ def _open(path: Path) -> Iterator[AnyReader]:
             # Bags written by rosbag2 since Iron, and by csv2bag, carry their definitions.
             reader = AnyReader([path])
             reader.open()
-        except AnyReaderError as err:
-            if 'default_typestore' not in str(err):
-                raise
+        except AnyReaderError:
+            # Perhaps a bag without them: again with the Jazzy types (built only then: they
+            # cost tens of ms). Any other refusal comes again, and is reported.
             reader = AnyReader([path], default_typestore=_jazzy_typestore())
             reader.open()
     except Exception as err:  # rosbags' parsers raise anything on damaged bytes
@@ -138,19 +135,6 @@ def _open(path: Path) -> Iterator[AnyReader]:
 def _topics(reader: AnyReader) -> dict[str, str]:
     """Return topic -> msgtype, sorted by topic ('?' when connections disagree)."""
     return {name: info.msgtype or '?' for name, info in sorted(reader.topics.items())}
-
-
-def list_topics(path: Path) -> dict[str, str]:
-    """
-    Return the topics of a bag and their message types, sorted by topic.
-
-    :param path: a rosbag2 directory or a bare ``.mcap``/``.db3`` storage file.
-    :returns: topic name -> message type, e.g. ``{'/imu': 'sensor_msgs/msg/Imu'}``.
-    :raises BagError: not a bag, or unreadable.
-    """
-    path = Path(path)
-    with _open(path) as reader:
-        return _topics(reader)
 
 
 def _describe(topics: dict[str, str]) -> str:
@@ -280,11 +264,9 @@ def _decode(reader: AnyReader, conns: list[Connection]) -> _Decoded | None:
         parts.append(_decode_chunk(reader, log_times, raws))
     if not parts:
         return None
-    if len(parts) == 1:
-        return parts[0]
-    return (np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]),
-            np.concatenate([p[2] for p in parts]), np.concatenate([p[3] for p in parts]),
-            [frame for p in parts for frame in p[4]], parts[0][5])
+    logs, stamps, accel, gyro, frames, covs = zip(*parts)
+    return (np.concatenate(logs), np.concatenate(stamps), np.concatenate(accel),
+            np.concatenate(gyro), [frame for chunk in frames for frame in chunk], covs[0])
 
 
 def _decode_chunk(reader: AnyReader, log_times: list[int], raws: list[bytes]) -> _Decoded:
@@ -304,11 +286,8 @@ def _decode_chunk(reader: AnyReader, log_times: list[int], raws: list[bytes]) ->
     cov = None
     if dec.index.size:
         stamps[dec.index], accel[dec.index], gyro[dec.index] = dec.stamp_ns, dec.accel, dec.gyro
-        if dec.index.size == n:
-            frames = [dec.frame_id] * n
-        else:
-            for i in dec.index.tolist():
-                frames[i] = dec.frame_id
+        for i in dec.index.tolist():
+            frames[i] = dec.frame_id
         if dec.index[0] == 0:
             assert dec.covariances is not None
             cov = ImuCovariances(*dec.covariances)

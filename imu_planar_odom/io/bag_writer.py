@@ -4,17 +4,10 @@ Write rosbag2 bags (metadata version 9, MCAP storage) that ROS 2 Jazzy and Foxgl
 :func:`write_imu_bag` writes ``sensor_msgs/Imu`` (payloads packed with numpy,
 :mod:`~imu_planar_odom.io.imu_cdr_pack`); :func:`write_odometry_bag` a track as
 ``nav_msgs/Odometry`` (rosbags' message objects) and ``nav_msgs/Path`` (serialised as the node
-does, :class:`~imu_planar_odom.io.path_buffer.PathBuffer`). Bags are written with rosbags'
-``Writer`` and the Jazzy typestore, so the message definitions and RIHS01 type hashes match
-Jazzy's. The MCAP file has one chunk per MiB, uncompressed, with message indexes, chunk indexes
-and a Statistics record (``rosbag2_storage_mcap`` in Jazzy throws on a file without one).
-
-Every topic gets one explicit offered QoS profile, :data:`OFFERED_QOS`: reliable, volatile,
-keep-last 10, automatic liveliness and the "infinite" deadline, lifespan and lease durations
-rosbag2 records from a default publisher (``RMW_DURATION_INFINITE`` = 9223372036 s
-854775807 ns). With no profile ``ros2 bag play`` falls back to its own default. Every write
-goes through :func:`~imu_planar_odom.io.signals_and_staging.atomic_output_dir`: a failed or
-interrupted write leaves nothing at the output path.
+does, :class:`~imu_planar_odom.io.path_buffer.PathBuffer`). Every topic gets the offered QoS
+profile :data:`OFFERED_QOS`; every write is staged by
+:func:`~imu_planar_odom.io.signals_and_staging.atomic_output_dir`. See docs/recordings.md,
+*The bag*.
 """
 
 from __future__ import annotations
@@ -28,9 +21,9 @@ import re
 
 from imu_planar_odom.io.errors import OptionError, OutputError
 from imu_planar_odom.io.imu_cdr_pack import pack_imu_payloads
-from imu_planar_odom.io.noise import estimate_rest_covariance_rows
+from imu_planar_odom.io.noise import estimate_rest_covariance
 from imu_planar_odom.io.path_buffer import PathBuffer
-from imu_planar_odom.io.recording import ImuRows, MAX_STAMP_NS
+from imu_planar_odom.io.recording import ImuRecording, MAX_STAMP_NS
 from imu_planar_odom.io.signals_and_staging import atomic_output_dir
 import numpy as np
 from rosbags.interfaces import (
@@ -109,11 +102,6 @@ class BagSummary:
         """Return the first (for an IMU bag the only) topic."""
         return self.topics[0]
 
-    @property
-    def duration_s(self) -> float:
-        """Return the time from the first to the last message, s."""
-        return (self.last_stamp_ns - self.first_stamp_ns) * 1e-9
-
 
 def validate_topic(topic: str) -> None:
     """Raise OptionError unless ``topic`` is a fully qualified ROS 2 topic name."""
@@ -130,8 +118,12 @@ def validate_frame_id(frame_id: str, what: str = 'frame_id') -> None:
                           "'_', '.', '-' or '/', not starting with '/', e.g. 'imu_link')")
 
 
-def _check_stamps(stamp_ns: np.ndarray) -> None:
-    """Raise OutputError unless the stamps are int64 ns that builtin_interfaces/Time holds."""
+def _check_stamps(stamp_ns: np.ndarray) -> tuple[int, int]:
+    """
+    Return the smallest and the largest stamp, ns.
+
+    :raises OutputError: unless the stamps are integer ns that builtin_interfaces/Time holds.
+    """
     if stamp_ns.ndim != 1 or stamp_ns.shape[0] == 0:
         raise OutputError(f'stamps: need a non-empty 1-D array, got shape {stamp_ns.shape}; '
                           'nothing to write')
@@ -141,6 +133,7 @@ def _check_stamps(stamp_ns: np.ndarray) -> None:
     if lo < 0 or hi > MAX_STAMP_NS:
         raise OutputError(f'stamps: {lo} ns .. {hi} ns is outside 0 .. {MAX_STAMP_NS} ns '
                           '(UTC epoch ns that fit builtin_interfaces/Time)')
+    return lo, hi
 
 
 def _as_cov3(cov: np.ndarray, name: str, unit: str) -> np.ndarray:
@@ -185,9 +178,10 @@ def _progress_step(n: int) -> int:
     return max(1, n // 200)
 
 
-def write_imu_bag(out: Path, rec: ImuRows, topic: str = '/imu', frame_id: str = 'imu_link',
-                  accel_cov: np.ndarray | None = None, gyro_cov: np.ndarray | None = None,
-                  force: bool = False, progress: _Progress | None = None) -> BagSummary:
+def write_imu_bag(out: Path, rec: ImuRecording, topic: str = '/imu',
+                  frame_id: str = 'imu_link', accel_cov: np.ndarray | None = None,
+                  gyro_cov: np.ndarray | None = None, force: bool = False,
+                  progress: _Progress | None = None) -> BagSummary:
     """
     Write ``rec`` as ``sensor_msgs/msg/Imu`` messages into a new rosbag2 directory.
 
@@ -205,9 +199,7 @@ def write_imu_bag(out: Path, rec: ImuRows, topic: str = '/imu', frame_id: str = 
     ``serialize_cdr`` of the message objects), and handed to rosbags' Writer one by one.
 
     :param out: the rosbag2 directory to create (its MCAP file is ``<out>/<out name>.mcap``).
-    :param rec: the samples: an :class:`~imu_planar_odom.io.recording.ImuRecording`, or one
-        kept on disk (:class:`~imu_planar_odom.io.spool.SpooledRecording`), read
-        :data:`WRITE_CHUNK` samples at a time.
+    :param rec: the samples.
     :param topic: fully qualified topic name.
     :param frame_id: tf2 frame of the IMU.
     :param accel_cov: 3x3 (or its (3,) diagonal) linear acceleration covariance, (m/s²)².
@@ -217,16 +209,18 @@ def write_imu_bag(out: Path, rec: ImuRows, topic: str = '/imu', frame_id: str = 
     :returns: what was written.
     :raises OptionError: a bad topic, frame id or covariance.
     :raises OutputError: ``out`` exists without ``force``, an empty recording, non-finite
-        values, stamps outside ``builtin_interfaces/Time``, or a write failure.
+        values (the first one named), stamps outside ``builtin_interfaces/Time``, or a write
+        failure.
     """
     validate_topic(topic)
     validate_frame_id(frame_id, 'frame_id')
     n = len(rec)
-    first_ns, last_ns = _check_rows(rec)
+    first_ns, last_ns = _check_stamps(rec.stamp_ns)
+    _check_finite('accel', rec.accel, 'm/s²', rec.stamp_ns)
+    _check_finite('gyro', rec.gyro, 'rad/s', rec.stamp_ns)
     if accel_cov is None or gyro_cov is None:
         if n >= 2:
-            est_accel, est_gyro = estimate_rest_covariance_rows(n, rec.rows,
-                                                                rec.median_interval_ns())
+            est_accel, est_gyro = estimate_rest_covariance(rec.stamp_ns, rec.accel, rec.gyro)
         else:
             est_accel = est_gyro = np.zeros((3, 3))
         accel_cov = est_accel if accel_cov is None else accel_cov
@@ -243,21 +237,16 @@ def write_imu_bag(out: Path, rec: ImuRows, topic: str = '/imu', frame_id: str = 
         conn = writer.add_connection(topic, IMU_TYPE, typestore=TYPESTORE,
                                      offered_qos_profiles=[OFFERED_QOS])
         write = writer.write
-        # Whole progress steps per packed chunk, so progress comes every ``step`` messages.
-        chunk = step * max(1, WRITE_CHUNK // step)
-        for lo in range(0, n, chunk):
-            hi = min(n, lo + chunk)
-            stamps, accel, gyro = rec.rows(lo, hi)
-            rows = pack_imu_payloads(stamps, frame_id, accel, gyro, acov, gcov, ocov)
+        for lo in range(0, n, WRITE_CHUNK):
+            sl = slice(lo, lo + WRITE_CHUNK)
+            rows = pack_imu_payloads(rec.stamp_ns[sl], frame_id, rec.accel[sl], rec.gyro[sl],
+                                     acov, gcov, ocov)
             size = rows.shape[1]
             data = memoryview(rows.reshape(-1))
-            stamp_list = stamps.tolist()
-            for first in range(0, hi - lo, step):
-                last = min(hi - lo, first + step)
-                for j in range(first, last):
-                    write(conn, stamp_list[j], data[j * size:(j + 1) * size])
-                if progress is not None and (lo + last) % step == 0:
-                    progress(lo + last, n)
+            for j, stamp in enumerate(rec.stamp_ns[sl].tolist()):
+                write(conn, stamp, data[j * size:(j + 1) * size])
+                if progress is not None and (lo + j + 1) % step == 0:
+                    progress(lo + j + 1, n)
     if progress is not None:
         progress(n, n)
     return BagSummary(path=Path(out), topics=(topic,), message_counts=(n,), message_count=n,
@@ -265,42 +254,14 @@ def write_imu_bag(out: Path, rec: ImuRows, topic: str = '/imu', frame_id: str = 
                       first_stamp_ns=first_ns, last_stamp_ns=last_ns)
 
 
-#: Samples checked per block before writing.
-CHECK_ROWS = 1 << 16
-
-
-def _check_rows(rec: ImuRows) -> tuple[int, int]:
-    """
-    Check the samples before anything is written, a block at a time; return the stamp range.
-
-    :returns: the smallest and the largest stamp, ns.
-    :raises OutputError: no samples, stamps that are not integers or that
-        builtin_interfaces/Time cannot hold, or a non-finite value (the first one named).
-    """
-    n = len(rec)
-    if n == 0:
-        _check_stamps(rec.rows(0, 0)[0])
-    lo = hi = None
-    bad: dict[str, tuple[int, np.ndarray, int]] = {}
-    for start in range(0, n, CHECK_ROWS):
-        stamps, accel, gyro = rec.rows(start, start + CHECK_ROWS)
-        if not np.issubdtype(stamps.dtype, np.integer):
-            _check_stamps(stamps)
-        small, large = int(stamps.min()), int(stamps.max())
-        lo = small if lo is None else min(lo, small)
-        hi = large if hi is None else max(hi, large)
-        for name, arr in (('accel', accel), ('gyro', gyro)):
-            if name not in bad and not np.isfinite(arr).all():
-                i = int(np.argwhere(~np.isfinite(arr))[0][0])
-                bad[name] = (start + i, arr[i], int(stamps[i]))
-    assert lo is not None and hi is not None
-    _check_stamps(np.array([lo, hi], dtype=np.int64))
-    for name, unit in (('accel', 'm/s²'), ('gyro', 'rad/s')):
-        if name in bad:
-            i, value, stamp = bad[name]
-            raise OutputError(f'{name}: sample {i} (stamp {stamp} ns) is not finite: '
-                              f'{value.tolist()} {unit}')
-    return lo, hi
+def _check_finite(name: str, values: np.ndarray, unit: str,
+                  stamp_ns: np.ndarray | None = None) -> None:
+    """Raise OutputError naming the first sample of ``values`` (in ``unit``) not finite."""
+    bad = ~np.isfinite(values)
+    if bad.any():
+        i = int(np.argwhere(bad)[0][0])
+        at = '' if stamp_ns is None else f' (stamp {stamp_ns[i]} ns)'
+        raise OutputError(f'{name}: sample {i}{at} is not finite: {values[i].tolist()} {unit}')
 
 
 def _check_1d(name: str, arr: np.ndarray, n: int, unit: str) -> np.ndarray:
@@ -308,9 +269,7 @@ def _check_1d(name: str, arr: np.ndarray, n: int, unit: str) -> np.ndarray:
     out = np.asarray(arr, dtype=np.float64)
     if out.shape != (n,):
         raise OutputError(f'{name}: need shape ({n},) in {unit}, got {out.shape}')
-    if not np.isfinite(out).all():
-        i = int(np.argwhere(~np.isfinite(out))[0][0])
-        raise OutputError(f'{name}: sample {i} is not finite: {out[i]} {unit}')
+    _check_finite(name, out, unit)
     return out
 
 
@@ -428,7 +387,7 @@ def write_odometry_bag(out: Path, stamp_ns: np.ndarray, x: np.ndarray, y: np.nda
         failure.
     """
     stamps = np.asarray(stamp_ns)
-    _check_stamps(stamps)
+    first_ns, last_ns = _check_stamps(stamps)
     n = stamps.shape[0]
     lefts = np.zeros(n) if v_left is None else v_left
     checked = [_check_1d(name, arr, n, unit).tolist() for name, arr, unit in (
@@ -495,5 +454,5 @@ def write_odometry_bag(out: Path, stamp_ns: np.ndarray, x: np.ndarray, y: np.nda
     topics = (odom_topic,) if path_topic is None else (odom_topic, path_topic)
     counts = (n,) if path_topic is None else (n, n_path)
     return BagSummary(path=Path(out), topics=topics, message_counts=counts,
-                      message_count=sum(counts), first_stamp_ns=int(stamps.min()),
-                      last_stamp_ns=int(stamps.max()))
+                      message_count=sum(counts), first_stamp_ns=first_ns,
+                      last_stamp_ns=last_ns)

@@ -1,24 +1,20 @@
 """
 Bias files: the biases of a calibration as YAML, so a later run can start from them.
 
-The ``tracker`` node (parameter ``bias_file``) and ``track`` (``--bias-file``) write one at
-each calibration and after each stop that refined the biases; ``use_bias_file`` /
-``--use-bias-file`` start from it instead of waiting for a rest window, for a phone that
-cannot be held still at start. Frames and units: a_fwd, a_left in m/s² along base_link +x, +y
-(the phone axes named by ``forward_axis``, which the file records and a reader checks); w_z in
-rad/s about +z; the noise levels per phone axis (x, y, z).
+See docs/drift_control.md, *Start from known biases*. Frames and units: a_fwd, a_left in m/s²
+along base_link +x, +y (the phone axes named by ``forward_axis``, which the file records and a
+reader checks); w_z in rad/s about +z; the noise levels per phone axis (x, y, z).
 """
 
 from __future__ import annotations
 
 from datetime import datetime, timezone
 import math
-import os
 from pathlib import Path
-import tempfile
 
 from imu_planar_odom.core.bias import RestBias
 from imu_planar_odom.io.errors import InputError, OutputError
+from imu_planar_odom.io.signals_and_staging import StagedFiles
 
 _SCALARS = ('a_fwd', 'a_left', 'w_z', 'a_fwd_se', 'a_left_se', 'w_z_se')
 _TRIPLES = ('accel_std', 'gyro_std', 'accel_mean', 'accel_lr_std', 'gyro_lr_std')
@@ -41,6 +37,20 @@ _COMMENTS = {
 }
 
 
+def _yaml_float(value: float) -> str:
+    """
+    Return ``value`` as a YAML 1.1 float that reads back exactly (``repr``, round-trip exact).
+
+    YAML 1.1 takes an exponent form only with a decimal point: ``3e-05`` reads as a string,
+    so a point is put into the mantissa (``3.0e-05``).
+    """
+    text = repr(float(value))
+    mantissa, e, exponent = text.partition('e')
+    if e and '.' not in mantissa:
+        text = f'{mantissa}.0e{exponent}'
+    return text
+
+
 def write_bias_file(path: Path, bias: RestBias, forward_axis: str, stamp_ns: int) -> None:
     """
     Write ``bias`` to ``path`` atomically (replacing an older file).
@@ -56,20 +66,18 @@ def write_bias_file(path: Path, bias: RestBias, forward_axis: str, stamp_ns: int
              f'stamp: {stamp_ns * 1e-9:.9f}  # UTC epoch s, {when.isoformat()}',
              f"forward_axis: '{forward_axis}'  # the phone axis base_link +x points along"]
     for name in _SCALARS:
-        lines.append(f'{name}: {getattr(bias, name)!r}  # {_COMMENTS[name]}')
+        lines.append(f'{name}: {_yaml_float(getattr(bias, name))}  # {_COMMENTS[name]}')
     for name in _TRIPLES:
         value = getattr(bias, name)
         if value is not None:
-            lines.append(f'{name}: [{", ".join(repr(float(v)) for v in value)}]  '
+            lines.append(f'{name}: [{", ".join(_yaml_float(v) for v in value)}]  '
                          f'# {_COMMENTS[name]}')
-    lines.append(f'tilt_deg: {bias.tilt_deg!r}  # {_COMMENTS["tilt_deg"]}')
+    lines.append(f'tilt_deg: {_yaml_float(bias.tilt_deg)}  # {_COMMENTS["tilt_deg"]}')
     lines.append(f'samples: {bias.samples}  # {_COMMENTS["samples"]}')
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.partial', dir=path.parent)
-        with os.fdopen(fd, 'w', encoding='utf-8') as f:
-            f.write('\n'.join(lines) + '\n')
-        os.replace(tmp, path)
+        # Staged without signal handlers: the tracker node writes from an rclpy callback.
+        with StagedFiles(path.parent, handle_signals=False) as stage:
+            (stage / path.name).write_text('\n'.join(lines) + '\n', encoding='utf-8')
     except OSError as err:
         raise OutputError(f'{path}: cannot write the bias file: {err}') from err
 

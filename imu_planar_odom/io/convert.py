@@ -1,11 +1,9 @@
 """
 :func:`csv2bag`: a phone-app IMU export (CSV) to a rosbag2 MCAP bag of ``sensor_msgs/msg/Imu``.
 
-The library function behind the ``csv2bag`` command (:mod:`imu_planar_odom.cli.csv2bag`), as
-rosbags keeps ``convert()`` in its converter module: read the export into memory
-(:func:`~imu_planar_odom.io.phone_csv.read_recording`: the accelerometer interpolated onto the
-gyroscope's stamps, UTC epoch ns, m/s² and rad/s in the phone frame), then write it
-(:func:`~imu_planar_odom.io.bag_writer.write_imu_bag`).
+The library function behind the ``csv2bag`` command (:mod:`imu_planar_odom.cli.csv2bag`): read
+the export into memory (:func:`~imu_planar_odom.io.phone_csv.read_recording`), then write it
+(:func:`~imu_planar_odom.io.bag_writer.write_imu_bag`). See docs/recordings.md, *csv2bag*.
 """
 
 from __future__ import annotations

@@ -1,20 +1,11 @@
 """
 ``sensor_msgs/msg/Imu`` payloads decoded with numpy, many at once (no per-message objects).
 
-For one ``frame_id`` every Imu payload has the same CDR layout: after the 4-byte
-encapsulation header (byte 1: 0 big endian, 1 little endian), ``header.stamp`` (int32 sec,
-uint32 nanosec), ``frame_id`` (uint32 length with the NUL, the bytes), then from the next
-8-aligned offset (counted from the byte after the encapsulation header) the float64 fields:
-orientation (4), its covariance (9), angular_velocity (3), its covariance (9),
-linear_acceleration (3), its covariance (9). So payloads of one length and one frame id are
-rows of one array, and each field is a column.
-
-:func:`decode_imu_payloads` takes the raw payloads rosbags' reader yields (the bag reader,
-:mod:`~imu_planar_odom.io.bag_reader`, hands it a chunk of messages at a time), decodes those
-that fit the first one's layout and says which did not (another length, endianness or frame
-id, a length field that does not match): the caller has rosbags deserialise those. A test
-checks the arrays against rosbags' decoding for frame ids of several lengths and both
-endiannesses.
+For one ``frame_id`` every Imu payload has the same CDR layout, so payloads of one length and
+one frame id are rows of one array, and each field is a column. :func:`decode_imu_payloads`
+takes the raw payloads rosbags' reader yields (the bag reader hands it a chunk of messages at
+a time), decodes those that fit the first one's layout and says which did not: the caller has
+rosbags deserialise those. See docs/recordings.md, *Message layouts*.
 """
 
 from __future__ import annotations

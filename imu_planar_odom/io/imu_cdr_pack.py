@@ -2,14 +2,9 @@
 ``sensor_msgs/msg/Imu`` payloads encoded with numpy, many at once (no per-message objects).
 
 The encoder of :mod:`imu_planar_odom.io.imu_cdr`'s layout, little endian as rosbags and rclpy
-write it: the encapsulation header ``00 01 00 00``, ``header.stamp`` (int32 sec, uint32
-nanosec), ``frame_id`` (uint32 length with the NUL, the bytes, the NUL), zeros up to the next
-8-aligned offset (counted from the byte after the encapsulation header), then the 37 float64
-fields: orientation (4), its covariance (9), angular_velocity (3), its covariance (9),
-linear_acceleration (3), its covariance (9). One frame id gives one payload length, so N
-messages are the rows of one (N, size) uint8 array, built from a numpy structured dtype whose
-padding bytes are zeros, as rosbags writes them. A test checks every row byte for byte against
-rosbags' ``serialize_cdr`` for frame ids of every length mod 8 and awkward stamps.
+write it. One frame id gives one payload length, so N messages are the rows of one (N, size)
+uint8 array, built from a numpy structured dtype whose padding bytes are zeros, as rosbags
+writes them. See docs/recordings.md, *Message layouts*.
 """
 
 from __future__ import annotations

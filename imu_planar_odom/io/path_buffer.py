@@ -9,12 +9,7 @@ the node's Path never change once appended, so :class:`PathBuffer` keeps each on
 record (packed once, when it is appended) and :meth:`PathBuffer.serialize` joins header and
 records into the bytes that ``Publisher.publish`` sends as they are (rclpy's ``publish_raw``).
 
-CDR (XCDR1, little endian, after the 4-byte encapsulation header): Path = header (stamp: int32
-sec, uint32 nanosec; frame_id: uint32 length with the NUL, the bytes), uint32 pose count, then
-per PoseStamped: int32 sec, uint32 nanosec, uint32 length, the frame bytes, padding to 8,
-7 float64 (position x y z, orientation x y z w). Every record after the first starts 8-aligned
-and has the same layout; the first one's padding depends on where the header ends. A test
-checks the bytes against rclpy's ``serialize_message`` for frame ids of every length mod 8.
+The CDR layout (XCDR1, little endian) and its test: see docs/recordings.md, *Message layouts*.
 """
 
 from __future__ import annotations

@@ -1,29 +1,9 @@
 """
 Write a phone-app CSV export folder from arrays, as the app writes it, for the phone readers.
 
-A simulated recording written here goes through the same readers as a real one
-(:func:`imu_planar_odom.io.phone_csv.read_recording`, ``csv2bag``). Two apps are written
-(:data:`EXPORT_FORMATS`):
-
-``phyphox``
-    The newer "Acceleration with g" and "Gyroscope" exports: ``Accelerometer.csv`` and
-    ``Gyroscope.csv`` with quoted headers ``"Time (s)","X (m/s^2)",...``, comma separated,
-    numbers like phyphox's ``3.178875020E-3`` (10 significant digits, exponent without ``+``
-    or padding), times in s since the experiment start, no newline after the last row;
-    ``meta/time.csv`` with the ``START`` event (experiment time 0 at the recording start) and a
-    ``PAUSE`` event at the last sample; ``meta/device.csv`` naming this package as the device.
-
-``sensorlogger``
-    Sensor Logger for Android: ``TotalAcceleration.csv`` (with gravity), ``Accelerometer.csv``
-    (total minus gravity), ``Gravity.csv`` (a constant (0, 0, 9.80665) m/s²) on the
-    accelerometer's stamps and ``Gyroscope.csv``, each ``time,seconds_elapsed,z,y,x`` with
-    ``time`` in UTC epoch ns and the values float32 in shortest repr; ``Metadata.csv`` with
-    the Android columns (platform ``android``, standardisation ``false``).
-
-The stamps the readers will compute from the text are returned in :class:`PhoneExport`, so a
-test can compare a read recording with what was written exactly. The folder is written
-with :func:`~imu_planar_odom.io.signals_and_staging.atomic_output_dir`: nothing half-written
-is left behind.
+:func:`write_phone_export` writes phyphox or Sensor Logger (:data:`EXPORT_FORMATS`), staged,
+and returns the stamps the readers will compute from the text (:class:`PhoneExport`). The
+files: docs/recordings.md, *Exports written by simulate*.
 """
 
 from __future__ import annotations

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Protocol
 
 import numpy as np
 
@@ -39,13 +38,6 @@ def find_gaps(stamp_ns: np.ndarray, factor: float = GAP_FACTOR) -> tuple[np.ndar
     if median <= 0:
         return np.zeros(0, dtype=np.int64), median
     return np.flatnonzero(dt > factor * median), median
-
-
-def median_interval_ns(stamp_ns: np.ndarray) -> float | None:
-    """Return the median of the positive intervals of ``stamp_ns`` (ns), None without any."""
-    dt = np.diff(stamp_ns)
-    dt = dt[dt > 0]
-    return float(np.median(dt)) if dt.size else None
 
 
 @dataclass(frozen=True)
@@ -107,14 +99,6 @@ class ImuRecording:
         """Return the same recording with ``note`` added to its notes."""
         return dataclasses.replace(self, notes=self.notes + (note,))
 
-    def rows(self, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Return samples ``lo`` to ``hi`` (exclusive): stamps, accel and gyro (views)."""
-        return self.stamp_ns[lo:hi], self.accel[lo:hi], self.gyro[lo:hi]
-
-    def median_interval_ns(self) -> float | None:
-        """Return the median of the positive sample intervals, ns (None without any)."""
-        return median_interval_ns(self.stamp_ns)
-
 
 @dataclass(frozen=True)
 class GapStats:
@@ -151,26 +135,3 @@ def gap_stats(stamp_ns: np.ndarray) -> GapStats:
     worst = int(gaps[np.argmax(dt[gaps])])
     return GapStats(int(gaps.size), median, int(dt[worst]),
                     int(stamp_ns[worst] - stamp_ns[0]))
-
-
-class ImuRows(Protocol):
-    """
-    Samples read a range at a time, as :class:`ImuRecording` offers them.
-
-    ``rows(lo, hi)`` returns the stamps (int64 UTC epoch ns), accel (float64 (K, 3), m/s²)
-    and gyro (float64 (K, 3), rad/s) of samples ``lo`` to ``hi`` (exclusive);
-    ``median_interval_ns()`` the median of the positive sample intervals, ns, or None.
-    """
-
-    source_format: str
-    time_base: str
-    sources: tuple[str, ...]
-
-    def __len__(self) -> int:
-        """Return the number of samples."""
-
-    def rows(self, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Return samples ``lo`` to ``hi``: stamps, accel and gyro."""
-
-    def median_interval_ns(self) -> float | None:
-        """Return the median of the positive sample intervals, ns, or None."""

@@ -1,32 +1,17 @@
 """
 SIGINT and SIGTERM as exceptions, and outputs that reach their path whole or not at all.
 
-Python turns SIGINT into KeyboardInterrupt, but its default SIGTERM ends the process at once,
-without running ``finally`` blocks, so staged outputs would stay behind. While
-:func:`signals_raise` is active SIGINT raises KeyboardInterrupt and SIGTERM raises
-:class:`~imu_planar_odom.io.errors.TerminatedError`, which unwinds alike. While
-:func:`signals_deferred` is active they are held back and one is delivered at its end, so the
-steps that must not be cut in half (making, renaming and removing a staging folder) run
-whole. A signal that the process inherited as ignored (``nohup``, background jobs) stays
-ignored, and outside the main thread (where Python delivers no signal) neither does anything.
-
-Outputs are written into a hidden staging folder and renamed into place only when the writer
-finished without an exception: :func:`atomic_output_dir` for a directory (staged beside it, so
-the rename never crosses a filesystem), :class:`StagedFiles` for files put together into a
-folder that may hold others. An interrupted or failed write leaves no staging folder and no
-empty folder it made, and an existing output that ``force`` was to replace stays as it was.
-
-The batch tools (``csv2bag``, ``track``, ``simulate``, ``demo``) wrap their ``main`` in
-:func:`exits_on_signals` and end an interrupted run with one ``error: interrupted by SIGINT;
-nothing written to OUT`` line (:func:`report`) and exit code 128 + the signal number: 130 for
-SIGINT, 143 for SIGTERM, so scripts and ``make`` do not take an interrupted conversion for a
-success. ``replay`` uses :func:`signals_raise` alone and stops like a node, with exit code 0.
+:func:`signals_raise` and :func:`signals_deferred` turn the signals into exceptions or hold them
+back; :func:`atomic_output_dir` and :class:`StagedFiles` stage outputs and rename them into
+place; :func:`exits_on_signals` and :func:`report` end an interrupted batch tool with one
+``error:`` line and exit code 130 or 143. See docs/operations.md, *Exit codes and signals* and
+*Staged outputs*.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Sequence
-from contextlib import AbstractContextManager, contextmanager, ExitStack
+from contextlib import AbstractContextManager, contextmanager, ExitStack, nullcontext
 import functools
 import os
 from pathlib import Path
@@ -57,17 +42,10 @@ def _in_main_thread() -> bool:
     return threading.current_thread() is threading.main_thread()
 
 
-def _exception_for(signum: int) -> BaseException:
-    """Return KeyboardInterrupt for SIGINT, else TerminatedError(signum)."""
-    if signum == signal.SIGINT:
-        return KeyboardInterrupt()
-    return TerminatedError(signum)
-
-
 def _raise_for(signum: int, frame: FrameType | None) -> None:
-    """Signal handler: raise KeyboardInterrupt or TerminatedError for ``signum``."""
+    """Signal handler: raise KeyboardInterrupt for SIGINT, else TerminatedError(signum)."""
     del frame
-    raise _exception_for(signum)
+    raise KeyboardInterrupt() if signum == signal.SIGINT else TerminatedError(signum)
 
 
 def _install(handler: _Handler, saved: dict[int, Any]) -> None:
@@ -220,36 +198,40 @@ def _missing_dirs(folder: Path) -> list[Path]:
 
 
 @contextmanager
-def _staged(folder: Path, prefix: str, publish: Callable[[Path], None]) -> Iterator[Path]:
+def _staged(folder: Path, prefix: str, publish: Callable[[Path], None],
+            handle_signals: bool = True) -> Iterator[Path]:
     """
     Yield a new hidden staging folder in ``folder``; ``publish`` it if the body succeeds.
 
-    ``folder`` is created with its parents if missing. The body runs under
-    :func:`signals_raise`; making the staging folder, ``publish`` and the cleanup run under
-    :func:`signals_deferred`, and a signal held back meanwhile is raised after them. The
-    staging folder is removed in any case; unless it was published, so are the folders made
-    for it, if empty.
+    ``folder`` is created with its parents if missing. The staging folder is removed in any
+    case; unless it was published, so are the folders made for it, if empty. With
+    ``handle_signals`` the body runs under :func:`signals_raise` and making the staging folder,
+    ``publish`` and the cleanup under :func:`signals_deferred` (a signal held back meanwhile is
+    raised after them); without, no signal handler is touched.
 
     :param folder: where the staging folder is made.
     :param prefix: the start of the staging folder's name.
     :param publish: moves the finished staging folder, or what it holds, into place.
+    :param handle_signals: set signal handlers while staging (the main thread of a batch tool).
     :returns: a context manager yielding the staging folder.
     :raises OSError: ``folder`` or the staging folder cannot be made.
     """
+    raising = signals_raise if handle_signals else nullcontext
+    deferred = signals_deferred if handle_signals else nullcontext
     created = _missing_dirs(folder)
     stage: Path | None = None
     published = False
-    with signals_raise():
+    with raising():
         try:
-            with signals_deferred():  # no signal between making a folder and noting it
+            with deferred():  # no signal between making a folder and noting it
                 folder.mkdir(parents=True, exist_ok=True)
                 stage = Path(tempfile.mkdtemp(prefix=prefix, dir=folder))
             yield stage
-            with signals_deferred():
+            with deferred():
                 publish(stage)
                 published = True
         finally:
-            with signals_deferred():  # a second Ctrl-C must not cut the removal short
+            with deferred():  # a second Ctrl-C must not cut the removal short
                 if stage is not None:
                     _remove(stage)
                 if not published:
@@ -262,15 +244,11 @@ def _staged(folder: Path, prefix: str, publish: Callable[[Path], None]) -> Itera
 
 def _publish(staged: Path, out: Path, force: bool) -> None:
     """
-    Rename ``staged`` to ``out``, moving an existing ``out`` aside first when ``force``.
+    Rename ``staged`` to ``out``; with ``force`` an existing ``out`` is moved aside first.
 
-    The old output is renamed to a hidden ``.OUT.old-<pid>-…`` sibling, the staged directory
-    takes its place, and only then is the old one deleted; if the second rename fails the old
-    output is put back.
+    The old output goes to a hidden ``.OUT.old-<pid>-…`` sibling and is deleted only once the
+    staged directory took its place; if that rename fails the old output is put back.
 
-    :param staged: the finished staging directory.
-    :param out: the output path.
-    :param force: replace an existing ``out``.
     :raises OutputError: ``out`` appeared meanwhile without ``force``, or a rename failed.
     """
     if not staged.is_dir():
@@ -301,14 +279,9 @@ def atomic_output_dir(out: Path, force: bool = False, create: bool = True) -> It
     """
     Yield a staging directory that becomes ``out`` only if the ``with`` body succeeds.
 
-    The staging directory is ``<parent>/.<OUT>.partial-<pid>-<random>/<OUT>``: its hidden
-    parent sits beside ``out`` and the yielded directory already carries the final base name, so
-    writers that name files after their directory (rosbags' ``<OUT>.mcap``) produce the right
-    names. On success it is renamed to ``out`` (replacing ``out`` when ``force``); on any
-    exception, KeyboardInterrupt (SIGINT) or :class:`TerminatedError` (SIGTERM) the hidden
-    parent is removed, and so are the parents of ``out`` made for it, if empty, and the
-    exception propagates. SIGINT and SIGTERM raise in the body and wait during the rename and
-    the removal (:func:`signals_raise`, :func:`signals_deferred`).
+    The staging directory is ``<parent>/.<OUT>.partial-<pid>-<random>/<OUT>``, so writers that
+    name files after their directory (rosbags' ``<OUT>.mcap``) produce the right names. Signals
+    and cleanup as in :func:`_staged`; the exception of a failed body propagates.
 
     :param out: the output directory to create.
     :param force: replace an existing ``out`` instead of refusing it.
@@ -338,41 +311,34 @@ def atomic_output_dir(out: Path, force: bool = False, create: bool = True) -> It
 
 class StagedFiles:
     """
-    A hidden staging folder inside ``folder`` whose files move into ``folder`` on success.
+    A hidden staging folder ``.partial-…`` in ``folder`` whose files move into it on success.
 
-    For outputs that are several files in a folder that may hold others (``demo --out``,
-    ``track --plot``). ``with StagedFiles(folder) as stage:`` creates ``folder`` (and its
-    parents) and yields the staging folder; the body writes its files there (no subfolders).
-    When the body finishes without an exception the files are renamed into ``folder``
-    together, with signals held back, replacing files of the same names, and :attr:`done` is
-    set; a signal held back meanwhile is raised after that, so an interrupted caller checks
-    :attr:`done` to tell whether the files are in place. On any exception, KeyboardInterrupt
-    or TerminatedError in the body the staging folder is removed, and so are ``folder`` and
-    the parents this created, if empty: nothing of the run is left.
+    For files written into a folder that may hold others (``track -o``, ``--plot``,
+    ``demo --out``, bias files). ``with StagedFiles(folder) as stage:`` creates ``folder`` and
+    yields the staging folder; the body writes its files there (no subfolders). When the body
+    succeeds the files are renamed into ``folder`` together, replacing files of the same names,
+    and :attr:`done` is set, so an interrupted caller can tell whether they are in place.
+    Signals and cleanup as in :func:`_staged`.
 
     :param folder: the output folder.
+    :param handle_signals: set SIGINT and SIGTERM handlers while staging; False where another
+        owns them (a ROS node's callback).
     """
 
-    def __init__(self, folder: Path) -> None:
+    def __init__(self, folder: Path, handle_signals: bool = True) -> None:
         """Remember ``folder``; nothing is created before ``with``."""
         self.folder = Path(folder)
         self.done = False
-        self._staging: AbstractContextManager[Path] | None = None
+        self._staging: AbstractContextManager[Path] = _staged(
+            self.folder, '.partial-', self._move_in, handle_signals)
 
     def __enter__(self) -> Path:
-        """
-        Create ``folder`` and the staging folder in it; return the staging folder.
-
-        :raises OSError: ``folder`` cannot be created or written.
-        """
-        self._staging = _staged(self.folder, '.partial-', self._move_in)
+        """Create ``folder`` and the staging folder in it, or raise OSError; return the latter."""
         return self._staging.__enter__()
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  traceback: TracebackType | None) -> bool | None:
         """Move the files into ``folder`` if the body succeeded; remove the staging folder."""
-        if self._staging is None:
-            return None
         return self._staging.__exit__(exc_type, exc, traceback)
 
     def _move_in(self, stage: Path) -> None:
@@ -396,11 +362,6 @@ def signal_name(exc: BaseException) -> str:
         return signal.Signals(number).name
     except ValueError:
         return f'signal {number}'
-
-
-def exit_code(exc: BaseException) -> int:
-    """Return the shell's exit code for an interrupt: 128 + signal number (130, 143)."""
-    return 128 + signal_number(exc)
 
 
 def outputs_text(pending: Sequence[Path | str], written: Sequence[Path | str] = ()) -> str:
@@ -440,13 +401,13 @@ def report(exc: BaseException, what: str, stream: TextIO | None = None) -> int:
     :param exc: the KeyboardInterrupt or TerminatedError caught.
     :param what: what was (not) written, e.g. from :func:`outputs_text`.
     :param stream: where the line goes (default sys.stderr).
-    :returns: 130 for SIGINT, 143 for SIGTERM.
+    :returns: the shell's code, 128 + the signal number: 130 for SIGINT, 143 for SIGTERM.
     """
     forget_unhandled_interrupt()
     verb = 'interrupted' if signal_number(exc) == signal.SIGINT else 'terminated'
     print(f'error: {verb} by {signal_name(exc)}; {what}',
           file=stream if stream is not None else sys.stderr)
-    return exit_code(exc)
+    return 128 + signal_number(exc)
 
 
 def exits_on_signals(main: _Main) -> _Main:

@@ -1,13 +1,10 @@
 """
 The ``track`` output: one CSV row per pose, header ``t,x,y,yaw,v,d,stationary``.
 
-``t`` is the stamp in s (UTC epoch, exact to the ns), ``x`` and ``y`` in m in odom, ``yaw`` in
-rad (unwrapped), ``v`` the speed along base_link +x in m/s (signed for Algorithms 1 and 3),
-``d`` the path length in m, each with nine decimals, ``stationary`` 1 while a zero-velocity
-update holds the pose. A ground truth has the same columns without ``stationary``. The rows
-are formatted by Python (:func:`pose_rows`), a chunk at a time, into a file staged beside its
-final name (:class:`~imu_planar_odom.io.signals_and_staging.StagedFiles`), so a crash or
-Ctrl-C never leaves half a file. :func:`read_trajectory_csv` reads either back.
+The rows are formatted by Python (:func:`pose_rows`), a chunk at a time, into a file staged by
+:class:`~imu_planar_odom.io.signals_and_staging.StagedFiles`; :func:`read_trajectory_csv` reads
+it, or a ground truth (the same columns without ``stationary``), back. Columns and units: see
+docs/recordings.md, *track*.
 """
 
 from __future__ import annotations

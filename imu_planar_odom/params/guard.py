@@ -1,18 +1,12 @@
 """
 Refuse parameters a node does not declare (rclpy silently ignores them).
 
-A ``-p rest_duraton:=2.0`` (a typo) or a params-file entry for a parameter the node does not
-have is kept by rclpy as an override and never used: the node runs with the default and
-nobody notices. After declaring its parameters a node calls :func:`check_overrides`:
-
-* names rclpy itself understands are accepted: :data:`RCLPY_NAMES` and ``qos_overrides.*``;
-* a name that only comes from a ``/**`` section of a params file (one file for several nodes)
-  gets a warning, since it is meant for another node;
-* any other unknown name is refused with one line naming the closest known parameter.
-
-Where a name came from is read off the command line (:class:`ParamSources`): the
-``--params-file`` files (their ``/**`` sections and the sections naming this node) and the
-``-p`` names. Overrides given to the node's constructor count as explicit.
+After declaring its parameters a node calls :func:`check_overrides`: names rclpy itself
+understands pass, a name that only comes from a ``/**`` section of a params file gets a
+warning, any other unknown name is refused naming the closest known parameter
+(docs/operations.md, *Parameters that do not exist*). Where a name came from is read off the
+command line (:class:`ParamSources`); overrides given to the node's constructor count as
+explicit.
 """
 
 from __future__ import annotations

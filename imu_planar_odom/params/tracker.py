@@ -15,6 +15,7 @@ from dataclasses import dataclass, fields
 import math
 
 from imu_planar_odom.core.config import check_value, RANGES, TrackerConfig
+from imu_planar_odom.core.frames import FORWARD_AXES
 
 QOS_CHOICES = ('sensor_data', 'reliable')
 
@@ -82,7 +83,7 @@ def _core_specs() -> list[ParamSpec]:
         low, high, _ = RANGES.get(f.name, (None, None, ''))
         if f.name == 'algorithm':
             low, high = 1, 3
-        choices = ('+y', '-y', '+x', '-x') if f.name == 'forward_axis' else ()
+        choices = FORWARD_AXES if f.name == 'forward_axis' else ()
         specs.append(ParamSpec(f.name, f.default, unit, text, low, high, core=True,
                                choices=choices))
     return specs

@@ -1,16 +1,9 @@
 """
 The ``phone_bridge`` node: a phone on the network to ``sensor_msgs/Imu`` on the phone's clock.
 
-Glue only. The sources (:mod:`imu_planar_odom.bridge.push_server`,
-:mod:`imu_planar_odom.bridge.phyphox_poller`), the clock, the merge and the order
-(:mod:`imu_planar_odom.bridge.pipeline`) are plain Python and asyncio; they run in one asyncio
-loop on a thread of this node, beside the rclpy executor, and each merged sample is written
-into one reused ``Imu`` message and published from there.
-
-Publishes ``imu`` (sensor_msgs/Imu, ``frame_id``; the layout ``csv2bag`` writes: orientation
-unknown, element 0 of its covariance -1; the diagonal covariances ``accel_cov``,
-``gyro_cov``), QoS ``qos``: ``sensor_data`` (best effort, keep last 100) or ``reliable``
-(reliable, keep last 1000).
+Glue only: the sources, the clock, the merge and the order (:mod:`imu_planar_odom.bridge`) run
+in one asyncio loop on a thread of this node, and each merged sample is written into one reused
+``Imu`` message and published. What it publishes: docs/phone_bridge.md, *Published messages*.
 """
 
 from __future__ import annotations
@@ -28,15 +21,14 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticArray
 from imu_planar_odom.bridge.clock import ClockMapper
 from imu_planar_odom.bridge.pipeline import BridgePipeline
-from imu_planar_odom.bridge.push_server import PushServer, PushServerConfig
+from imu_planar_odom.bridge.push_server import PushServer, PushServerConfig, REFUSALS
 from imu_planar_odom.bridge.sensorlogger_push import PushParser
 from imu_planar_odom.core.health import ERROR, OK, SILENCE_S, WARN
 from imu_planar_odom.params.bridge import check_param, PARAMS
-from imu_planar_odom.params.guard import check_overrides
 from imu_planar_odom.ros.conversions import fill_imu, new_imu
+from imu_planar_odom.ros.declare import declare_parameters, plain_descriptor
 from imu_planar_odom.ros.diagnostics import diagnostic_array, LevelLog, TOPIC as DIAGNOSTICS
 from imu_planar_odom.ros.errors import StartupError
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data, QoSHistoryPolicy, QoSProfile
 from rclpy.qos import QoSReliabilityPolicy
@@ -114,13 +106,8 @@ class PhoneBridgeNode(Node):
         """
         sources = kwargs.pop('param_sources', None)
         super().__init__('phone_bridge', **kwargs)
-        self.p = self._declare()
-        refused, warnings = check_overrides(self._parameter_overrides, self.p, self.get_name(),
-                                            sources)
-        if refused:
-            raise StartupError(refused)
-        for line in warnings:
-            self.get_logger().warning(line)
+        self.p = declare_parameters(self, sources, PARAMS, check_param, plain_descriptor,
+                                    prefix='')
         qos = (qos_profile_sensor_data if self.p['qos'] == 'sensor_data' else
                QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=1000,
                           reliability=QoSReliabilityPolicy.RELIABLE))
@@ -164,22 +151,7 @@ class PhoneBridgeNode(Node):
         self._diag_timer = self.create_timer(self.p['diagnostic_period'],
                                              self._publish_diagnostics)
 
-    # -- parameters ----------------------------------------------------------------------
-
-    def _declare(self) -> dict[str, Any]:
-        """Declare every parameter (read-only), check them; return name -> value."""
-        values = {}
-        for spec in PARAMS:
-            descriptor = ParameterDescriptor(description=spec.description,
-                                             read_only=spec.read_only)
-            value = self.declare_parameter(spec.name, spec.default, descriptor).value
-            if isinstance(spec.default, list):
-                value = list(value)
-            why = check_param(spec.name, value)
-            if why is not None:
-                raise StartupError(why)
-            values[spec.name] = value
-        return values
+    # -- the source ----------------------------------------------------------------------
 
     def _make_source(self) -> None:
         """Check the source's parameters and build it (started in the loop thread)."""
@@ -320,8 +292,7 @@ class PhoneBridgeNode(Node):
             'merge before accel': merge.before_accel,
             'batches accepted': counts.get('accepted'),
         }
-        for reason in ('too_many_connections', 'unauthorized', 'unsupported_media',
-                       'too_large', 'timeout', 'bad_request', 'session_conflict'):
+        for reason in REFUSALS:
             values[f'refused {reason}'] = counts.get(f'refused_{reason}')
         for key, name in (('duplicate', 'duplicate'), ('too late', 'too_late'),
                           ('missing', 'missing'), ('nonfinite', 'nonfinite')):

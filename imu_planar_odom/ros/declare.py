@@ -1,17 +1,19 @@
 """
-Declare the ``tracker`` node's parameters from its table (:mod:`imu_planar_odom.params`).
+Declare a node's parameters from its table (:mod:`imu_planar_odom.params`).
 
-Each parameter gets a ROS descriptor (description with unit and choices, the range for numbers,
-read-only), its value is checked against the table, and the overrides the node does not
-declare are refused or warned about (:mod:`imu_planar_odom.params.guard`).
+Each parameter gets a ROS descriptor, its value is checked against the table, and the overrides
+the node does not declare are refused or warned about (:mod:`imu_planar_odom.params.guard`).
+The ``tracker``'s descriptors carry unit, choices and range; the ``phone_bridge``'s the
+description only, its ranges checked by its table.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from imu_planar_odom.params.guard import check_overrides, ParamSources
-from imu_planar_odom.params.tracker import check_param, PARAMS, ParamSpec
+from imu_planar_odom.params.tracker import ParamSpec
 from imu_planar_odom.ros.errors import StartupError
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
@@ -35,25 +37,39 @@ def descriptor(spec: ParamSpec) -> ParameterDescriptor:
     return d
 
 
-def declare_tracker_parameters(node: Node, sources: ParamSources | None) -> dict[str, Any]:
+def plain_descriptor(spec: ParamSpec) -> ParameterDescriptor:
+    """Return a ROS descriptor with the description and read-only flag only (no range)."""
+    return ParameterDescriptor(description=spec.description, read_only=spec.read_only)
+
+
+def declare_parameters(node: Node, sources: ParamSources | None, params: Sequence[ParamSpec],
+                       check: Callable[[str, object], str | None],
+                       describe: Callable[[ParamSpec], ParameterDescriptor] = descriptor,
+                       prefix: str = 'parameter ') -> dict[str, Any]:
     """
-    Declare every parameter of the table on ``node``; return name -> value.
+    Declare every parameter of a table on ``node``; return name -> value (lists as lists).
 
     :param sources: where the overrides came from (None: all explicit).
+    :param params: the table.
+    :param check: the table's check: why a value is refused, or None.
+    :param describe: the ROS descriptor of one parameter.
+    :param prefix: put before the check's reason in the error.
     :raises StartupError: a value of the wrong type or out of range, or an unknown override.
     """
     values: dict[str, Any] = {}
-    for spec in PARAMS:
+    for spec in params:
         try:
-            value = node.declare_parameter(spec.name, spec.default, descriptor(spec)).value
+            value = node.declare_parameter(spec.name, spec.default, describe(spec)).value
         except (InvalidParameterTypeException, InvalidParameterValueException,
                 ParameterException) as err:
             hint = (f' (write {spec.name}:={float(spec.default)!r} style floats)'
                     if isinstance(spec.default, float) and 'INTEGER' in str(err) else '')
             raise StartupError(f'parameter {spec.name}: {one_line(err)}{hint}') from err
-        problem = check_param(spec.name, value)
+        if isinstance(spec.default, list):
+            value = list(value)
+        problem = check(spec.name, value)
         if problem:
-            raise StartupError(f'parameter {problem}')
+            raise StartupError(f'{prefix}{problem}')
         values[spec.name] = value
     refused, warnings = check_overrides(node._parameter_overrides, values, node.get_name(),
                                         sources)

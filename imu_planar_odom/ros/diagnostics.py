@@ -1,11 +1,7 @@
 """
 ``/diagnostics`` without diagnostic_updater: one ``DiagnosticStatus`` per node, built here.
 
-There is no diagnostic_updater wheel on PyPI, so the nodes fill ``diagnostic_msgs`` directly:
-one :class:`diagnostic_msgs.msg.DiagnosticArray` about once per ``diagnostic_period``, holding
-one status named ``'<node name>: <what>'`` with the IMU frame as ``hardware_id`` and string
-key-values (numbers formatted with their unit in the key). The keys are stable: tests pin
-them (rqt_robot_monitor, Foxglove and diagnostic_aggregator read them by name).
+The status, its name, ``hardware_id`` and key-value format: docs/operations.md, *Diagnostics*.
 """
 
 from __future__ import annotations

@@ -1,32 +1,14 @@
 """
 The ``tracker`` node: ``sensor_msgs/Imu`` in, ``nav_msgs/Odometry`` and ``nav_msgs/Path`` out.
 
-Topics (relative, remap as usual):
-
-- ``imu`` (sub, sensor_msgs/Imu): phone-frame specific force (m/s², +9.81 on z face-up) and
-  rate (rad/s). QoS from ``imu_qos``: ``sensor_data`` (best effort, keep last ``imu_depth``) or
-  ``reliable`` (reliable, keep all: lossless replay).
-- ``odom`` (pub, nav_msgs/Odometry): one per integrated sample, stamped with the IMU stamp,
-  ``odom_frame`` -> ``base_frame``.
-- ``path`` (pub, nav_msgs/Path): every ``path_period`` s, decimated and capped.
-- ``~/stationary`` (pub, std_msgs/Bool, transient local): true while a zero-velocity update
-  holds the pose (``zupt``), published on change, so a late subscriber gets the state.
-- ``~/reset`` (srv, std_srvs/Trigger): back to calibration, pose to the origin.
-
-All numerics live in :class:`imu_planar_odom.core.tracker.PlanarTracker`; this class only
-translates messages and parameters. Per message it writes the Odometry into its serialised
-form (:class:`~imu_planar_odom.ros.conversions.SerializedOdometry`) and publishes the bytes;
+Its topics and service: README.md, *Topics and service of tracker*; its parameters:
+docs/parameters.md; its ``/diagnostics`` and its one QoS event handler: docs/operations.md,
+*Diagnostics*. All numerics live in
+:class:`imu_planar_odom.core.tracker.PlanarTracker`; this class only translates messages and
+parameters. Per message it writes the Odometry into its serialised form
+(:class:`~imu_planar_odom.ros.conversions.SerializedOdometry`) and publishes the bytes;
 parameters are read into attributes when they change, and nothing is logged unless something
 happened.
-
-One QoS event handler, where a mismatch loses data: rclpy's executor visits every handler in
-every wait, about 10 µs per handler and message at 1 kHz whether an event comes or not. On
-``imu``, an Imu publisher whose QoS is incompatible with ``imu_qos`` is counted
-(``incompatible QoS publishers`` in ``/diagnostics``) and logged at once (rclpy's
-requested-incompatible-QoS event). The publishers register none: a subscriber that asks for
-more than they offer is told so by its own node's default handler. Fast DDS raises no
-incompatible-type event (a publisher of another type just never matches), so none is
-registered.
 
 The executor is rclpy's default (``rclpy.spin``, :mod:`imu_planar_odom.cli.node_main`). The
 experimental ``EventsExecutor`` of rclpy 7.1.6 does not suit this node: it spins at 100 % of a
@@ -47,7 +29,7 @@ from imu_planar_odom.core.tracker import PlanarTracker, Status, Update
 from imu_planar_odom.io.path_buffer import PathBuffer
 from imu_planar_odom.params.tracker import BY_NAME, check_param, PARAMS
 from imu_planar_odom.ros.conversions import ns_to_stamp, SerializedOdometry, yaw_to_quaternion
-from imu_planar_odom.ros.declare import declare_tracker_parameters
+from imu_planar_odom.ros.declare import declare_parameters
 from imu_planar_odom.ros.diagnostics import diagnostic_array, LevelLog, TOPIC as DIAGNOSTICS
 from imu_planar_odom.ros.errors import StartupError
 from imu_planar_odom.ros.odometry_layout import pose_trace
@@ -65,12 +47,12 @@ from std_srvs.srv import Trigger
 
 _THROTTLE_S = 5.0
 _monotonic_ns = time.monotonic_ns
-#: The publishers without QoS event handlers (see the module docstring).
+#: The publishers without QoS event handlers (docs/operations.md, *Diagnostics*).
 _NO_EVENTS = PublisherEventCallbacks(use_default_callbacks=False)
 
 
 class TrackerNode(Node):
-    """Planar IMU odometry node; see the module docstring for its interface."""
+    """Planar IMU odometry node; see the module docstring for where its interface is."""
 
     def __init__(self, **kwargs: Any) -> None:
         """
@@ -85,7 +67,7 @@ class TrackerNode(Node):
         """
         sources = kwargs.pop('param_sources', None)
         super().__init__('tracker', **kwargs)
-        self._values: dict[str, Any] = declare_tracker_parameters(self, sources)
+        self._values: dict[str, Any] = declare_parameters(self, sources, PARAMS, check_param)
         self._start_bias = self._read_bias_file()
         try:
             self._tracker = PlanarTracker(self._core_config(self._values), self._start_bias)
@@ -174,10 +156,9 @@ class TrackerNode(Node):
             return QoSProfile(history=QoSHistoryPolicy.KEEP_ALL,
                               reliability=QoSReliabilityPolicy.RELIABLE,
                               durability=QoSDurabilityPolicy.VOLATILE)
-        qos = QoSProfile(**{k: getattr(qos_profile_sensor_data, k)
-                            for k in ('history', 'reliability', 'durability')},
-                         depth=self._values['imu_depth'])
-        return qos
+        return QoSProfile(**{k: getattr(qos_profile_sensor_data, k)
+                             for k in ('history', 'reliability', 'durability')},
+                          depth=self._values['imu_depth'])
 
     def _take_values(self) -> None:
         """Copy the parameters the per-sample path reads into attributes (no dict look-ups)."""

@@ -1,15 +1,12 @@
 """
 Where :class:`~imu_planar_odom.core.covariance.OdometryCovariance` goes in ``nav_msgs/Odometry``.
 
-The pose covariance is row-major 6x6 over (x, y, z, roll, pitch, yaw) in the odom frame, the
-twist covariance over (vx, vy, vz, wx, wy, wz) in base_link. The planar estimate fills the
-(x, y, yaw) and (v, v_left, yaw rate) blocks; z, roll, pitch, vz, wx and wy are unobserved
-(:data:`~imu_planar_odom.core.covariance.UNOBSERVED_VARIANCE`, uncorrelated).
-
-One layout, :data:`POSE_SLOTS` and :data:`TWIST_SLOTS`, for one message per sample (the node's
-:class:`~imu_planar_odom.ros.conversions.SerializedOdometry`) and for whole trajectories
-(:func:`odometry_covariances`, the bags ``track`` writes). No rclpy and no message package
-here: the arrays are numpy's.
+The pose covariance is row-major 6x6 over (x, y, z, roll, pitch, yaw) in odom, the twist
+covariance over (vx, vy, vz, wx, wy, wz) in base_link; z, roll, pitch, vz, wx and wy are
+unobserved (:data:`~imu_planar_odom.core.covariance.UNOBSERVED_VARIANCE`, uncorrelated). One
+layout, :data:`POSE_SLOTS` and :data:`TWIST_SLOTS`, for the node's messages
+(:class:`~imu_planar_odom.ros.conversions.SerializedOdometry`) and for whole trajectories
+(:func:`odometry_covariances`, the bags ``track`` writes); numpy only, no rclpy.
 """
 
 from __future__ import annotations
@@ -28,30 +25,12 @@ TWIST_SLOTS = {'v_v': (0,), 'v_vl': (1, 6), 'vl_vl': (7,), 'v_w': (5, 30), 'vl_w
 #: The diagonal slots of z, roll, pitch (pose) and of vz, wx, wy (twist): unobserved.
 UNOBSERVED_SLOTS = (14, 21, 28)
 
-_POSE = tuple((name, at) for name, where in POSE_SLOTS.items() for at in where)
-_TWIST = tuple((name, at) for name, where in TWIST_SLOTS.items() for at in where)
-
-
-def write_covariances(cov: OdometryCovariance, pose: np.ndarray, twist: np.ndarray) -> None:
-    """
-    Write the pose and twist blocks of ``cov`` into 36-slot covariances, in place.
-
-    The other slots (unobserved variances, zero correlations) are left as they are: they are
-    constant, set once (:func:`odometry_covariances`), so a message can be reused per sample.
-
-    :param cov: one sample's covariance (float fields), or N samples' ((N,) fields).
-    :param pose: a message's ``pose.covariance`` (36 floats), or an (N, 36) array; ``twist``
-        likewise.
-    """
-    for target, slots in ((pose, _POSE), (twist, _TWIST)):
-        for name, at in slots:
-            target[..., at] = getattr(cov, name)
-
 
 def odometry_covariances(cov: OdometryCovariance) -> tuple[np.ndarray, np.ndarray]:
     """
     Return the full row-major Odometry pose and twist covariances of ``cov``.
 
+    :param cov: one sample's covariance (float fields), or N samples' ((N,) fields).
     :returns: (pose, twist), shape (36,) for a float ``cov``, (N, 36) for arrays.
     """
     shape = np.shape(np.asarray(cov.x_x))
@@ -59,7 +38,10 @@ def odometry_covariances(cov: OdometryCovariance) -> tuple[np.ndarray, np.ndarra
     twist = np.zeros(shape + (36,))
     pose[..., UNOBSERVED_SLOTS] = UNOBSERVED_VARIANCE
     twist[..., UNOBSERVED_SLOTS] = UNOBSERVED_VARIANCE
-    write_covariances(cov, pose, twist)
+    for target, slots in ((pose, POSE_SLOTS), (twist, TWIST_SLOTS)):
+        for name, where in slots.items():
+            for at in where:
+                target[..., at] = getattr(cov, name)
     return pose, twist
 
 

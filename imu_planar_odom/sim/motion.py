@@ -1,17 +1,12 @@
 """
 Synthetic planar motion with exact ground truth, and an ideal sampler for tests.
 
-A motion is a body speed v(t) (m/s, along base_link +x) and a yaw rate w(t) (rad/s about +z),
-functions of the time since the motion starts. The phone lies face-up with ``forward_axis``
-pointing forward; it reads specific force ``a_fwd = dv/dt`` forward, ``a_left = v·w``
-(centripetal) leftwards, +g on z, and w on z. Speeds are sums of raised-cosine steps
-(:class:`SpeedProfile`), whose distance has a closed form, so a track laid out as straights and
-arcs (:class:`TrackLayout`, curvature over arc length) gives the yaw rate ``w = κ(s(t))·v(t)``
-exactly. Ground truth is integrated on a grid ``oversample`` times finer than the samples with
-the trapezoid rule, exact to far below the discretisation error of the algorithms.
-
-:func:`simulate` is the ideal sampler (one clock, constant biases, Gaussian noise) that unit
-tests use; :mod:`imu_planar_odom.sim.phone` samples the same motions the way a phone does.
+A :class:`Motion` is a body speed v(t) (m/s, along base_link +x) and a yaw rate w(t) (rad/s
+about +z) of the time since the motion starts: speeds as raised-cosine steps
+(:class:`SpeedProfile`), tracks as straights and arcs (:class:`TrackLayout`). :func:`truth_at`
+integrates its ground truth; :func:`simulate` is the ideal sampler (one clock, constant biases,
+Gaussian noise) that unit tests use, and :mod:`imu_planar_odom.sim.phone` samples the same
+motions the way a phone does. The model: docs/simulator.md, *Scenarios*.
 """
 
 from __future__ import annotations
@@ -133,6 +128,12 @@ class SpeedProfile:
                    np.zeros_like(t))
 
 
+def trapezoid(v_max: float, t_up: float, t_cruise: float, t_down: float) -> SpeedProfile:
+    """Return a smooth start to ``v_max`` (m/s) in ``t_up`` s, ``t_cruise`` s at it, a stop."""
+    end = t_up + t_cruise
+    return SpeedProfile(((0.0, t_up, v_max), (end, end + t_down, -v_max)))
+
+
 def run_profile(v_max: float, distance: float, t_up: float, t_down: float) -> SpeedProfile:
     """
     Return a start from rest to ``v_max`` (m/s) in ``t_up`` s, a cruise, and a stop in ``t_down``.
@@ -144,8 +145,7 @@ def run_profile(v_max: float, distance: float, t_up: float, t_down: float) -> Sp
     if cruise < 0.0:
         raise ValueError(f'{distance:g} m is too short for ramps of {t_up:g} s and {t_down:g} s '
                          f'at {v_max:g} m/s')
-    return SpeedProfile(((0.0, t_up, v_max),
-                         (t_up + cruise, t_up + cruise + t_down, -v_max)))
+    return trapezoid(v_max, t_up, cruise, t_down)
 
 
 @dataclass(frozen=True)
@@ -176,23 +176,10 @@ class TrackLayout:
                       lambda t: self.curvature(profile.distance(t)) * profile.speed(t))
 
 
-def trapezoid_speed(v_max: float, t_ramp: float, t_cruise: float) -> tuple[ProfileFn, ProfileFn,
-                                                                           float]:
-    """
-    Return (v(t), dv/dt, duration): smooth start to ``v_max`` (m/s), cruise, smooth stop.
-
-    :param t_ramp: length of each ramp, s.
-    :param t_cruise: time at ``v_max``, s.
-    """
-    t1, t2 = t_ramp, t_ramp + t_cruise
-    profile = SpeedProfile(((0.0, t1, v_max), (t2, t2 + t_ramp, -v_max)))
-    return profile.speed, profile.accel, profile.duration
-
-
 def straight(v_max: float = 0.5, t_ramp: float = 1.0, t_cruise: float = 3.0) -> Motion:
     """Return a straight run along the forward axis: start, cruise at ``v_max`` m/s, stop."""
-    speed, accel, dur = trapezoid_speed(v_max, t_ramp, t_cruise)
-    return Motion('straight', dur, speed, accel, lambda t: np.zeros_like(t))
+    p = trapezoid(v_max, t_ramp, t_cruise, t_ramp)
+    return Motion('straight', p.duration, p.speed, p.accel, lambda t: np.zeros_like(t))
 
 
 def circle(radius: float = 0.22, v_max: float = 1.0, turns: float = 10.0, t_ramp: float = 1.0,
@@ -203,10 +190,9 @@ def circle(radius: float = 0.22, v_max: float = 1.0, turns: float = 10.0, t_ramp
     :param turns: full turns at cruise speed ``v_max`` (m/s), besides the ramps.
     :param left: counter-clockwise seen from above (w_z > 0) when true.
     """
-    t_cruise = turns * 2.0 * math.pi * radius / v_max
-    speed, accel, dur = trapezoid_speed(v_max, t_ramp, t_cruise)
+    p = trapezoid(v_max, t_ramp, turns * 2.0 * math.pi * radius / v_max, t_ramp)
     sign = 1.0 if left else -1.0
-    return Motion('circle', dur, speed, accel, lambda t: sign * speed(t) / radius)
+    return Motion('circle', p.duration, p.speed, p.accel, lambda t: sign * p.speed(t) / radius)
 
 
 def wheel(radius: float = 0.22, v_max: float = 1.0, turns: int = 10) -> Motion:
@@ -239,7 +225,7 @@ def loop(side: float = 1.0, v_max: float = 0.4, corner_s: float = 1.5) -> Motion
     # starts after half a side, then k more turns and sides: the loop closes by symmetry.
     starts = [t_ramp * 0.5 + t_side * 0.5 + k * (t_side + corner_s) for k in range(4)]
     t_cruise = starts[-1] + corner_s + t_side * 0.5 - t_ramp * 0.5 - t_ramp
-    speed, accel, dur = trapezoid_speed(v_max, t_ramp, t_cruise)
+    p = trapezoid(v_max, t_ramp, t_cruise, t_ramp)
 
     def yaw_rate(t: np.ndarray) -> np.ndarray:
         w = np.zeros_like(t)
@@ -247,7 +233,7 @@ def loop(side: float = 1.0, v_max: float = 0.4, corner_s: float = 1.5) -> Motion
             w += (math.pi / 2.0) * _ramp_rate(t, t0, t0 + corner_s)
         return w
 
-    return Motion('loop', dur, speed, accel, yaw_rate)
+    return Motion('loop', p.duration, p.speed, p.accel, yaw_rate)
 
 
 def lego_inner_layout(radius: float = 0.4, waist_deg: float = 22.5) -> TrackLayout:

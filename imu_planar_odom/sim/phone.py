@@ -1,26 +1,10 @@
 """
 A phone's inertial sensors reading a motion: the iPhone 4 error model of the paper's Table 1.
 
-The accelerometer (LIS331DLH) and the gyroscope (L3G4200D) each sample on a clock of their own
-(the gyroscope's first sample :attr:`PhoneModel.gyro_clock_offset_s` after the accelerometer's,
-as on phones), and each reading goes through, in this order:
-
-1. the ideal reading of the motion at the sample's time (:func:`~.motion.ideal_readings`):
-   a_fwd, a_left (centripetal) and +g on z, w on z; body axes mapped to the phone's by
-   ``forward_axis``;
-2. ``tilt_shift_g``: an extra forward specific force of that many g from the motion start on
-   (a slightly tilted track: the rest before the motion cannot see it);
-3. a constant bias per axis (fixed per scenario, :mod:`.scenarios`);
-4. white Gaussian noise from the seeded generator;
-5. range clipping (±2 g, ±2000 °/s) and quantisation to the sensor's digit (1 mg,
-   70 m°/s).
-
-Timing: the sample k of a sensor is taken at ``k/rate`` (plus its clock offset: the
-accelerometer's first sample comes half a period and 1 ms after the recording start) moved by
-a uniform random ``±jitter`` of the period, and stamped with that time exactly (irregular
-sampling, honest stamps); a fraction ``drop`` of each sensor's samples is then removed at
-random (never the first or the last). The accelerometer runs a little past the gyroscope's
-last sample, so the merged recording keeps every gyroscope sample.
+:func:`read_motion` samples a :class:`~.motion.Motion` with the accelerometer (LIS331DLH) and
+the gyroscope (L3G4200D) of a :class:`PhoneModel`, each on a clock of its own, under a
+:class:`Sampling`. The error model, applied in order, and the timing: docs/simulator.md,
+*Error model* and *Timing*.
 """
 
 from __future__ import annotations
@@ -141,7 +125,7 @@ def read_motion(motion: Motion, model: PhoneModel, sampling: Sampling) -> PhoneS
     Return the accelerometer and gyroscope streams a phone records of ``motion``.
 
     The phone rests for ``sampling.rest_s`` s, moves, and rests ``rest_after_s`` s; see the
-    module docstring for the error model. Deterministic for a given ``sampling.seed``.
+    docs/simulator.md for the error model. Deterministic for a given ``sampling.seed``.
     """
     if not 0.0 <= sampling.jitter < 0.5 or not 0.0 <= sampling.drop < 0.5:
         raise ValueError(f'jitter and drop must lie in [0, 0.5), got {sampling.jitter:g} and '

@@ -1,22 +1,15 @@
 """
 PNG figures in the style of Umek & Kos, figures 4-9, for our planar trajectories.
 
-* :func:`plot_bias_speed` - fig. 4: forward speed with the accelerometer bias compensated, not
-  compensated and over-compensated;
-* :func:`plot_speed` - fig. 5: speed over time;
-* :func:`plot_heading` - fig. 6: heading in degrees, modulo 360;
-* :func:`plot_path_length` - fig. 7: cumulative path length over time;
-* :func:`plot_trajectory` - fig. 8: the path in the odom x-y plane;
-* :func:`plot_wheel` - fig. 9: the bicycle-wheel circles, optionally with a fitted circle;
-* :func:`plot_recording` - figs. 5-8 of one recording into a folder (``track --plot DIR``).
-
-Frames: positions and heading are those of ``base_link`` in ``odom`` (ROS REP 103: x forward,
-y left, z up, yaw counter-clockwise from odom x); the speed is along base_link x, which is the
-phone's Y axis in the paper. Time axes count seconds from the earliest first stamp of all the
-curves in one figure.
-
-matplotlib is imported on first use with the non-interactive Agg backend, so plotting works on
-a headless robot or CI machine.
+Fig. 4 (:func:`plot_bias_speed`): forward speed with the bias compensated, not and twice;
+figs. 5-8: speed, heading modulo 360, path length and the odom x-y path (:func:`plot_speed`,
+:func:`plot_heading`, :func:`plot_path_length`, :func:`plot_trajectory`; all four for one
+recording: :func:`plot_recording`, ``track --plot DIR``); fig. 9: the wheel's circles
+(:func:`plot_wheel`). Positions and heading are base_link's in odom (REP-103), the speed is
+along base_link x; time axes count seconds from the earliest first stamp in the figure.
+Each of these draws one figure titled ``title``, writes it to ``path`` as PNG and returns
+``path``. matplotlib is imported on first use, on the non-interactive Agg backend (headless
+machines).
 """
 
 from __future__ import annotations
@@ -188,9 +181,6 @@ def plot_trajectory(tracks: Sequence[Track], path: Path, title: str) -> Path:
     The start is marked '+' at the odom origin, each track's end with a dot of its colour.
 
     :param tracks: the curves; ``x`` and ``y`` of base_link in odom, m.
-    :param path: the PNG to write.
-    :param title: the figure title.
-    :returns: ``path``.
     """
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=XY_FIGSIZE)
@@ -206,14 +196,7 @@ def plot_trajectory(tracks: Sequence[Track], path: Path, title: str) -> Path:
 
 
 def plot_speed(tracks: Sequence[Track], path: Path, title: str) -> Path:
-    """
-    Draw the speed along base_link x over time (paper fig. 5); tracks without ``v`` are skipped.
-
-    :param tracks: the curves; ``v`` in m/s.
-    :param path: the PNG to write.
-    :param title: the figure title.
-    :returns: ``path``.
-    """
+    """Draw the speed ``v`` along base_link x, m/s, over time (fig. 5); tracks without it skip."""
     fig, ax = _time_series(tracks, 'v', zero_line=True)
     return _finish(fig, ax, path, title, TIME_LABEL, 'speed v along base_link x [m/s]')
 
@@ -226,9 +209,6 @@ def plot_heading(tracks: Sequence[Track], path: Path, title: str) -> Path:
     drawn; tracks without ``yaw`` are skipped.
 
     :param tracks: the curves; ``yaw`` of base_link in odom, rad.
-    :param path: the PNG to write.
-    :param title: the figure title.
-    :returns: ``path``.
     """
     plt = _pyplot()
     t0 = _t0_ns(tracks)
@@ -245,14 +225,7 @@ def plot_heading(tracks: Sequence[Track], path: Path, title: str) -> Path:
 
 
 def plot_path_length(tracks: Sequence[Track], path: Path, title: str) -> Path:
-    """
-    Draw the cumulative path length over time (paper fig. 7); tracks without ``d`` are skipped.
-
-    :param tracks: the curves; ``d`` in m.
-    :param path: the PNG to write.
-    :param title: the figure title.
-    :returns: ``path``.
-    """
+    """Draw the cumulative path length ``d``, m, over time (fig. 7); tracks without it skip."""
     fig, ax = _time_series(tracks, 'd')
     ax.set_ylim(bottom=0.0)
     return _finish(fig, ax, path, title, TIME_LABEL, 'path length d [m]')
@@ -269,11 +242,8 @@ def plot_bias_speed(stamp_ns: np.ndarray, speeds: Sequence[tuple[str, np.ndarray
 
     :param stamp_ns: (N,) stamps, ns.
     :param speeds: ``(label, (N,) speed along base_link x in m/s)`` pairs.
-    :param path: the PNG to write.
-    :param title: the figure title.
     :param t0_ns: the time origin, ns (default: the first stamp), e.g. the recording's first
         sample so the axis matches figs. 5-7.
-    :returns: ``path``.
     """
     plt = _pyplot()
     stamp = np.asarray(stamp_ns)
@@ -295,11 +265,8 @@ def plot_wheel(track: Track, truth: Track | None, path: Path, title: str,
 
     :param track: the computed trajectory; ``x``, ``y`` of base_link in odom, m.
     :param truth: the true trajectory, drawn dotted (``None``: none).
-    :param path: the PNG to write.
-    :param title: the figure title.
     :param circle: ``(cx, cy, r)`` of a circle fitted to ``track``, m in odom: drawn dashed, its
         centre as 'x', the radius in cm in the legend (``None``: none).
-    :returns: ``path``.
     """
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=XY_FIGSIZE)

@@ -1,14 +1,8 @@
 """
 How the phone readers' cells become numbers, and the messages of those that do not.
 
-A numeric column is described by a :class:`Number` (:data:`to_float`, :data:`to_reading`,
-:data:`to_int`, ...): numpy parses it (:func:`~.table.read_columns`), and :meth:`Number.fits`
-tells whether the parsed column passes. When it does not, or numpy refuses a cell,
-:func:`check_cells` goes through the column's cells as the file writes them and raises at the
-first bad one, naming its file, line and column. A cell is a number as Python writes one: ASCII
-digits (an underscore between two of them is read as grouping) with an optional sign, point
-and exponent, blanks around it; the file's decimal comma is read as a point and a Unicode minus
-sign (U+2212, as some locales write it) as ``-``.
+A :class:`Number` says what a numeric column's cells must be; :func:`check_cells` raises at the
+first cell that is not, naming its file, line and column. See docs/recordings.md, *Reading*.
 """
 
 from __future__ import annotations

@@ -1,11 +1,8 @@
 """
 A phone export's CSV file: its dialect (separator, decimal mark) and header, read by a probe.
 
-:func:`probe` reads a file's header and first data row: the separator (comma, semicolon or tab)
-is guessed from the header line, the decimal mark (point or comma) from the first data row.
-The readers find their columns in the header (:meth:`Probe.index`) and then read the rows
-(:func:`~imu_planar_odom.io.phone_csv.table.read_columns`). Small metadata files are read whole
-(:func:`read_small`).
+:func:`probe` reads a file's header and first data row; :func:`read_small` reads a small
+metadata file whole. See docs/recordings.md, *Reading*.
 """
 
 from __future__ import annotations
@@ -101,6 +98,11 @@ def sniff_separator(line: str) -> str:
     return SEPARATORS[counts.index(best)] if best > 0 else ','
 
 
+def blank(row: list[str]) -> bool:
+    """Return True for a record without data: no cell, or one blank cell."""
+    return not row or (len(row) == 1 and not row[0].strip())
+
+
 def csv_rows(lines: Iterable[str], sep: str, label: str,
              first_line: int = 1) -> Iterator[tuple[int, list[str]]]:
     """
@@ -125,7 +127,7 @@ def csv_rows(lines: Iterable[str], sep: str, label: str,
                              'export', first_line + reader.line_num - 1) from err
         start = prev + first_line
         prev = reader.line_num
-        if not row or (len(row) == 1 and not row[0].strip()):
+        if blank(row):
             continue
         yield start, row
 

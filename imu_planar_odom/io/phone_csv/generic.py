@@ -1,11 +1,7 @@
 """
-Generic CSV: one file, columns named by the caller, units given by the caller.
+Generic CSV: one file, its columns and units named by the caller.
 
-``columns`` maps ``t, ax, ay, az, gx, gy, gz`` to header names. Accelerometer and gyroscope
-share the time column. Values must already be in the ROS convention (face-up z = +1 g); the
-units ``g``/``m/s2``, ``rad/s``/``deg/s`` and ``s``/``ms``/``us``/``ns`` are converted. Times
-from 2000-01-01 on are taken as UTC epoch times; smaller ones as relative, anchored at
-``start_time_ns`` or else the file's modification time.
+See docs/recordings.md, *Generic CSV*.
 """
 
 from __future__ import annotations
@@ -15,22 +11,16 @@ from collections.abc import Sequence
 from imu_planar_odom.io.errors import InputError, MultipleRecordingsError
 from imu_planar_odom.io.phone_csv.cells import to_float, to_int, to_reading
 from imu_planar_odom.io.phone_csv.dialect import header_summary, Probe
-from imu_planar_odom.io.phone_csv.merge import build_recording, make_stream, to_stamps
+from imu_planar_odom.io.phone_csv.merge import (Anchor, build_recording, fallback_anchor,
+                                                make_stream, to_stamps)
 from imu_planar_odom.io.phone_csv.options import (
     ACCEL_UNITS, GENERIC_KEYS, GYRO_UNITS, ReadOptions, TIME_UNITS)
 from imu_planar_odom.io.phone_csv.table import ProgressMeter, read_columns
-from imu_planar_odom.io.phone_csv.timebase import fallback_anchor
 from imu_planar_odom.io.recording import ImuRecording
 import numpy as np
 
 #: 2000-01-01T00:00Z in epoch ns: earlier first stamps are taken as relative times.
 EPOCH_MIN_NS = 946_684_800 * 1_000_000_000
-
-
-def _has_all(p: Probe, names: Sequence[str]) -> bool:
-    """Return True when the header holds every name (case-insensitive)."""
-    header = {h.lower() for h in p.header}
-    return all(n.lower() in header for n in names)
 
 
 def read(probes: Sequence[Probe], opts: ReadOptions, meter: ProgressMeter) -> ImuRecording:
@@ -44,7 +34,7 @@ def read(probes: Sequence[Probe], opts: ReadOptions, meter: ProgressMeter) -> Im
     :raises MultipleRecordingsError: several files hold every mapped column.
     """
     names = [opts.columns[k] for k in GENERIC_KEYS]
-    fits = [p for p in probes if _has_all(p, names)]
+    fits = [p for p in probes if {n.lower() for n in names} <= {h.lower() for h in p.header}]
     if len(fits) > 1:
         raise MultipleRecordingsError(fits[0].label, f'{len(fits)} files hold the mapped '
                                       f'columns: {[p.label for p in fits]}. The generic format '
@@ -61,27 +51,24 @@ def read(probes: Sequence[Probe], opts: ReadOptions, meter: ProgressMeter) -> Im
     wanted = {i: to_reading for k, i in idx.items() if k != 't'}
     wanted[idx['t']] = to_int if opts.time_unit == 'ns' else to_float
     cols = read_columns(p, wanted, meter)
-    t = cols.values[idx['t']]
+    t, column = cols.values[idx['t']], p.header[idx['t']]
     per = TIME_UNITS[opts.time_unit]
-    notes: list[str] = []
     if t.shape[0] and float(t[0]) * per >= EPOCH_MIN_NS:
-        anchor_ns, anchor = 0, (f'absolute UTC stamps from column {p.header[idx["t"]]!r} '
-                                f'({opts.time_unit} since the epoch)')
+        anchor = Anchor(0, f'absolute UTC stamps from column {column!r} '
+                        f'({opts.time_unit} since the epoch)')
     else:
-        a = fallback_anchor(opts.start_time_ns, p.source,
-                            f'relative time in column {p.header[idx["t"]]!r} ({opts.time_unit})')
-        anchor_ns, anchor = a.ns, a.description
-    column = p.header[idx['t']]
-    stamp = to_stamps(anchor_ns, t, per, cols.lines, p.label, column, opts.time_unit)
+        anchor = fallback_anchor(opts.start_time_ns, p.source,
+                                 f'relative time in column {column!r} ({opts.time_unit})')
+    stamp = to_stamps(anchor.ns, t, per, cols.lines, p.label, column, opts.time_unit)
     acc = np.column_stack([cols.values[idx[k]] for k in ('ax', 'ay', 'az')])
     gyr = np.column_stack([cols.values[idx[k]] for k in ('gx', 'gy', 'gz')])
     acc = acc * ACCEL_UNITS[opts.accel_unit]
     gyr = gyr * GYRO_UNITS[opts.gyro_unit]
-    notes.append(f'generic mapping {dict(opts.columns)}; accel in {opts.accel_unit}, gyro in '
-                 f'{opts.gyro_unit}, time in {opts.time_unit}; values taken in the ROS '
-                 'convention as written')
+    notes = [f'generic mapping {dict(opts.columns)}; accel in {opts.accel_unit}, gyro in '
+             f'{opts.gyro_unit}, time in {opts.time_unit}; values taken in the ROS '
+             'convention as written']
     accel = make_stream('accelerometer', p.label, t, stamp, acc, cols.lines, column,
                         opts.time_unit, cols.notes)
     gyro = make_stream('gyroscope', p.label, t, stamp, gyr, cols.lines, column, opts.time_unit,
                        cols.notes)
-    return build_recording('generic', accel, gyro, anchor, [p.label], notes)
+    return build_recording('generic', accel, gyro, anchor.description, [p.label], notes)

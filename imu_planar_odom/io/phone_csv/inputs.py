@@ -1,12 +1,8 @@
 """
 Expand what the caller passed (an export folder, a zip of it, or CSV files) into CSV sources.
 
-Each :class:`Source` knows how to open itself as text, how to name itself in error messages
-(``export.zip/Accelerometer.csv`` for a zip member) and which recording folder it sits in
-(:attr:`Source.group`), so a folder holding several recordings can be refused. A file the OS
-cannot read (permissions, I/O error), a ``.zip`` that is not a readable zip, a zip member whose
-data is corrupted, and a rosbag2 bag given where a phone export is expected are refused with an
-:class:`InputError` naming the file.
+A :class:`Source` opens itself and names itself in messages (``export.zip/Accelerometer.csv``
+for a zip member). What is refused: docs/recordings.md, *Choosing the files*.
 """
 
 from __future__ import annotations
@@ -71,16 +67,8 @@ class Source:
         """
         Open the file as text with universal newlines kept for the csv module.
 
-        :raises InputError: the OS cannot read the file, or a zip member's data is corrupted
-            (bad CRC, bad compressed data).
+        :raises InputError: as :meth:`open_bytes`.
         """
-        if self.member is None:
-            try:
-                with open(self.path, encoding=ENCODING, newline='') as f:
-                    yield f
-            except OSError as err:
-                raise _unreadable(self.label, err) from err
-            return
         with self.open_bytes() as raw:
             yield io.TextIOWrapper(raw, encoding=ENCODING, newline='')
 

@@ -1,14 +1,8 @@
 """
 MATLAB Mobile logs saved as CSV: one file per sensor, header ``timestamp,X,Y,Z``.
 
-``timestamp`` is ms since the epoch; the timetable export writes ``Timestamp`` strings such as
-``25-Nov-2025 12:07:58.679`` instead, with no time zone (taken as UTC, and ``time_base`` says
-so). Values are m/s² (with gravity) and rad/s in the ROS convention. Accelerometer and
-gyroscope share the header, so they are told apart by file name (``acceleration``/``accel``
-versus ``angularvelocity``/``gyroscope``/``gyro``) and the name is confirmed by the values: an
-accelerometer with gravity has a mean norm near 9.8 m/s², a gyroscope far below. A name the
-values contradict is an error; a file whose name says neither is classified by its values.
-Magnetic field, orientation and position files are ignored.
+The sensor is told by the file name, confirmed by the values. See docs/recordings.md, *MATLAB
+Mobile*.
 """
 
 from __future__ import annotations

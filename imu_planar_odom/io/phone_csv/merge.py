@@ -1,36 +1,23 @@
 """
 Put the accelerometer and the gyroscope, sampled on different clocks, onto one time base.
 
-Choice: the output is on the **gyroscope's stamps**; the accelerometer is linearly interpolated
-onto them and only the time span both sensors cover is kept. The gyroscope is integrated once
-into heading, the quantity a planar tracker is most sensitive to, so its samples are passed on
-unaltered (an interpolated rate would smooth turns and shift their timing); the accelerometer is
-integrated twice and is already low-pass filtered in practice, so linear interpolation between
-samples 10-20 ms apart changes it far less than its noise. Keeping only the overlap avoids
-extrapolating either sensor.
-
-Gyroscope stamps inside a hole of the accelerometer (a step longer than :data:`GAP_FACTOR`
-median periods) are dropped instead of interpolated across, so the hole stays a gap.
-
-Before merging each stream is checked: every stamp must lie between 1970 and 2038
-(:data:`~imu_planar_odom.io.recording.MAX_STAMP_NS`, what a bag's ``builtin_interfaces/Time``
-holds), time must not go backwards (an :class:`InputError` at the file and line, with the values
-and their unit), and exact duplicate stamps are dropped (keeping the first) and counted in the
-notes.
-
-The rule is one function, :func:`merge_onto_gyro`, on arrays. ``csv2bag`` applies it to whole
-streams (:func:`build_recording`); the phone bridge, whose samples arrive in bursts, to the
-window it has buffered (:class:`StreamingMerger`).
+One rule, :func:`merge_onto_gyro`: the output is on the gyroscope's stamps, the accelerometer
+linearly interpolated onto them, only the overlap kept and gyroscope stamps inside a hole of
+the accelerometer dropped. ``csv2bag`` applies it to whole streams (:func:`build_recording`),
+checked first (:func:`make_stream`); the phone bridge to the window it has buffered
+(:mod:`imu_planar_odom.bridge.live_merge`). Relative times are made absolute by an
+:class:`Anchor`, which carries a sentence for :attr:`ImuRecording.time_base`. Why, and the
+checks: docs/recordings.md, *Time base*.
 """
 
 from __future__ import annotations
 
-from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from datetime import datetime, timezone
 
 from imu_planar_odom.io.errors import InputError
-from imu_planar_odom.io.phone_csv.timebase import format_utc
+from imu_planar_odom.io.phone_csv.inputs import Source
 from imu_planar_odom.io.recording import (find_gaps, GAP_FACTOR, gap_stats, ImuRecording,
                                           MAX_STAMP_NS)
 import numpy as np
@@ -71,10 +58,50 @@ class Stream:
     duplicates: int = 0
     notes: tuple[str, ...] = ()
 
-    def scaled(self, factor: float) -> Stream:
-        """Return the same stream with its values multiplied by ``factor`` (sign, unit)."""
-        return Stream(self.sensor, self.label, self.stamp_ns, self.values * factor,
-                      self.duplicates, self.notes)
+
+@dataclass(frozen=True)
+class Anchor:
+    """
+    UTC epoch time of an export's relative time 0.
+
+    :param ns: UTC epoch nanoseconds of relative time 0.
+    :param description: how it was found, as a clause for ``time_base``.
+    """
+
+    ns: int
+    description: str
+
+
+def format_utc(ns: int, digits: int = 3) -> str:
+    """
+    Return UTC epoch nanoseconds as ISO 8601, e.g. ``2025-06-29T18:54:56.123Z``.
+
+    A time no ``datetime`` holds (before year 1 or after 9999) is written as ``out of range``.
+
+    :param digits: decimals of the seconds, truncated: 3 (ms) to 9 (ns).
+    """
+    try:
+        dt = datetime.fromtimestamp(ns // 1_000_000_000, tz=timezone.utc)
+    except (OverflowError, OSError, ValueError):
+        return 'out of range'
+    frac = (ns % 1_000_000_000) // 10 ** (9 - digits)
+    return dt.strftime('%Y-%m-%dT%H:%M:%S') + f'.{frac:0{digits}d}Z'
+
+
+def fallback_anchor(start_time_ns: int | None, source: Source, what: str) -> Anchor:
+    """
+    Return the anchor for an export without an absolute start.
+
+    :param start_time_ns: the caller's start time, UTC epoch ns, or ``None``.
+    :param source: the file whose modification time is used when ``start_time_ns`` is None.
+    :param what: the relative clock, e.g. ``'phyphox time (s since start)'``.
+    """
+    if start_time_ns is not None:
+        return Anchor(int(start_time_ns), f'{what} anchored at the given start time '
+                      f'{format_utc(int(start_time_ns))} (the export gives no absolute start)')
+    return Anchor(int(source.mtime_ns), f'{what} anchored at the modification time of '
+                  f'{source.label} ({format_utc(int(source.mtime_ns))}), since the export '
+                  'gives no absolute start and no start time was given')
 
 
 def _fmt(v: float | int) -> str:
@@ -82,27 +109,6 @@ def _fmt(v: float | int) -> str:
     if isinstance(v, (int, np.integer)):
         return str(int(v))
     return f'{float(v):.12g}'
-
-
-def check_increasing(t: np.ndarray, lines: np.ndarray, label: str, column: str,
-                     unit: str) -> None:
-    """
-    Raise InputError at the first row whose time is smaller than the previous row's.
-
-    :param t: the times as written in the file (before anchoring).
-    :param lines: 1-based line of each row.
-    :param label: the file, for the message.
-    :param column: the time column's header.
-    :param unit: the unit of ``t``, e.g. ``'s'`` or ``'ms since the epoch'``.
-    """
-    if t.shape[0] < 2:
-        return
-    back = np.flatnonzero(t[1:] < t[:-1])
-    if back.size:
-        i = int(back[0]) + 1
-        raise InputError(label, f'time goes backwards in column {column!r}: {_fmt(t[i])} {unit} '
-                         f'after {_fmt(t[i - 1])} {unit} on line {int(lines[i - 1])}; expected '
-                         'non-decreasing times', int(lines[i]))
 
 
 def _when(ns: float | int) -> str:
@@ -176,10 +182,16 @@ def make_stream(sensor: str, label: str, t: np.ndarray, stamp_ns: np.ndarray,
     :param unit: the unit of ``t``.
     :param notes: what reading the file dropped
         (:attr:`~imu_planar_odom.io.phone_csv.table.Columns.notes`).
-    :raises InputError: a stamp outside 1970..2038, or time goes backwards.
+    :raises InputError: a stamp outside 1970..2038, or time goes backwards (a time smaller
+        than the previous row's).
     """
     check_stamp_range(stamp_ns, t, lines, label, column, unit)
-    check_increasing(t, lines, label, column, unit)
+    back = np.flatnonzero(t[1:] < t[:-1])
+    if back.size:
+        i = int(back[0]) + 1
+        raise InputError(label, f'time goes backwards in column {column!r}: {_fmt(t[i])} {unit} '
+                         f'after {_fmt(t[i - 1])} {unit} on line {int(lines[i - 1])}; expected '
+                         'non-decreasing times', int(lines[i]))
     keep = np.ones(stamp_ns.shape[0], dtype=bool)
     keep[1:] = stamp_ns[1:] != stamp_ns[:-1]
     dup = int(keep.size - np.count_nonzero(keep))
@@ -270,9 +282,9 @@ def merge_onto_gyro(accel: Stream, gyro_ns: np.ndarray,
     Return which gyroscope stamps are kept and the accelerometer interpolated at them.
 
     The one merge rule of :func:`build_recording` and of the live merge
-    (:class:`StreamingMerger`): a gyroscope stamp is kept when
-    it lies inside the accelerometer's span and not strictly inside one of its holes (a step
-    longer than :data:`GAP_FACTOR` times the accelerometer's median period).
+    (:mod:`~imu_planar_odom.bridge.live_merge`): a gyroscope stamp is kept when it lies inside
+    the accelerometer's span and not strictly inside one of its holes (a step longer than
+    :data:`GAP_FACTOR` times the accelerometer's median period).
 
     :param accel: the accelerometer, m/s² (phone frame).
     :param gyro_ns: (N,) int64 increasing gyroscope stamps, UTC epoch ns.
@@ -324,134 +336,3 @@ def build_recording(fmt: str, accel: Stream, gyro: Stream, anchor: str,
     return ImuRecording(stamp_ns=stamp, accel=acc, gyro=gyr, source_format=fmt,
                         time_base=time_base, sources=tuple(dict.fromkeys(sources)),
                         notes=tuple(out))
-
-
-#: Accelerometer steps the median period is taken over.
-PERIOD_HISTORY = 101
-
-
-@dataclass
-class MergeCounters:
-    """What the merger did with the samples it was given (mutable, one per merger)."""
-
-    accel: int = 0
-    gyro: int = 0
-    merged: int = 0
-    late: int = 0
-    before_accel: int = 0
-    in_holes: int = 0
-    out_of_order: int = 0
-
-    def as_dict(self) -> dict[str, int]:
-        """Return the counts by name."""
-        return dict(vars(self))
-
-
-@dataclass(frozen=True)
-class MergedSample:
-    """
-    One merged sample on the gyroscope's stamp.
-
-    :param stamp_ns: the gyroscope sample's stamp, phone clock, ns.
-    :param accel: specific force interpolated there, m/s², phone frame.
-    :param gyro: angular rate, rad/s, phone frame.
-    """
-
-    stamp_ns: int
-    accel: tuple[float, float, float]
-    gyro: tuple[float, float, float]
-
-
-@dataclass
-class StreamingMerger:
-    """
-    The live merge: both sensors arriving apart and in bursts, merged in stamp order.
-
-    A phone streams its two sensors apart (Sensor Logger's HTTP push, phyphox's remote access),
-    on clocks of their own and in bursts. The merger buffers both and applies
-    :func:`merge_onto_gyro` to the window it holds. A gyroscope sample is released once an
-    accelerometer sample at or after its stamp has arrived (so it is interpolated, not
-    extrapolated): the hold-back is the time to the next accelerometer sample, at most one
-    accelerometer period plus the phone's batching delay. Samples that arrive for stamps
-    already released are dropped and counted (``late``), as are gyroscope samples before the
-    first accelerometer sample (``before_accel``). The hole rule takes the median of the last
-    :data:`PERIOD_HISTORY` accelerometer steps as the accelerometer's period.
-    """
-
-    counters: MergeCounters = field(default_factory=MergeCounters)
-
-    def __post_init__(self) -> None:
-        """Start empty."""
-        self.reset()
-
-    def reset(self) -> None:
-        """Forget everything buffered (a new session, or a restart of the measurement)."""
-        self._accel_ns: list[int] = []
-        self._accel: list[tuple[float, float, float]] = []
-        self._gyro: list[tuple[int, float, float, float]] = []
-        self._steps: deque[int] = deque(maxlen=PERIOD_HISTORY)
-        self._released_ns: int | None = None
-        self._last_accel_ns: int | None = None
-        self._last_gyro_ns: int | None = None
-
-    @property
-    def waiting(self) -> int:
-        """Return the gyroscope samples buffered, waiting for an accelerometer sample."""
-        return len(self._gyro)
-
-    def add_accel(self, stamp_ns: int, x: float, y: float, z: float) -> None:
-        """Add one accelerometer sample (m/s², phone frame), in its stream's order."""
-        self.counters.accel += 1
-        last = self._last_accel_ns
-        if last is not None and stamp_ns <= last:
-            self.counters.out_of_order += 1
-            return
-        if last is not None:
-            self._steps.append(stamp_ns - last)
-        self._last_accel_ns = stamp_ns
-        self._accel_ns.append(stamp_ns)
-        self._accel.append((x, y, z))
-
-    def add_gyro(self, stamp_ns: int, x: float, y: float, z: float) -> None:
-        """Add one gyroscope sample (rad/s, phone frame), in its stream's order."""
-        self.counters.gyro += 1
-        last = self._last_gyro_ns
-        if last is not None and stamp_ns <= last:
-            self.counters.out_of_order += 1
-            return
-        if self._released_ns is not None and stamp_ns <= self._released_ns:
-            self.counters.late += 1
-            return
-        self._last_gyro_ns = stamp_ns
-        self._gyro.append((stamp_ns, x, y, z))
-
-    def pop_ready(self) -> list[MergedSample]:
-        """Return the gyroscope samples that can be merged now, in stamp order."""
-        if not self._accel or not self._gyro:
-            return []
-        first_accel, last_accel = self._accel_ns[0], self._accel_ns[-1]
-        while self._gyro and self._gyro[0][0] < first_accel and self._released_ns is None:
-            self._gyro.pop(0)
-            self.counters.before_accel += 1
-        ready = [g for g in self._gyro if g[0] <= last_accel]
-        if not ready:
-            return []
-        del self._gyro[:len(ready)]
-        acc_ns = np.asarray(self._accel_ns, dtype=np.int64)
-        stream = Stream('accelerometer', 'live', acc_ns,
-                        np.asarray(self._accel, dtype=np.float64).reshape(-1, 3))
-        g = np.asarray([r[1:] for r in ready], dtype=np.float64).reshape(-1, 3)
-        gyro_ns = np.asarray([r[0] for r in ready], dtype=np.int64)
-        period = float(np.median(self._steps)) if self._steps else None
-        mask, values = merge_onto_gyro(stream, gyro_ns, period)
-        self.counters.in_holes += int((~mask).sum())
-        out = [MergedSample(int(t), (float(a[0]), float(a[1]), float(a[2])),
-                            (float(w[0]), float(w[1]), float(w[2])))
-               for t, a, w in zip(gyro_ns[mask], values, g[mask])]
-        self.counters.merged += len(out)
-        self._released_ns = int(gyro_ns[-1])
-        # Keep the accelerometer samples the next gyroscope stamps may fall between.
-        keep = max(int(np.searchsorted(acc_ns, self._released_ns, side='right')) - 1, 0)
-        del self._accel[:keep]
-        del self._accel_ns[:keep]
-        return out

@@ -31,16 +31,7 @@ TIME_UNITS: Mapping[str, int] = {'s': 1_000_000_000, 'ms': 1_000_000, 'us': 1_00
 
 @dataclass(frozen=True)
 class ReadOptions:
-    """
-    What :func:`read_recording` was asked, validated.
-
-    :param fmt: ``'auto'`` or one of :data:`FORMATS`.
-    :param columns: generic only: keys of :data:`GENERIC_KEYS` -> header names.
-    :param accel_unit: generic only: a key of :data:`ACCEL_UNITS`.
-    :param gyro_unit: generic only: a key of :data:`GYRO_UNITS`.
-    :param time_unit: generic only: a key of :data:`TIME_UNITS`.
-    :param start_time_ns: UTC epoch ns of relative time 0 when the export gives no absolute start.
-    """
+    """What :func:`read_recording` was asked (its parameters but ``progress``), checked."""
 
     fmt: str = 'auto'
     columns: Mapping[str, str] = field(default_factory=dict)

@@ -1,19 +1,7 @@
 """
-phyphox (RWTH Aachen): quoted headers with units, time in s since the experiment start.
+phyphox (RWTH Aachen): sensor columns told apart by header, time anchored by ``meta/time.csv``.
 
-Sensors are told apart by header, never by file name: ``"Acceleration x (m/s^2)"`` (with
-gravity), ``"Linear Acceleration x (m/s^2)"`` (without), ``"Gyroscope x (rad/s)"``, and the
-newer ``"X (m/s^2)"`` / ``"X (rad/s)"`` where the unit names the sensor (an ``X (m/s^2)``
-accelerometer is taken as with gravity when its median norm is near g, else as linear).
-Accelerometer and gyroscope may share one file (each sensor column belongs to the nearest
-``Time (s)`` column before it) or come in two. All five CSV dialects are read: comma, tab or
-semicolon separators, with a decimal point or (tab/semicolon) a decimal comma.
-
-``meta/time.csv`` (columns ``event, experiment time, system time, system time text``) anchors
-the relative time: the first ``START`` event's system time (UTC epoch s) minus its experiment
-time is time 0. Without it the caller's ``start_time_ns`` or the file's modification time is
-used. A recording with only linear acceleration is accepted, with a note that it carries no
-gravity (a_z at rest ≈ 0).
+See docs/recordings.md, *phyphox*.
 """
 
 from __future__ import annotations
@@ -27,11 +15,11 @@ from imu_planar_odom.io.errors import InputError, MissingSensorError, MultipleRe
 from imu_planar_odom.io.phone_csv.cells import (Converter, parse_number, shown, to_float,
                                                 to_reading)
 from imu_planar_odom.io.phone_csv.dialect import header_summary, Probe, read_small
-from imu_planar_odom.io.phone_csv.merge import (build_recording, make_stream, median_norm,
-                                                Stream, to_stamps, WITH_G_MIN)
+from imu_planar_odom.io.phone_csv.merge import (Anchor, build_recording, fallback_anchor,
+                                                format_utc, make_stream, median_norm, Stream,
+                                                to_stamps, WITH_G_MIN)
 from imu_planar_odom.io.phone_csv.options import ReadOptions
 from imu_planar_odom.io.phone_csv.table import ProgressMeter, read_columns
-from imu_planar_odom.io.phone_csv.timebase import Anchor, fallback_anchor, format_utc
 from imu_planar_odom.io.recording import ImuRecording, MAX_STAMP_NS
 import numpy as np
 

@@ -1,14 +1,7 @@
 """
-SensorLog (iOS; Bernd Thomas): one wide CSV, units in the headers.
+SensorLog (iOS; Bernd Thomas): one wide CSV, units in the headers, a since-reboot clock.
 
-Columns used: ``accelerometerTimestamp_sinceReboot(s)``, ``accelerometerAccelerationX(G)``
-(Y, Z), ``gyroTimestamp_sinceReboot(s)``, ``gyroRotationX(rad/s)`` (Y, Z) and, when present,
-``loggingTime(txt)`` (wall clock such as ``2019-03-20 14:57:43.123 +0100``). Core Motion gives
-the acceleration in g with the opposite sign of the ROS convention (face-up reads z = -1 g), so
-all three axes are multiplied by -9.80665; the gyroscope is right-handed rad/s and unchanged.
-The since-reboot clock is anchored by the first row: its ``loggingTime`` minus its
-accelerometer timestamp is the boot time. Each row repeats the latest value of every sensor,
-so repeated stamps are dropped; rows where a sensor's cells are empty are skipped for it.
+See docs/recordings.md, *SensorLog*.
 """
 
 from __future__ import annotations
@@ -22,10 +15,10 @@ from imu_planar_odom.io.errors import InputError, MissingSensorError, MultipleRe
 from imu_planar_odom.io.phone_csv.cells import (parse_number, shown, to_float_or_nan,
                                                 to_reading_or_nan)
 from imu_planar_odom.io.phone_csv.dialect import Probe
-from imu_planar_odom.io.phone_csv.merge import build_recording, make_stream, Stream, to_stamps
+from imu_planar_odom.io.phone_csv.merge import (Anchor, build_recording, fallback_anchor,
+                                                format_utc, make_stream, Stream, to_stamps)
 from imu_planar_odom.io.phone_csv.options import ReadOptions, STANDARD_GRAVITY
 from imu_planar_odom.io.phone_csv.table import Columns, ProgressMeter, read_columns
-from imu_planar_odom.io.phone_csv.timebase import Anchor, fallback_anchor, format_utc
 from imu_planar_odom.io.recording import ImuRecording, MAX_STAMP_NS
 import numpy as np
 

@@ -1,18 +1,13 @@
 """
 Sensor Logger (Android, iOS): one CSV per sensor, header ``time,seconds_elapsed,z,y,x``.
 
-``time`` is UTC epoch ns, so the stamps are absolute. The accelerometer with gravity is
-``TotalAcceleration.csv``; without it, ``Accelerometer.csv`` (linear, no gravity) plus
-``Gravity.csv``, summed on the accelerometer's clock. ``Gyroscope.csv`` is the calibrated rate
-(``GyroscopeUncalibrated.csv`` is ignored). ``Metadata.csv`` gives ``platform`` and
-``standardisation``: un-standardised iOS accelerations have the opposite sign on all three
-axes and are flipped; Android and standardised recordings are as-is. Columns are found by
-name, so the ``z,y,x`` order needs no care.
+See docs/recordings.md, *Sensor Logger*.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 
 from imu_planar_odom.io.errors import MissingSensorError, MultipleRecordingsError
@@ -22,7 +17,6 @@ from imu_planar_odom.io.phone_csv.merge import (add_streams, build_recording, ma
                                                 median_norm, Stream, WITH_G_MIN)
 from imu_planar_odom.io.phone_csv.options import ReadOptions, STANDARD_GRAVITY
 from imu_planar_odom.io.phone_csv.table import ProgressMeter, read_columns
-from imu_planar_odom.io.phone_csv.timebase import absolute
 from imu_planar_odom.io.recording import ImuRecording
 import numpy as np
 
@@ -39,11 +33,6 @@ def classify(p: Probe) -> str | None:
     if 'platform' in h and ('recording epoch time' in h or 'standardisation' in h):
         return 'meta'
     return None
-
-
-def _stem(p: Probe) -> str:
-    """Return the lower-case file stem, e.g. ``'totalacceleration'``."""
-    return Path(p.source.name).stem.lower()
 
 
 def _metadata(p: Probe | None) -> tuple[str, bool | None]:
@@ -80,7 +69,7 @@ def read(probes: Sequence[Probe], opts: ReadOptions, meter: ProgressMeter) -> Im
     """
     by: dict[str, list[Probe]] = {}
     for p in probes:
-        by.setdefault(_stem(p), []).append(p)
+        by.setdefault(Path(p.source.name).stem.lower(), []).append(p)
     for stem in (TOTAL, ACCEL, GRAVITY, GYRO, META):
         if len(by.get(stem, ())) > 1:
             raise MultipleRecordingsError(by[stem][0].label, f'{len(by[stem])} {stem} files '
@@ -119,12 +108,12 @@ def read(probes: Sequence[Probe], opts: ReadOptions, meter: ProgressMeter) -> Im
     gyro = _read_xyz(by[GYRO][0], 'gyroscope', meter)
     sources.append(gyro.label)
     if platform == 'ios' and not standardised:
-        accel = accel.scaled(-1.0)
+        accel = replace(accel, values=accel.values * -1.0)
         assumed = ' (no standardisation field: assumed off)' if standardised is None else ''
         notes.append(f'iOS recording without standardisation{assumed}: accelerations '
                      'sign-flipped on all three axes to the ROS/Android convention')
         if with_g and median_norm(accel.values) < WITH_G_MIN:
-            accel = accel.scaled(STANDARD_GRAVITY)
+            accel = replace(accel, values=accel.values * STANDARD_GRAVITY)
             notes.append(f'accelerations had a median norm below {WITH_G_MIN} m/s², so they '
                          f'were taken as g and scaled by {STANDARD_GRAVITY}')
     elif platform == '':
@@ -133,5 +122,5 @@ def read(probes: Sequence[Probe], opts: ReadOptions, meter: ProgressMeter) -> Im
     else:
         notes.append(f'platform {platform}, standardisation {standardised}: axes as written')
     sources += [p.label for p in by.get(META, [])]
-    anchor = absolute("absolute UTC stamps from the 'time' column (epoch ns)").description
+    anchor = "absolute UTC stamps from the 'time' column (epoch ns)"
     return build_recording('sensorlogger', accel, gyro, anchor, sources, notes)

@@ -1,25 +1,10 @@
 """
 The phone readers' one CSV reader: the wanted columns of a probed file, with their lines.
 
-:func:`read_columns` reads a file (probed by :func:`~.dialect.probe`) whole, in three steps:
-
-1. *Rows.* The text after the header (a byte-order mark dropped, CR LF and lone CR read as line
-   breaks) is split into rows and each row's physical line is kept. A table without quotes
-   whose separators number its lines times the header's is one row per line, once numpy has
-   read its last column in every line. Any other table without quotes is split by counting
-   each line's separators with numpy, only the lines with another count than the header's
-   looked at one by one (blank ones dropped); a table with quotes (or a line too long for the
-   csv module) by the :mod:`csv` module, so line numbers stay right through quoted fields. A
-   row with fewer cells than the wanted columns, or with more non-empty cells than the header
-   has columns (a decimal comma in a comma-separated file, or a separator inside an unquoted
-   cell), is refused at its line; a last line cut short is dropped with a note.
-2. *Numbers.* :func:`numpy.loadtxt` parses the wanted numeric columns of all rows at once
-   (float64 or int64), the file's decimal comma read as a point, a Unicode minus sign (U+2212)
-   as ``-`` and an underscore between two digits as grouping, as Python reads numbers.
-3. *Checks.* When numpy refuses a cell, or a parsed column fails its check
-   (:meth:`~.cells.Number.fits`: finite, within its limit), the column's cells are checked one
-   by one (:func:`~.cells.check_cells`), which raises at the first bad cell with its file, line
-   and column. Columns a reader converts itself (MATLAB's date strings) get their cells as text.
+:func:`read_columns` reads a file whole: it splits the rows (by counting separators with numpy,
+or with the :mod:`csv` module when there are quotes), parses the numeric columns with
+:func:`numpy.loadtxt`, and checks a column that fails cell by cell
+(:func:`~.cells.check_cells`) to name the bad one. See docs/recordings.md, *Reading*.
 """
 
 from __future__ import annotations
@@ -33,11 +18,8 @@ import re
 from imu_planar_odom.io.errors import InputError
 from imu_planar_odom.io.phone_csv.cells import (Cell, check_cells, Converter, Number, shown,
                                                 UNICODE_MINUS)
-from imu_planar_odom.io.phone_csv.dialect import csv_rows, not_utf8, Probe
+from imu_planar_odom.io.phone_csv.dialect import blank, csv_rows, not_utf8, Probe
 import numpy as np
-
-#: Bytes between two progress reports.
-PROGRESS_STEP = 1 << 20
 
 #: The longest cell the csv module reads; a file with a longer line is split by the csv module,
 #: which refuses such a cell at its line.
@@ -52,7 +34,7 @@ _BOM = b'\xef\xbb\xbf'
 
 class ProgressMeter:
     """
-    Count the bytes read across files and report them every :data:`PROGRESS_STEP`.
+    Count the bytes read across files and report them after each file.
 
     :param total: bytes to read in all, the sum of the file sizes.
     :param callback: called as ``callback(bytes_done, bytes_total)``, or ``None``.
@@ -61,17 +43,13 @@ class ProgressMeter:
     def __init__(self, total: int, callback: Callable[[int, int], None] | None) -> None:
         self.total = max(int(total), 0)
         self.done = 0
-        self._next = PROGRESS_STEP
         self._callback = callback
 
     def advance(self, n: int) -> None:
-        """Add ``n`` bytes read, reporting at every step they pass."""
+        """Add ``n`` bytes read and report them."""
         self.done += n
-        if self._callback is None:
-            return
-        while self.done >= self._next:
-            self._callback(min(self._next, self.total), self.total)
-            self._next += PROGRESS_STEP
+        if self._callback is not None:
+            self._callback(min(self.done, self.total), self.total)
 
     def finish(self) -> None:
         """Report the end: ``(total, total)``."""
@@ -173,32 +151,6 @@ def _odd_row(p: Probe, row: list[str], need: int, line: int,
     return None
 
 
-def _regular(p: Probe, text: bytes, need: int, final_break: bool) -> _Rows | None:
-    """
-    Return the rows of a table that looks regular, one per line, or None to split it.
-
-    Regular: no quote, no line near the csv module's field limit, the last column wanted, and
-    as many separators as the lines times the header's. numpy, reading the last column, then
-    refuses any row with fewer cells, so none can have more: the rows stand once
-    :func:`_parse` has read them all.
-    """
-    broken = text.endswith(b'\n')
-    if b'"' in text or need != len(p.header) or (final_break and not broken):
-        return None
-    raw = np.frombuffer(text, dtype=np.uint8)
-    n = int(np.count_nonzero(raw == 10)) + (0 if broken else 1)
-    w = FIELD_LIMIT // 2  # a longer line leaves an aligned window of w bytes without a break
-    if (int(np.count_nonzero(raw == ord(p.dialect.separator))) != n * (need - 1)
-            or any(text.find(b'\n', lo, lo + w) < 0 for lo in range(0, len(text) - w + 1, w))):
-        return None
-    return _Rows(text, p.first_line + np.arange(n, dtype=np.int64), ())
-
-
-def _blank(row: list[str]) -> bool:
-    """Return True for a record the csv module skips: no cell, or one blank cell."""
-    return not row or (len(row) == 1 and not row[0].strip())
-
-
 def _plain_rows(p: Probe, text: bytes, need: int, final_break: bool) -> _Rows | None:
     """
     Return the rows of a table without quotes, split by counting separators; None if quoted.
@@ -219,7 +171,7 @@ def _plain_rows(p: Probe, text: bytes, need: int, final_break: bool) -> _Rows | 
     odd = np.flatnonzero(per_line != width - 1).tolist()
     rows = {k: text[starts[k]:ends[k]].decode('utf-8').split(sep) for k in odd}
     keep = np.ones(ends.shape[0], dtype=bool)
-    keep[[k for k in odd if _blank(rows[k])]] = False
+    keep[[k for k in odd if blank(rows[k])]] = False
     # The last line that is not blank: only it can be a last line cut short.
     last = int(np.flatnonzero(keep)[-1]) if keep.any() else -1
     notes: list[str] = []
@@ -354,11 +306,11 @@ def _cell(p: Probe, i: int) -> Cell:
 def read_columns(p: Probe, wanted: Mapping[int, Converter],
                  meter: ProgressMeter | None = None, final_break: bool = False) -> Columns:
     """
-    Read the data rows of a probed file and convert the ``wanted`` columns (see the module doc).
+    Read the data rows of a probed file and convert the ``wanted`` columns.
 
     A file whose last line has no line break was cut short when that line lacks cells, or,
     with ``final_break``, whatever it holds (the cut may fall inside its last number): that
-    row is dropped and :attr:`Columns.notes` says so.
+    row is dropped and :attr:`Columns.notes` says so. See docs/recordings.md, *Reading*.
 
     :param p: the file, probed.
     :param wanted: column index -> converter (:data:`~.cells.to_float`,
@@ -374,19 +326,14 @@ def read_columns(p: Probe, wanted: Mapping[int, Converter],
     text = _data_text(p, meter)
     need = max(wanted) + 1
     numbers = {i: c for i, c in wanted.items() if isinstance(c, Number)}
-    rows = _regular(p, text, need, final_break) if p.first_line and numbers else None
-    parsed = _parse(p, rows, numbers, direct=True) if rows is not None else None
-    if parsed is None:
-        # Not regular, or a cell numpy refuses: split the lines one by one (which refuses a
-        # bad row at its line), then parse again.
-        rows = None
-        if p.first_line:
-            rows = (_plain_rows(p, text, need, final_break)
-                    or _csv_module_rows(p, text, need, final_break))
-        if rows is None or rows.lines.shape[0] == 0:
-            raise InputError(p.label, 'no data rows after the header: expected at least one '
-                             'sample', p.header_line + 1)
-        parsed = _parse(p, rows, numbers, direct=rows.text is text) if numbers else None
+    rows = None
+    if p.first_line:
+        rows = (_plain_rows(p, text, need, final_break)
+                or _csv_module_rows(p, text, need, final_break))
+    if rows is None or rows.lines.shape[0] == 0:
+        raise InputError(p.label, 'no data rows after the header: expected at least one '
+                         'sample', p.header_line + 1)
+    parsed = _parse(p, rows, numbers, direct=rows.text is text) if numbers else None
     del text
     cells: dict[int, list[str]] = {}
     values: dict[int, np.ndarray] = {}

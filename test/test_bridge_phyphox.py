@@ -29,9 +29,9 @@ from xml.etree import ElementTree
 from imu_planar_odom.bridge.phyphox_poller import PhyphoxPoller
 from imu_planar_odom.bridge.phyphox_protocol import (
     app_nudge, decode_json, get_query, new_rows, parse_config, parse_get, parse_time,
-    PhyphoxError, request_threshold, Sample, SensorBuffers, TimeEvent)
-from imu_planar_odom.bridge.phyphox_timebase import (
-    experiment_to_utc_ns, start_anchor_ns, TimeBase)
+    PhyphoxError, request_threshold, SensorBuffers, TimeEvent)
+from imu_planar_odom.bridge.phyphox_timebase import start_anchor_ns, TimeBase
+from imu_planar_odom.bridge.pipeline import Sample
 from imu_planar_odom.io.phone_csv import read_recording
 import numpy as np
 import pytest
@@ -129,7 +129,6 @@ def test_parse_config_finds_both_sensors() -> None:
     config = parse_config(android_config())
     assert (config.accel, config.gyro) == (ACC, GYR)
     assert config.crc32 == '44c5dc97'
-    assert config.sources == ('audio', 'accelerometer', 'gyroscope', 'bluetooth')
 
 
 def test_parse_config_takes_the_first_complete_input() -> None:
@@ -328,13 +327,12 @@ def test_time_mapping_is_the_readers_arithmetic_across_pauses() -> None:
     dicts = [{'event': e.event, 'experimentTime': e.experiment_time,
               'systemTime': e.system_time} for e in EVENTS]
     expected = reader_stamps(t, dicts)
-    assert [experiment_to_utc_ns(EVENTS, float(x)) for x in t] == expected.tolist()
+    assert [TimeBase(EVENTS).stamp_ns(float(x)) for x in t] == expected.tolist()
     a0, a1 = anchor_of(T0_S, 0.0), anchor_of(T0_S + 10.125, 2.5)
     assert expected[1] == a0 + 1_000_000_000 and expected[4] == a1 + 2_500_100_000
     assert start_anchor_ns(EVENTS[2]) == a1
-    assert experiment_to_utc_ns(EVENTS, -0.5) == a0 - 500_000_000  # before the first START
-    assert experiment_to_utc_ns([], 1.0) is None
-    assert experiment_to_utc_ns(EVENTS[1:2], 1.0) is None
+    assert TimeBase(EVENTS).stamp_ns(-0.5) == a0 - 500_000_000  # before the first START
+    assert TimeBase([]).anchor_ns(1.0) is None and TimeBase(EVENTS[1:2]).anchor_ns(1.0) is None
 
 
 def test_time_base_coverage() -> None:
