@@ -546,8 +546,8 @@ def _simulated_nees(name: str, algorithms: tuple[int, ...]) -> dict[str, np.ndar
 
 @pytest.fixture(scope='module')
 def loop_nees() -> dict[str, np.ndarray]:
-    """Return the NEES of the 'loop' scenario (smooth turns) for Algorithms 1 and 3."""
-    return _simulated_nees('loop', (1, 3))
+    """Return the NEES of the 'loop' scenario (smooth turns) for Algorithms 1, 2 and 3."""
+    return _simulated_nees('loop', (1, 2, 3))
 
 
 @pytest.fixture(scope='module')
@@ -581,6 +581,24 @@ def test_nees_on_the_loop_lies_in_the_chi_square_band(loop_nees: dict, algorithm
     assert _in_band(_report(loop_nees, f'random {algorithm}'))
     # What the node and track publish (the rest window's biases and noise, RestBias).
     assert _in_band(_report(loop_nees, f'pipeline {algorithm}'))
+
+
+def test_algorithm_2_covariance_on_the_loop_stays_within_a_known_factor(loop_nees: dict) -> None:
+    """
+    Algorithm 2, linearised (its heading is the velocity's direction): a bounded overconfidence.
+
+    Its heading error grows with the velocity error, which the linearisation follows only to
+    first order: early in the motion, at low speed, the mean NEES of the published position
+    covariance reaches about 13 (2 expected), falling into the band by the end of the loop.
+    No chi-square band is claimed; the bound guards against worse (at most 8 times the band's
+    top at every moment, in the band at the last), and against a covariance needlessly wide
+    (mean over the moments at least a tenth of the 2 expected).
+    """
+    low, high = nees_band(len(SEEDS))
+    mean = _report(loop_nees, 'pipeline 2')
+    assert np.all(mean <= 8.0 * high)
+    assert low <= mean[-1] <= high
+    assert mean.mean() >= 0.2
 
 
 @pytest.mark.parametrize('algorithm', [1, 3])
