@@ -159,6 +159,8 @@ class PushServer:
         self._last_ns = 0
         self._failures: dict[str, int] = {}
         self._open: set[_Guard] = set()
+        # Transports whose request body is being read: its own read_timeout answers 408 there.
+        self._reading: set[asyncio.BaseTransport] = set()
         self._runner: web.AppRunner | None = None
         self._server: asyncio.AbstractServer | None = None
         self._tick: asyncio.Task[None] | None = None
@@ -243,7 +245,8 @@ class PushServer:
                                   f'{self.config.session_timeout:g} s: ended')
             idle_ns = self.config.read_timeout * 1e9
             for guard in list(self._open):
-                if now - guard.last_ns > idle_ns and guard.transport is not None:
+                if (now - guard.last_ns > idle_ns and guard.transport is not None
+                        and guard.transport not in self._reading):
                     self._counts['idle_closed'] += 1
                     guard.transport.close()
 
@@ -342,12 +345,17 @@ class PushServer:
         if length is not None and length > limit:
             raise _Refused(413, 'too_large', f'body of {length} bytes (Content-Length) over '
                            f'max_batch_bytes {limit}')
+        transport = request.transport
+        if transport is not None:
+            self._reading.add(transport)
         try:
             return await asyncio.wait_for(self._read_limited(request, encoding, limit),
                                           self.config.read_timeout)
         except asyncio.TimeoutError as err:
             raise _Refused(408, 'timeout', f'body not received within read_timeout '
                            f'{self.config.read_timeout:g} s') from err
+        finally:
+            self._reading.discard(transport)
 
     @staticmethod
     async def _read_limited(request: web.Request, encoding: str, limit: int) -> bytes:
