@@ -94,3 +94,10 @@ def test_bridge_declares_exactly_the_table(ros_context: object) -> None:
         assert all(node.describe_parameter(p.name).read_only for p in BRIDGE)
     finally:
         node.destroy_node()
+
+
+def test_defaults_in_exponent_form_stay_floats_in_yaml() -> None:
+    """A default such as 3e-05 (no point in the mantissa) is written so YAML reads a float."""
+    from imu_planar_odom.params.tracker import _yaml_value
+    for value in (3e-05, 1e16, -2e-300, 0.25, [1e-07, 2.0]):
+        assert yaml.safe_load(_yaml_value(value)) == value

@@ -9,7 +9,6 @@ Offline tracking: the pipeline of :mod:`imu_planar_odom.core.tracker` over whole
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-
 from operator import attrgetter
 
 from imu_planar_odom.core.algorithms import STATE_FIELDS

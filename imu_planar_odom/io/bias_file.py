@@ -15,6 +15,7 @@ from pathlib import Path
 from imu_planar_odom.core.bias import RestBias
 from imu_planar_odom.io.errors import InputError, OutputError
 from imu_planar_odom.io.signals_and_staging import StagedFiles
+from imu_planar_odom.io.yaml_text import yaml_float
 
 _SCALARS = ('a_fwd', 'a_left', 'w_z', 'a_fwd_se', 'a_left_se', 'w_z_se')
 _TRIPLES = ('accel_std', 'gyro_std', 'accel_mean', 'accel_lr_std', 'gyro_lr_std')
@@ -37,20 +38,6 @@ _COMMENTS = {
 }
 
 
-def _yaml_float(value: float) -> str:
-    """
-    Return ``value`` as a YAML 1.1 float that reads back exactly (``repr``, round-trip exact).
-
-    YAML 1.1 takes an exponent form only with a decimal point: ``3e-05`` reads as a string,
-    so a point is put into the mantissa (``3.0e-05``).
-    """
-    text = repr(float(value))
-    mantissa, e, exponent = text.partition('e')
-    if e and '.' not in mantissa:
-        text = f'{mantissa}.0e{exponent}'
-    return text
-
-
 def write_bias_file(path: Path, bias: RestBias, forward_axis: str, stamp_ns: int) -> None:
     """
     Write ``bias`` to ``path`` atomically (replacing an older file).
@@ -66,13 +53,13 @@ def write_bias_file(path: Path, bias: RestBias, forward_axis: str, stamp_ns: int
              f'stamp: {stamp_ns * 1e-9:.9f}  # UTC epoch s, {when.isoformat()}',
              f"forward_axis: '{forward_axis}'  # the phone axis base_link +x points along"]
     for name in _SCALARS:
-        lines.append(f'{name}: {_yaml_float(getattr(bias, name))}  # {_COMMENTS[name]}')
+        lines.append(f'{name}: {yaml_float(getattr(bias, name))}  # {_COMMENTS[name]}')
     for name in _TRIPLES:
         value = getattr(bias, name)
         if value is not None:
-            lines.append(f'{name}: [{", ".join(_yaml_float(v) for v in value)}]  '
+            lines.append(f'{name}: [{", ".join(yaml_float(v) for v in value)}]  '
                          f'# {_COMMENTS[name]}')
-    lines.append(f'tilt_deg: {_yaml_float(bias.tilt_deg)}  # {_COMMENTS["tilt_deg"]}')
+    lines.append(f'tilt_deg: {yaml_float(bias.tilt_deg)}  # {_COMMENTS["tilt_deg"]}')
     lines.append(f'samples: {bias.samples}  # {_COMMENTS["samples"]}')
     try:
         # Staged without signal handlers: the tracker node writes from an rclpy callback.

@@ -16,6 +16,7 @@ import math
 
 from imu_planar_odom.core.config import check_value, RANGES, TrackerConfig
 from imu_planar_odom.core.frames import FORWARD_AXES
+from imu_planar_odom.io.yaml_text import yaml_float
 
 QOS_CHOICES = ('sensor_data', 'reliable')
 
@@ -164,11 +165,13 @@ YAML_HEADER = """\
 
 
 def _yaml_value(value: object) -> str:
-    """Return a default as YAML: booleans lower case, strings single-quoted."""
+    """Return a default as YAML: booleans lower case, floats as floats, strings single-quoted."""
     if isinstance(value, bool):
         return str(value).lower()
     if isinstance(value, (list, tuple)):
         return '[' + ', '.join(_yaml_value(v) for v in value) + ']'
+    if isinstance(value, float):
+        return yaml_float(value)
     return repr(value)
 
 
