@@ -3,7 +3,8 @@ The full sets of the tests CI samples: every fuzz example, whole recordings, eve
 
 CI (``make test``) fuzzes each export with a derandomized sample of the examples, pushes the
 first 32 s of the long Sensor Logger recording (and 5 s for the sign flip) through the bridge,
-and one stamps mode per phyphox recording (the tests marked ``full`` are deselected). This
+one stamps mode per phyphox recording, and checks the simulated hand pushes' tilt and
+vibration on three of their ten seeds (the tests marked ``full`` are deselected). This
 runs those test files with ``$IMU_PLANAR_ODOM_FULL_TESTS`` set: all of it, a few minutes.
 The real recordings are read from ``$IMU_PLANAR_ODOM_REAL_DATA``, else from
 ``../shared/data/real`` beside the checkout when it exists (as ``.ci/run`` does); without them
@@ -20,7 +21,7 @@ import sys
 ROOT = Path(__file__).resolve().parents[1]
 
 #: The test files whose full sets CI samples.
-FILES = ('test/test_fuzz_readers.py', 'test/test_bridge_node.py')
+FILES = ('test/test_fuzz_readers.py', 'test/test_bridge_node.py', 'test/test_sim_handpush.py')
 
 
 def main() -> int:

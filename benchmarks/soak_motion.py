@@ -20,8 +20,8 @@ import numpy as np
 DRIVE_S = 45.0
 #: Cruise speed, m/s.
 SPEED = 0.3
-#: Ramp time to and from the cruise speed, s (0.3 m/s²: a gentler ramp, under 3 x
-#: zupt_accel_std_max, can pass for a stop; see docs/drift_control.md).
+#: Ramp time to and from the cruise speed, s (0.3 m/s²: well above what the stop test's
+#: window mean accepts as rest; see docs/drift_control.md).
 RAMP_S = 1.0
 #: Rest before the first minute (the calibration window), s.
 LEAD_S = 3.0

@@ -38,19 +38,26 @@
     # Detect stops: zero the velocity, hold the pose, re-estimate the biases (zero-velocity
     # updates, beyond the paper). Default: true.
     zupt: true
-    # Length of the sliding window a stop must be still over [s]. Range 0.02..60. Default: 0.5.
-    zupt_window: 0.5
-    # Max accelerometer std per axis over the window for a stop [m/s^2]. Range 1e-06..10. Default:
-    # 0.04.
-    zupt_accel_std_max: 0.04
-    # Max |bias-corrected w_z| in the window for a stop [rad/s]. Range 1e-06..10. Default: 0.03.
-    zupt_gyro_max: 0.03
-    # A stop needs the estimated speed at or below this (a constant-speed cruise reads like rest)
-    # [m/s]. Range 0..10. Default: 0.1.
-    zupt_speed: 0.1
+    # Length of the sliding window of the stillness statistic (SHOE) [s]. Range 0.02..60. Default:
+    # 0.25.
+    zupt_window: 0.25
+    # The accelerometer's spread while moving (a push's or a ride's vibration): the stop test's
+    # model of motion [m/s^2]. Range 0.0001..10. Default: 0.1.
+    zupt_motion_accel: 0.1
+    # The gyroscope's spread while moving [rad/s]. Range 1e-05..10. Default: 0.02.
+    zupt_motion_gyro: 0.02
+    # The cost of a missed stop grows e-fold every this many seconds since the last stop [s]. Range
+    # 0.01..3600. Default: 30.0.
+    zupt_stop_time: 30.0
+    # Share of the integrated |specific force| the velocity may be off by once the phone shook
+    # (tilt, vibration): widens the velocity prior of the stop test. Range 0..10. Default: 0.15.
+    zupt_push_error: 0.15
     # When a stop begins, correct the pose once for the drift its velocity reveals (false: the pose
-    # stays strictly continuous). Default: true.
+    # stays strictly continuous; the Path is republished smoothed either way). Default: true.
     zupt_pose_correction: true
+    # Follow roll and pitch with the gyro x/y axes and remove the gravity a tilt change puts into
+    # the horizontal (Algorithms 1 and 3); levelled again at every stop. Default: false.
+    tilt_tracking: false
     # Frame_id of Odometry and Path (the fixed frame). Default: 'odom'.
     odom_frame: 'odom'
     # Child_frame_id of Odometry (the moving body). Default: 'base_link'.

@@ -68,3 +68,18 @@ def test_exponent_forms_are_yaml_floats(tmp_path: Path) -> None:
     assert 'w_z_se: 3.0e-05' in text and 'a_fwd: 1.0e+16' in text
     back = read_bias_file(path, '+y')
     assert back.w_z_se == 3e-05 and back.a_fwd == 1e16
+
+
+def test_gyro_x_y_biases_round_trip_and_default_for_older_files(tmp_path: Path) -> None:
+    """The x/y gyro biases (tilt tracking) read back; a file without them reads 0 ± se(w_z)."""
+    path = tmp_path / 'biases.yaml'
+    bias = replace(BIAS, w_x=0.0079, w_y=-0.0012, w_x_se=2e-5, w_y_se=3e-5)
+    write_bias_file(path, bias, '+y', BIAS.end_ns)
+    back = read_bias_file(path, '+y')
+    assert (back.w_x, back.w_y, back.w_x_se, back.w_y_se) == (0.0079, -0.0012, 2e-5, 3e-5)
+    older = [line for line in path.read_text().splitlines()
+             if not line.startswith(('w_x', 'w_y'))]
+    path.write_text('\n'.join(older) + '\n')
+    back = read_bias_file(path, '+y')
+    assert (back.w_x, back.w_y) == (0.0, 0.0)
+    assert back.w_x_se == back.w_y_se == BIAS.w_z_se

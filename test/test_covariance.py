@@ -114,23 +114,33 @@ def _dense(model: NoiseModel, dt: np.ndarray, a_fwd: np.ndarray, a_left: np.ndar
     Propagate the linearised error state densely: P <- F·P·Fᵀ + G·Q·Gᵀ per sample.
 
     State (x, y, yaw, vx, vy, b_f, b_l, b_w): Algorithm 1 keeps its speed error in vx,
-    Algorithms 2 and 3 the world velocity error. ``joint0`` is the initial 8x8 covariance.
+    Algorithms 2 and 3 the world velocity error. ``joint0`` is the initial 12x12 covariance;
+    with tilt tracking (Algorithms 1, 3) the tilt rows 8-11 (roll, pitch, b_wx, b_wy) join.
 
     :returns: per sample (pose 3x3, twist 3x3 over v, v_left, yaw rate in base_link), and the
-        final 8x8 covariance.
+        final covariance.
     """
     alg = model.algorithm
     algo = ALGORITHMS[alg](start)
     p = joint0.copy()
-    q = np.diag([model.sigma_fwd ** 2, model.sigma_left ** 2, model.sigma_w ** 2])
+    q = np.diag([model.sigma_fwd ** 2, model.sigma_left ** 2, model.sigma_w ** 2,
+                 model.sigma_w_xy ** 2, model.sigma_w_xy ** 2])
+    tilt = model.gravity > 0.0 and alg != 2
     out = []
     prev_yaw = (start or PlanarState()).yaw
     for h, af, al, w in zip(dt, a_fwd, a_left, w_z):
         s = algo.step(h, af, al, w)
         c, sn = math.cos(s.yaw), math.sin(s.yaw)
         rot = np.array([[c, -sn], [sn, c]])
-        f = np.eye(8)
-        g = np.zeros((8, 3))
+        f = np.eye(12)
+        g = np.zeros((12, 5))
+        if tilt:
+            # Tilt change errors (roll 8, pitch 9) from the x/y gyro errors (10, 11), turned by
+            # the yaw rate; the levelled force errs by g·(δpitch, -δroll), with the new ones.
+            f[8, 10], f[8, 9], g[8, 3] = -h, h * w, h
+            f[9, 11], f[9, 8], g[9, 4] = -h, -h * w, h
+            tilt_force = model.gravity * np.vstack([f[9], -f[8]])
+            tilt_noise = model.gravity * np.vstack([g[9], -g[8]])
         if alg == 2:
             # V_n = V_{n-1} + h·(a_fwd + i·a_left)·u_{n-1}; alpha_n = arg V_n; r_n += h·V_n.
             c0, s0 = math.cos(prev_yaw), math.sin(prev_yaw)
@@ -158,6 +168,9 @@ def _dense(model: NoiseModel, dt: np.ndarray, a_fwd: np.ndarray, a_left: np.ndar
         f[2, 7], g[2, 2] = -h, h
         if alg == 1:
             f[3, 5], g[3, 0] = -h, h
+            if tilt:
+                f[3] += h * tilt_force[0]
+                g[3] += h * tilt_noise[0]
             jv = J @ (s.v * rot[:, 0])
             for k in range(2):
                 f[k] += h * (rot[k, 0] * f[3] + jv[k] * f[2])
@@ -169,6 +182,9 @@ def _dense(model: NoiseModel, dt: np.ndarray, a_fwd: np.ndarray, a_left: np.ndar
                 g[3 + k, 0:2] += h * rot[k]
                 f[3 + k] += h * ja[k] * f[2]
                 g[3 + k] += h * ja[k] * g[2]
+                if tilt:
+                    f[3 + k] += h * rot[k] @ tilt_force
+                    g[3 + k] += h * rot[k] @ tilt_noise
             for k in range(2):
                 f[k] += h * f[3 + k]
                 g[k] += h * g[3 + k]
@@ -180,7 +196,7 @@ def _dense(model: NoiseModel, dt: np.ndarray, a_fwd: np.ndarray, a_left: np.ndar
                               [cross_w[3], 0.0, var_w]])
         else:
             vel = np.array([s.v * c - s.v_left * sn, s.v * sn + s.v_left * c])
-            lin = np.zeros((2, 8))
+            lin = np.zeros((2, 12))
             lin[:, 3:5] = rot.T
             lin[:, 2] = -rot.T @ (J @ vel)
             body = lin @ p @ lin.T
@@ -200,19 +216,21 @@ def _dense_zupt(model: NoiseModel, p: np.ndarray, new_biases: bool) -> np.ndarra
         p[5:, :] = 0.0
         p[:, 5:] = 0.0
         p[5, 5], p[6, 6], p[7, 7] = model.var_b_fwd, model.var_b_left, model.var_b_w
+        p[10, 10] = p[11, 11] = model.se_w_xy ** 2
     return p
 
 
 def _joint0(model: NoiseModel, pose: np.ndarray | None = None,
             cross: np.ndarray | None = None) -> np.ndarray:
-    """Return the initial 8x8 covariance: carried pose, exact velocity, the bias variances."""
-    p = np.zeros((8, 8))
+    """Return the initial 12x12 covariance: carried pose, exact velocity, the biases'."""
+    p = np.zeros((12, 12))
     p[5, 5], p[6, 6], p[7, 7] = model.var_b_fwd, model.var_b_left, model.var_b_w
+    p[10, 10] = p[11, 11] = model.se_w_xy ** 2
     if pose is not None:
         p[:3, :3] = pose
     if cross is not None:
-        p[:3, 5:] = cross
-        p[5:, :3] = cross.T
+        p[:3, 5:8] = cross
+        p[5:8, :3] = cross.T
     return p
 
 
@@ -231,10 +249,13 @@ def _assert_close(got: np.ndarray, want: np.ndarray, rel: float) -> None:
 
 # -- exactness ------------------------------------------------------------------------------
 
+@pytest.mark.parametrize('tilt', [False, True], ids=['level', 'tilt'])
 @pytest.mark.parametrize('algorithm', [1, 2, 3])
 @pytest.mark.parametrize('carried', ['none', 'pose', 'pose+bias'])
-def test_recursion_equals_dense_reference(algorithm: int, carried: str) -> None:
+def test_recursion_equals_dense_reference(algorithm: int, carried: str, tilt: bool) -> None:
     model = _model(algorithm)
+    if tilt:  # Algorithm 2 stays level: its tilt rows must stay 0
+        model = replace(model, gravity=9.81, sigma_w_xy=0.003, se_w_xy=2e-4)
     dt, a_fwd, a_left, w_z = _inputs(400, seed=algorithm)
     pose = cross = None
     if carried != 'none':
@@ -619,7 +640,37 @@ def test_nees_of_the_random_part_on_the_lego_track(lego_nees: dict, algorithm: i
     assert np.all(_report(lego_nees, f'raw {algorithm}') >= low)
 
 
-def _stop_and_go_nees(algorithm: int) -> np.ndarray:
+def _published_nees(name: str, cfg: TrackerConfig, seeds: range) -> np.ndarray:
+    """Return the NEES (runs x moments) of the published position of ``cfg`` on ``name``."""
+    dur = SCENARIOS[name].motion().duration
+    rows = []
+    for seed in seeds:
+        sampling = Sampling(seed=seed)
+        run = simulate_scenario(name, sampling)
+        rec = run.recording
+        tr = track_arrays(rec.stamp_ns, rec.accel, rec.gyro, cfg).trajectory
+        when = sampling.motion_start_ns + np.round(
+            np.arange(1, MOMENTS + 1) / MOMENTS * dur * 1e9).astype(np.int64)
+        k = np.minimum(np.searchsorted(tr.stamp_ns, when), len(tr) - 1)
+        idx = np.searchsorted(run.truth.stamp_ns, tr.stamp_ns[k])
+        err = np.stack([tr.x[k] - run.truth.x[idx], tr.y[k] - run.truth.y[idx]], -1)
+        rows.append(_nees(err, tr.cov.pose_matrix()[k, :2, :2]))
+    return np.array(rows)
+
+
+@pytest.mark.parametrize('algorithm', [1, 3])
+def test_nees_on_the_loop_with_tilt_tracking(algorithm: int) -> None:
+    """
+    Tilt tracking keeps the published position consistent on the loop.
+
+    It integrates the gyro's x/y noise and bias error into a tilt error; the rows it adds to
+    the covariance hold it (no stops, the phone level: all of that tilt error is error).
+    """
+    cfg = replace(_plain_config(algorithm), tilt_tracking=True)
+    assert _in_band(_report({'tilt': _published_nees('loop', cfg, SEEDS)}, 'tilt'))
+
+
+def _stop_and_go_nees(algorithm: int, tilt: bool = False) -> np.ndarray:
     """
     Return the NEES (runs x moments) of the published position on ``stopgo``, zupt on.
 
@@ -628,7 +679,7 @@ def _stop_and_go_nees(algorithm: int) -> np.ndarray:
     biases when a stop ends. Moments are spread over the whole motion, stops included.
     """
     dur = SCENARIOS['stopgo'].motion().duration
-    cfg = TrackerConfig(algorithm=algorithm)
+    cfg = TrackerConfig(algorithm=algorithm, tilt_tracking=tilt)
     assert cfg.zupt
     rows = []
     for seed in STOP_AND_GO_SEEDS:
@@ -648,9 +699,10 @@ def _stop_and_go_nees(algorithm: int) -> np.ndarray:
     return np.array(rows)
 
 
+@pytest.mark.parametrize('tilt', [False, True], ids=['level', 'tilt'])
 @pytest.mark.parametrize('algorithm', [1, 3])
-def test_nees_stop_and_go_with_zupt(algorithm: int) -> None:
+def test_nees_stop_and_go_with_zupt(algorithm: int, tilt: bool) -> None:
     """With stops detected and applied, the published covariance stays consistent: 1 to 4."""
-    mean = _stop_and_go_nees(algorithm).mean(axis=0)
+    mean = _stop_and_go_nees(algorithm, tilt).mean(axis=0)
     print(f'mean NEES stop-and-go {algorithm}: ' + ' '.join(f'{v:.2f}' for v in mean))
     assert 1.0 <= mean.mean() <= 4.0

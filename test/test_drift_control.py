@@ -276,7 +276,7 @@ def test_motion_right_after_a_gap_in_a_stop_is_integrated_and_counted() -> None:
 
 
 def test_a_bias_file_ages(tmp_path: Path) -> None:
-    from imu_planar_odom.core.tracker import aged
+    from imu_planar_odom.core.stationary import aged
     from imu_planar_odom.io.bias_file import read_bias_file, write_bias_file
     run = simulate_scenario('straight', Sampling(seed=SEED))
     rec = run.recording

@@ -304,3 +304,79 @@ class _Log:
         pass
 
     error = info
+
+
+def _path_rows(msg) -> tuple[np.ndarray, np.ndarray]:
+    """Return the stamps (ns) and the (x, y, yaw) rows of a Path message's poses."""
+    stamps = np.array([stamp_to_ns(p.header.stamp) for p in msg.poses], dtype=np.int64)
+    rows = np.array([(p.pose.position.x, p.pose.position.y,
+                      quaternion_to_yaw(p.pose.orientation)) for p in msg.poses])
+    return stamps, rows
+
+
+def _assert_path_is_smoothed(msg, offline: object) -> None:
+    """Check a Path against the offline smoothed track at its pose stamps (1e-6 m)."""
+    stamps, rows = _path_rows(msg)
+    at = np.searchsorted(offline.stamp_ns, stamps)
+    assert np.array_equal(offline.stamp_ns[at], stamps)
+    assert np.allclose(rows[:, 0], offline.x_smoothed[at], rtol=0, atol=1e-6)
+    assert np.allclose(rows[:, 1], offline.y_smoothed[at], rtol=0, atol=1e-6)
+    yaw_err = np.remainder(rows[:, 2] - offline.yaw[at] + math.pi, 2 * math.pi) - math.pi
+    assert np.allclose(yaw_err, 0.0, atol=1e-9)
+
+
+@pytest.mark.parametrize('scenario, algorithm, tilt', [
+    ('stopgo', 1, False), ('stopgo', 3, False), ('handpush', 3, True)])
+@pytest.mark.parametrize('pose_correction', [True, False])
+def test_path_is_republished_smoothed_at_each_stop(ros_context: object, scenario: str,
+                                                   algorithm: int, tilt: bool,
+                                                   pose_correction: bool) -> None:
+    # Stop-and-go, and a hand's pushes with tilt tracking: each stop corrects the segment
+    # before it. The Path follows the offline smoothed track (republished at once at each
+    # stop, not only at the period), while the Odometry stays the offline x, y (moved at the
+    # stops only with zupt_pose_correction).
+    from imu_planar_odom.core.tracker import PlanarTracker
+    from imu_planar_odom.sim.phone import Sampling
+    from imu_planar_odom.sim.scenarios import simulate_scenario
+    rec = simulate_scenario(scenario, Sampling(seed=3)).recording
+    cfg = TrackerConfig(algorithm=algorithm, zupt_pose_correction=pose_correction,
+                        tilt_tracking=tilt)
+    offline = track_arrays(rec.stamp_ns, rec.accel, rec.gyro, cfg).trajectory
+    tracker = PlanarTracker(cfg)
+    corrected = [u.stamp_ns for t, a, g in zip(rec.stamp_ns.tolist(), rec.accel.tolist(),
+                                               rec.gyro.tolist())
+                 if (u := tracker.step(t, *a, *g)).smoothed is not None]
+    assert len(corrected) >= 4
+    # A period that never comes during the run: every Path is a stop's republication.
+    node = _node(ros_context, algorithm=algorithm, zupt_pose_correction=pose_correction,
+                 path_period=3600.0, tilt_tracking=tilt)
+    h = Loopback(ros_context, [node])
+    try:
+        h.wait_matched()
+        c = node.tracker.counters
+        h.feed(imu_messages(rec), taken=lambda: c.received, expect=lambda n: n >= len(offline))
+        h.spin_until(lambda: h.paths and stamp_to_ns(h.paths[-1].header.stamp) == corrected[-1],
+                     'the Path republished at the last stop')
+        assert [stamp_to_ns(p.header.stamp) for p in h.paths] == corrected
+        for msg in h.paths:
+            _assert_path_is_smoothed(msg, offline)
+        stamps = np.array([stamp_to_ns(m.header.stamp) for m in h.odom], dtype=np.int64)
+        assert np.array_equal(stamps, offline.stamp_ns)
+        got = np.array([_pose(m)[1:3] for m in h.odom])
+        assert np.allclose(got[:, 0], offline.x, rtol=0, atol=1e-6)
+        assert np.allclose(got[:, 1], offline.y, rtol=0, atol=1e-6)
+        # The period's Path ends at the current pose, smoothed as well.
+        assert node.set_parameters([Parameter('path_period', value=0.01)])[0].successful
+        last_stamp = h.odom[-1].header.stamp
+        h.spin_until(lambda: h.paths[-1].header.stamp == last_stamp, 'the final Path')
+        final = h.paths[-1]
+        _assert_path_is_smoothed(final, offline)
+        assert final.poses[-1].header.stamp == last_stamp
+        assert len(final.poses) >= 100
+        # The smoothing moved the Path away from the Odometry at the same stamps.
+        stamps, rows = _path_rows(final)
+        at = np.searchsorted(offline.stamp_ns, stamps)
+        assert np.abs(rows[:, :2] - np.stack([offline.x[at], offline.y[at]], 1)).max() > 5e-3
+    finally:
+        h.close()
+        node.destroy_node()

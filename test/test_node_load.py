@@ -150,7 +150,7 @@ def test_parameter_changes_during_the_stream(ros_context: object) -> None:
         h.feed(msgs[third:2 * third])
         refused = node.set_parameters([Parameter('max_dt', value=-1.0)])[0]
         assert not refused.successful and 'max_dt' in refused.reason
-        assert node.set_parameters([Parameter('zupt_speed', value=0.05)])[0].successful
+        assert node.set_parameters([Parameter('zupt_stop_time', value=10.0)])[0].successful
         h.feed(msgs[2 * third:])
         h.spin_until(lambda: node.received == len(msgs), 'every message')
         adds_up(node)

@@ -82,3 +82,39 @@ def test_cap_is_the_node_rule() -> None:
         kept = capped(kept + [p], 37)
         assert len(buf) == len(kept)
     check(buf.serialize(poses[-1][0]), reference('odom', kept, poses[-1][0]))
+
+
+@pytest.mark.parametrize('frame', ['', 'o', 'odom', 'odom_ab'])
+@pytest.mark.parametrize('start', [0, 150])
+def test_move_rewrites_the_poses_at_the_stamps_given(frame: str, start: int) -> None:
+    # A thinned path, then a stop's correction from pose ``start`` on: every stamp of the
+    # segment, most of them not kept (and some between the kept ones).
+    rng = np.random.default_rng(start + len(frame))
+    poses = [(1_700_000_000_000_000_000 + 10_000_000 * k, *rng.normal(0, 3, 2).tolist(),
+              float(rng.uniform(-math.pi, math.pi))) for k in range(200)]
+    buf = PathBuffer(frame)
+    assert buf.last_xy is None and buf.move([poses[0][0]], [1j]) == 0
+    kept: list[tuple[int, float, float, float]] = []
+    for p in poses:
+        buf.append(*p)
+        buf.cap(37)
+        kept = capped(kept + [p], 37)
+    seg = list(range(poses[start][0] - 5_000_000, poses[-1][0] + 1, 5_000_000))
+    xy = [complex(*rng.normal(0, 3, 2)) for _ in seg]
+    new = dict(zip(seg, xy))
+    want = [(t, new[t].real, new[t].imag, yaw) if t in new else (t, x, y, yaw)
+            for t, x, y, yaw in kept]
+    moved = buf.move(seg, xy)
+    assert moved == sum(t in new for t, *_ in kept) and moved >= 2
+    stamp = poses[-1][0]
+    check(buf.serialize(stamp), reference(frame, want, stamp))
+    assert buf.last_xy == (want[-1][1], want[-1][2])
+    # Nothing to move: no stamps, or stamps after the newest pose.
+    assert buf.move([], []) == 0 and buf.move([stamp + 1], [1j]) == 0
+    # The moved poses stay moved through more appends and caps.
+    more = [(stamp + 10_000_000 * k, float(k), 0.0, 0.0) for k in range(1, 40)]
+    for p in more:
+        buf.append(*p)
+        buf.cap(37)
+        want = capped(want + [p], 37)
+    check(buf.serialize(more[-1][0]), reference(frame, want, more[-1][0]))

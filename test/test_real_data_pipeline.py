@@ -171,3 +171,44 @@ def test_one_way_pushes_with_zero_drift(name: str, stated_m: float, bags: dict[s
     far = float(np.hypot(fitted['x'], fitted['y']).max())
     assert abs(far - stated_m) < 0.25 * stated_m
     assert abs(far - stated_m) < abs(float(np.hypot(rest['x'], rest['y']).max()) - stated_m)
+
+
+#: Live tracking targets (Algorithm 3, forward axis +y: the motion is along the phone's x
+#: axis): the end on the published Odometry, the far point on the smoothed Path. Per
+#: recording: (which way the phone first moves along its x axis, +1 or -1; end limit, m, or
+#: None; far point band, m; the end at least this share of the far point, or None).
+LIVE_TARGETS = {
+    'wintersteiger_Linie': (1, 0.05, (0.62, 0.74), None),
+    'musser_forback': (-1, 0.10, (0.64, 0.85), None),
+    'phyphox_table_line_auschev': (1, None, (0.55, 0.72), 0.9),
+    'haumer_horizontal': (1, None, (0.75, 1.10), 0.9),
+}
+#: The level default's far point on haumer's slow 1 m push is 0.750 m, on the band's edge:
+#: held here to 0.74 (docs/drift_control.md, *Real recordings*).
+LEVEL_FAR_LOW = {'haumer_horizontal': 0.74}
+
+
+@pytest.mark.parametrize('tilt', [False, True], ids=['level', 'tilt'])
+@pytest.mark.parametrize('name', sorted(LIVE_TARGETS))
+def test_live_tracking_of_real_pushes(name: str, tilt: bool, bags: dict[str, Path],
+                                      tmp_path: Path) -> None:
+    way, end_max, (far_lo, far_hi), end_share = LIVE_TARGETS[name]
+    if not tilt:
+        far_lo = LEVEL_FAR_LOW.get(name, far_lo)
+    traj = track(tmp_path, [str(bags[name])], '--algorithm', '3',
+                 *(['--tilt-tracking'] if tilt else []))
+    xs, ys = traj['x_smoothed'], traj['y_smoothed']
+    r = np.hypot(xs, ys)
+    k = int(np.argmax(r))
+    end = float(np.hypot(traj['x'][-1], traj['y'][-1]))
+    assert far_lo <= r[k] <= far_hi
+    if end_max is not None:
+        assert end <= end_max
+    if end_share is not None:
+        assert end >= end_share * r[k]
+    # The phone's x axis is odom -y here (base_link +x is the phone's +y).
+    axis = np.array([0.0, -1.0]) * way
+    angle = math.degrees(math.atan2(axis[0] * ys[k] - axis[1] * xs[k],
+                                    axis[0] * xs[k] + axis[1] * ys[k]))
+    assert abs(angle) <= 15.0
+    assert float(np.abs(axis[0] * ys - axis[1] * xs).max()) <= 0.12

@@ -20,6 +20,7 @@ import threading
 import time
 
 from imu_planar_odom.cli.simulate import main as simulate_main
+from imu_planar_odom.io.trajectory_csv import TRACK_HEADER
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -186,7 +187,7 @@ def test_track_while_writing_the_bag(tmp_path: Path, export: Path) -> None:
     tool.check_batch_end(signal.SIGTERM, f'{out} written; nothing written to {bag}, {plots}')
     assert names(tmp_path) == ['traj.csv']
     rows = out.read_text().splitlines()
-    assert rows[0] == 't,x,y,yaw,v,d,stationary' and len(rows) > 100_000
+    assert rows[0] == TRACK_HEADER and len(rows) > 100_000
     assert f'wrote {out}' in tool.out
 
 

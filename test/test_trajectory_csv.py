@@ -43,7 +43,8 @@ def test_a_file_of_several_chunks_reads_back(tmp_path: Path) -> None:
     cols = [np.cumsum(rng.normal(0, 0.01, n)) for _ in range(5)]
     held = rng.random(n) < 0.3
     out = tmp_path / 'sub' / 'dir' / 'traj.csv'
-    write_pose_csv(out, t, *cols, stationary=held)
+    smoothed = (cols[0] + 0.25, cols[1] - 0.5)
+    write_pose_csv(out, t, *cols, stationary=held, smoothed=smoothed)
     lines = out.read_text().splitlines()
     assert lines[0] == TRACK_HEADER and len(lines) == n + 1
     back = read_trajectory_csv(out)
@@ -51,6 +52,8 @@ def test_a_file_of_several_chunks_reads_back(tmp_path: Path) -> None:
     for name, col in zip(('x', 'y', 'yaw', 'v', 'd'), cols):
         np.testing.assert_allclose(back[name], col, rtol=0, atol=5e-10)
     assert np.array_equal(back['stationary'], held.astype(np.float64))
+    np.testing.assert_allclose(back['x_smoothed'], smoothed[0], rtol=0, atol=5e-10)
+    np.testing.assert_allclose(back['y_smoothed'], smoothed[1], rtol=0, atol=5e-10)
     assert sorted(p.name for p in out.parent.iterdir()) == ['traj.csv']
 
 

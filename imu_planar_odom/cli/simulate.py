@@ -8,7 +8,8 @@ paper's Table 1): fixed per-scenario biases, white noise, 1 mg and 70 m°/s digi
 as a phyphox or Sensor Logger export folder that ``csv2bag`` and ``track`` read like a real one.
 ``--truth`` writes the ground truth as ``t,x,y,yaw,v,d`` at the stamps of the gyroscope samples
 written (the merged recording's stamps), on the UTC time base ``csv2bag`` gives the output, so
-``track --truth`` pairs the poses by stamp.
+``track --truth`` pairs the poses by stamp. ``--tilt-deg``, ``--settle-deg``, ``--rest-tilt-deg``,
+``--vibration-accel`` and ``--vibration-gyro`` tilt and vibrate the phone (docs/simulator.md).
 """
 
 from __future__ import annotations
@@ -53,12 +54,20 @@ def _epilog() -> str:
         'edge (forward), z out of the screen.',
         'The recording starts at UTC epoch 1.7e9 s (2023-11-14T22:13:20Z); odom is the pose at '
         'the motion start.',
+        'Tilt (--tilt-deg, --settle-deg, --rest-tilt-deg) rotates the phone: the gyroscope sees '
+        'it and gravity follows it;',
+        '--tilt-shift-g is a forward offset without a rotation. --vibration-accel/-gyro shake '
+        'the phone while it moves.',
+        'handpush has tilt 1.5 deg, settle 0.4 deg, vibration 0.15 m/s^2 and 0.03 rad/s; the '
+        'other scenarios none.',
         '',
         'examples:',
         '  simulate lego-inner -o lego_bag --truth lego_truth.csv',
         '  simulate wheel --format phyphox -o wheel_export --truth wheel_truth.csv && '
         'csv2bag wheel_export -o wheel_bag',
         "  simulate lego-inner --tilt-shift-g 0.002 -o tilted_bag   # the paper's >30 % offset",
+        '  simulate handpush --seed 3 -o push_bag --truth push_truth.csv',
+        '  simulate stopgo --tilt-deg 1 --vibration-accel 0.15 --vibration-gyro 0.03 -o shaky',
         '',
         'exit codes: 0 ok; 2 bad options, an existing output without --force or a failed write; '
         '130 on Ctrl-C',
@@ -98,13 +107,14 @@ def command(name: str, out: Path, sampling: Sampling, fmt: str = 'bag',
         else:
             from imu_planar_odom.io.phone_export import write_phone_export
             from imu_planar_odom.sim.motion import truth_at
+            from imu_planar_odom.sim.scenarios import scenario_motion
             s = run.streams
             export = write_phone_export(fmt, out, sampling.start_ns, s.accel_ns, s.accel,
                                         s.gyro_ns, s.gyro, force=force)
             written.append(out)
             # The truth at the stamps the export's readers compute from its text.
-            truth = truth_at(SCENARIOS[name].motion(), export.gyro_stamp_ns,
-                             sampling.motion_start_ns)
+            truth = truth_at(run.motion or scenario_motion(name, sampling),
+                             export.gyro_stamp_ns, sampling.motion_start_ns)
             wrote = f'{fmt} export {export.folder} ({", ".join(export.files)})'
             samples = int(export.gyro_stamp_ns.shape[0])
         if truth_csv is not None:
@@ -112,10 +122,17 @@ def command(name: str, out: Path, sampling: Sampling, fmt: str = 'bag',
                            truth.d, force=force)
             written.append(truth_csv)
         print(f'{name}: {SCENARIOS[name].description}')
+        shake = sampling.perturbation(SCENARIOS[name].perturbation)
         print(f'  {samples} gyroscope samples at {sampling.rate_hz:g} Hz, {sampling.rest_s:g} s '
               f'rest before and {sampling.rest_after_s:g} s after, true path '
               f'{truth.d[-1]:.3f} m, seed {sampling.seed}'
               + (f', tilt shift {sampling.tilt_shift_g:g} g' if sampling.tilt_shift_g else '')
+              + (f', tilt {shake.tilt_deg:g} deg (settle {shake.settle_deg:g} deg)'
+                 if shake.tilt_deg or shake.settle_deg else '')
+              + (f', rest tilt {shake.rest_tilt_deg[0]:g} {shake.rest_tilt_deg[1]:g} deg'
+                 if any(shake.rest_tilt_deg) else '')
+              + (f', vibration {shake.vibration_accel:g} m/s^2 {shake.vibration_gyro:g} rad/s'
+                 if shake.vibration_accel or shake.vibration_gyro else '')
               + (f', jitter {sampling.jitter:g}' if sampling.jitter else '')
               + (f', drop {sampling.drop:g}' if sampling.drop else ''))
         print(f'wrote {wrote}' + (f' and {truth_csv}' if truth_csv is not None else ''))
@@ -165,6 +182,22 @@ def build_parser() -> argparse.ArgumentParser:
                         help='extra forward accelerometer offset of G g from the motion start on '
                              '(a slightly tilted track the rest cannot see; default: '
                              '%(default)s)')
+    parser.add_argument('--tilt-deg', type=float, metavar='DEG',
+                        help='peak tilt of each push, deg, a rotation the gyroscope sees (each '
+                             "push draws 0.2 to 1 times it; default: the scenario's, handpush "
+                             '1.5, others 0)')
+    parser.add_argument('--settle-deg', type=float, metavar='DEG',
+                        help='each stop rests at a tilt up to DEG away from the first rest '
+                             "(default: the scenario's, handpush 0.4, others 0)")
+    parser.add_argument('--rest-tilt-deg', type=float, nargs=2, metavar=('ROLL', 'PITCH'),
+                        help='tilt at rest before the first push, deg (default: 0 0)')
+    parser.add_argument('--vibration-accel', type=float, metavar='M/S2',
+                        help='vibration while moving: RMS of the 0.1 s high-passed '
+                             "specific force, m/s^2 (default: the scenario's, handpush 0.15, "
+                             'others 0)')
+    parser.add_argument('--vibration-gyro', type=float, metavar='RAD/S',
+                        help='vibration while moving: the same of the angular rate, rad/s '
+                             "(default: the scenario's, handpush 0.03, others 0)")
     parser.add_argument('--jitter', type=float, default=0.0, metavar='FRAC',
                         help='move each sample time by up to +-FRAC of the period, uniformly '
                              '(0 <= FRAC < 0.5; default: %(default)s)')
@@ -187,6 +220,16 @@ def main(argv: list[str] | None = None) -> int:
                f'--rest-after must be in [0, 600] s, got {args.rest_after:g}'),
               (abs(args.tilt_shift_g) <= 0.1,
                f'--tilt-shift-g must be within +-0.1 g, got {args.tilt_shift_g:g}'),
+              (args.tilt_deg is None or 0.0 <= args.tilt_deg <= 10.0,
+               f'--tilt-deg must be in [0, 10] deg, got {args.tilt_deg}'),
+              (args.settle_deg is None or 0.0 <= args.settle_deg <= 5.0,
+               f'--settle-deg must be in [0, 5] deg, got {args.settle_deg}'),
+              (args.rest_tilt_deg is None or max(map(abs, args.rest_tilt_deg)) <= 10.0,
+               f'--rest-tilt-deg must be within +-10 deg, got {args.rest_tilt_deg}'),
+              (args.vibration_accel is None or 0.0 <= args.vibration_accel <= 5.0,
+               f'--vibration-accel must be in [0, 5] m/s^2, got {args.vibration_accel}'),
+              (args.vibration_gyro is None or 0.0 <= args.vibration_gyro <= 2.0,
+               f'--vibration-gyro must be in [0, 2] rad/s, got {args.vibration_gyro}'),
               (0.0 <= args.jitter < 0.5, f'--jitter must be in [0, 0.5), got {args.jitter:g}'),
               (0.0 <= args.drop < 0.5, f'--drop must be in [0, 0.5), got {args.drop:g}')]
     for ok, message in checks:
@@ -195,7 +238,10 @@ def main(argv: list[str] | None = None) -> int:
             return EXIT_USAGE
     sampling = Sampling(rate_hz=args.rate, rest_s=args.rest, rest_after_s=args.rest_after,
                         tilt_shift_g=args.tilt_shift_g, jitter=args.jitter, drop=args.drop,
-                        seed=args.seed)
+                        seed=args.seed, tilt_deg=args.tilt_deg, settle_deg=args.settle_deg,
+                        rest_tilt_deg=(None if args.rest_tilt_deg is None
+                                       else tuple(args.rest_tilt_deg)),
+                        vibration_accel=args.vibration_accel, vibration_gyro=args.vibration_gyro)
     return command(args.scenario, args.output, sampling, args.format, args.truth, args.force)
 
 

@@ -18,7 +18,7 @@ from imu_planar_odom.cli.arguments import (
     ACCEL_UNITS, argtype, FORMAT_CHOICES, GYRO_UNITS, parse_args, parse_columns,
     parse_start_time, TIME_UNITS)
 from imu_planar_odom.cli.progress import Progress
-from imu_planar_odom.core.config import TrackerConfig
+from imu_planar_odom.core.config import REMOVED, TrackerConfig
 from imu_planar_odom.core.errors import ConfigError
 from imu_planar_odom.core.frames import FORWARD_AXES
 from imu_planar_odom.io.errors import InputError, IoError
@@ -46,14 +46,16 @@ INPUT is a rosbag2 bag (directory or .mcap) with sensor_msgs/Imu, or one phone-a
 Bias modes (the README's accuracy table uses these names):
   rest        --bias rest --no-zupt   the paper: the rest window's mean, nothing else
   zupt        --zupt (default)        what the node does: stops detected, velocity zeroed,
-                                      biases refined at every stop
+                                      each segment smoothed as its stop begins
   zero-drift  --bias zero-drift       offsets fitted so the velocity is zero at every stop
 
-Output CSV, one row per pose: t,x,y,yaw,v,d,stationary
-  t    stamp, s (UTC epoch)          x, y  position in odom, m
+Output CSV, one row per pose: t,x,y,yaw,v,d,stationary,x_smoothed,y_smoothed
+  t    stamp, s (UTC epoch)          x, y  position in odom (the Odometry), m
   yaw  heading in odom, rad, CCW from odom +x, unwrapped
   v    speed along base_link +x, m/s (signed for Algorithms 1 and 3)
   d    path length, m                stationary  1 while a stop holds the pose, else 0
+  x_smoothed, y_smoothed  the node's Path as last republished (each segment corrected at the
+       stop that ends it), m
 odom is base_link when integration starts; base_link x = --forward-axis of the phone.
 """
 
@@ -295,6 +297,20 @@ def _param_help(name: str) -> str:
     return f'{spec.description} [{spec.unit}]' if spec.unit else spec.description
 
 
+class _Removed(argparse.Action):
+    """A flag of a setting that no longer exists: refused with what replaced it."""
+
+    def __init__(self, *args: object, removed: str = '', **kwargs: object) -> None:
+        """Keep the sentence that names the replacement."""
+        super().__init__(*args, **kwargs)
+        self.removed = removed
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: object, option_string: str | None = None) -> None:
+        """Stop with the usage error."""
+        parser.error(f'{option_string} was removed: {self.removed}')
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of ``track`` (core flags mirror the node's parameters)."""
     parser = argparse.ArgumentParser(prog='track', description=_DESCRIPTION, epilog=_EPILOG,
@@ -302,7 +318,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('inputs', nargs='+', type=Path, metavar='INPUT',
                         help='a bag, or the folder/zip/CSV files of one phone export')
     parser.add_argument('-o', '--output', required=True, type=Path, metavar='TRAJ_CSV',
-                        help='trajectory CSV to write (t,x,y,yaw,v,d)')
+                        help='trajectory CSV to write (columns: see below)')
     defaults = TrackerConfig()
     for f in fields(TrackerConfig):
         kind = type(getattr(defaults, f.name))
@@ -316,6 +332,9 @@ def build_parser() -> argparse.ArgumentParser:
         parser.add_argument(_CORE_FLAGS[f.name], default=getattr(defaults, f.name),
                             dest=f.name, help=f'{_param_help(f.name)} (default: %(default)s)',
                             **extra)
+    for name, why in REMOVED.items():
+        parser.add_argument('--' + name.replace('_', '-'), action=_Removed, nargs='?',
+                            help=argparse.SUPPRESS, removed=why)
     parser.add_argument('--bias', default='rest', choices=BIAS_MODES,
                         help='rest: the rest window (refined at each stop with --zupt, the '
                              "node's default); zero-drift: offsets fitted per moving segment so "

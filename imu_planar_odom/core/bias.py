@@ -50,6 +50,8 @@ class RestBias:
         the predictive factor for a level estimated from the window itself. The standard
         errors are these over √samples.
     :param gyro_lr_std: likewise for w_x, w_y, w_z, rad/s.
+    :param w_x: gyroscope bias about phone x, rad/s (tilt tracking; likewise ``w_y``).
+    :param w_x_se: standard error of :attr:`w_x`, rad/s (likewise ``w_y_se``).
     """
 
     a_fwd: float
@@ -68,6 +70,10 @@ class RestBias:
     end_ns: int
     accel_lr_std: tuple[float, float, float] | None = None
     gyro_lr_std: tuple[float, float, float] | None = None
+    w_x: float = 0.0
+    w_y: float = 0.0
+    w_x_se: float = 0.0
+    w_y_se: float = 0.0
 
     @property
     def a_fwd_std(self) -> float:
@@ -127,7 +133,9 @@ def bias_from_window(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
         accel_mean=(float(a_mean[0]), float(a_mean[1]), float(a_mean[2])),
         tilt_deg=tilt, tilt_exceeded=tilt > cfg.max_tilt_deg, samples=n,
         start_ns=int(stamp_ns[0]), end_ns=int(stamp_ns[-1]),
-        accel_lr_std=tuple(float(v) for v in a_lr), gyro_lr_std=tuple(float(v) for v in g_lr))
+        accel_lr_std=tuple(float(v) for v in a_lr), gyro_lr_std=tuple(float(v) for v in g_lr),
+        w_x=float(g_mean[0]), w_y=float(g_mean[1]), w_x_se=float(g_lr[0] / math.sqrt(n)),
+        w_y_se=float(g_lr[1] / math.sqrt(n)))
 
 
 class RestWindowEstimator:

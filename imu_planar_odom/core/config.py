@@ -39,15 +39,21 @@ class TrackerConfig:
     :param initial_yaw: heading alpha[0] of base_link in odom, rad, counter-clockwise from +x.
     :param zupt: detect stops and apply zero-velocity updates (beyond the paper; see
         :mod:`imu_planar_odom.core.stationary`).
-    :param zupt_window: length of the sliding stillness window, s.
-    :param zupt_accel_std_max: largest standard deviation of any accelerometer axis over the
-        window for it to be still, m/s².
-    :param zupt_gyro_max: largest |bias-corrected w_z| of any sample in the window, rad/s.
-    :param zupt_speed: a still window starts a stop only while the estimated speed is at most
-        this, m/s (a cruise at constant velocity reads like rest).
-    :param zupt_pose_correction: when a stop begins, also correct the pose for the drift that
-        the velocity found there reveals (a one-off shift while the phone is still); false
-        keeps the published pose strictly continuous.
+    :param zupt_window: length of the sliding window of the stillness statistic, s.
+    :param zupt_motion_accel: the accelerometer's spread while the phone moves (vibration of a
+        push or a ride), m/s²: the stillness test's model of motion.
+    :param zupt_motion_gyro: the gyroscope's spread while the phone moves, rad/s.
+    :param zupt_stop_time: the cost of missing a stop grows e-fold every this many seconds
+        since the last one, s: a still window after a long motion needs less evidence.
+    :param zupt_push_error: the share of the integrated specific force ∫|a|dt that the
+        velocity estimate may be off by, beyond its covariance (a hand's push tilts and shakes
+        the phone): it widens the velocity prior of the stop test, dimensionless.
+    :param zupt_pose_correction: when a stop begins, correct the pose for the drift that the
+        velocity found there reveals (a one-off shift while the phone is still; the Path is
+        republished smoothed either way); false keeps the published pose strictly continuous.
+    :param tilt_tracking: follow the phone's roll and pitch with all three gyro axes, and
+        remove the gravity that a tilt change puts into the horizontal axes; levelled again
+        at every stop.
     """
 
     algorithm: int = 1
@@ -62,11 +68,13 @@ class TrackerConfig:
     time_jump_reset: float = 1.0
     initial_yaw: float = 0.0
     zupt: bool = True
-    zupt_window: float = 0.5
-    zupt_accel_std_max: float = 0.04
-    zupt_gyro_max: float = 0.03
-    zupt_speed: float = 0.1
+    zupt_window: float = 0.25
+    zupt_motion_accel: float = 0.1
+    zupt_motion_gyro: float = 0.02
+    zupt_stop_time: float = 30.0
+    zupt_push_error: float = 0.15
     zupt_pose_correction: bool = True
+    tilt_tracking: bool = False
 
     def __post_init__(self) -> None:
         """Validate every field; raise :class:`ConfigError` naming the first bad one."""
@@ -103,9 +111,21 @@ RANGES: dict[str, tuple[float, float, str]] = {
     'time_jump_reset': (1e-3, 3600.0, 's'),
     'initial_yaw': (-math.pi, math.pi, 'rad'),
     'zupt_window': (0.02, 60.0, 's'),
-    'zupt_accel_std_max': (1e-6, 10.0, 'm/s²'),
-    'zupt_gyro_max': (1e-6, 10.0, 'rad/s'),
-    'zupt_speed': (0.0, 10.0, 'm/s'),
+    'zupt_motion_accel': (1e-4, 10.0, 'm/s²'),
+    'zupt_motion_gyro': (1e-5, 10.0, 'rad/s'),
+    'zupt_stop_time': (0.01, 3600.0, 's'),
+    'zupt_push_error': (0.0, 10.0, ''),
+}
+
+#: Settings that no longer exist, each with what replaced it (the node and ``track`` refuse
+#: them with this sentence).
+REMOVED: dict[str, str] = {
+    'zupt_accel_std_max': 'the stillness test measures the noise at rest itself and '
+                          'compares it with zupt_motion_accel',
+    'zupt_gyro_max': 'the stillness test compares the gyro with its noise at rest and '
+                     'zupt_motion_gyro',
+    'zupt_speed': 'a stop no longer needs a low estimated speed: the velocity estimate and its '
+                  'covariance weigh in as prior odds, with zupt_stop_time',
 }
 
 
@@ -125,7 +145,7 @@ def check_value(name: str, value: object) -> str | None:
         if value not in FORWARD_AXES:
             return f'forward_axis must be one of {", ".join(FORWARD_AXES)}, got {value!r}'
         return None
-    if name in ('zupt', 'zupt_pose_correction'):
+    if name in ('zupt', 'zupt_pose_correction', 'tilt_tracking'):
         if not isinstance(value, bool):
             return f'{name} must be true or false, got {value!r}'
         return None
@@ -136,4 +156,6 @@ def check_value(name: str, value: object) -> str | None:
         if not math.isfinite(value) or not low <= value <= high:
             return f'{name} must be in [{low:g}, {high:g}] {unit}, got {value!r}'
         return None
+    if name in REMOVED:
+        return f'{name} was removed: {REMOVED[name]}'
     return f'unknown setting {name!r}'

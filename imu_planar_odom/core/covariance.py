@@ -21,11 +21,14 @@ import numpy as np
 
 #: Variance published for what this odometry does not observe (z, roll, pitch, ...).
 UNOBSERVED_VARIANCE = 1e6
-#: The error state, in the order of the rows and columns of P.
-STATE = ('x', 'y', 'yaw', 'v_x', 'v_y', 'b_fwd', 'b_left', 'b_wz')
-X, Y, YAW, VX, VY, BF, BL, BW = range(len(STATE))
+#: The error state, in the order of the rows and columns of P: roll and pitch are the tilt
+#: change's errors about base_link +x and +y (rad; ``tilt_tracking``), b_wx and b_wy the gyro
+#: biases' about the same axes (rad/s).
+STATE = ('x', 'y', 'yaw', 'v_x', 'v_y', 'b_fwd', 'b_left', 'b_wz', 'roll', 'pitch', 'b_wx',
+         'b_wy')
+X, Y, YAW, VX, VY, BF, BL, BW, ROLL, PITCH, BWX, BWY = range(len(STATE))
 #: The process noise, in the order of the columns of G.
-NOISE = ('n_fwd', 'n_left', 'n_wz')
+NOISE = ('n_fwd', 'n_left', 'n_wz', 'n_wx', 'n_wy')
 
 ArrayOrFloat = np.ndarray | float
 
@@ -46,6 +49,9 @@ class NoiseModel:
     :param timing_samples: the pose's timing error in samples: the rectangle rule puts the
         pose at stamp t_n about one sample ahead, an error of dt·V along the velocity; its
         outer product times this squared is published with the pose. 0: off.
+    :param gravity: |g|, m/s², for the tilt rows; 0: tilt tracking off (the rows stay 0).
+    :param sigma_w_xy: white noise of w_x and w_y per sample, rad/s.
+    :param se_w_xy: standard error of the w_x and w_y biases, rad/s.
     """
 
     sigma_a: float
@@ -57,6 +63,9 @@ class NoiseModel:
     sigma_a_left: float | None = None
     se_a_left: float | None = None
     timing_samples: float = 1.0
+    gravity: float = 0.0
+    sigma_w_xy: float = 0.0
+    se_w_xy: float = 0.0
 
     @property
     def sigma_fwd(self) -> float:
@@ -85,7 +94,8 @@ class NoiseModel:
         return self.se_w * self.se_w
 
     @classmethod
-    def from_bias(cls, bias: RestBias, algorithm: int, min_speed: float) -> NoiseModel:
+    def from_bias(cls, bias: RestBias, algorithm: int, min_speed: float,
+                  tilt: bool = False) -> NoiseModel:
         """
         Build the model from a :class:`RestBias` (a rest window, or the estimate after a stop).
 
@@ -94,16 +104,24 @@ class NoiseModel:
         the bias carries it (``accel_lr_std``, ``gyro_lr_std``: phone frame, like
         ``accel_std``), else the per-sample ``accel_std``/``gyro_std`` (which under-states
         the noise of merged phone data: see :mod:`imu_planar_odom.core.noise`). Like
-        :attr:`RestBias.a_fwd_std`, a_fwd and a_left get the RMS of the phone x and y values.
+        :attr:`RestBias.a_fwd_std`, a_fwd and a_left get the RMS of the phone x and y values;
+        so do the w_x and w_y rows with ``tilt`` (tilt tracking; else they stay 0).
         """
         lr_a = getattr(bias, 'accel_lr_std', None)
         lr_g = getattr(bias, 'gyro_lr_std', None)
         sigma_a = (math.hypot(lr_a[0], lr_a[1]) / math.sqrt(2.0) if lr_a is not None
                    else bias.a_fwd_std)
         sigma_w = lr_g[2] if lr_g is not None else bias.gyro_std[2]
+        tilt_terms = {}
+        if tilt:
+            g_std = lr_g if lr_g is not None else bias.gyro_std
+            tilt_terms = {
+                'gravity': math.sqrt(sum(v * v for v in bias.accel_mean)),
+                'sigma_w_xy': float(math.hypot(g_std[0], g_std[1]) / math.sqrt(2.0)),
+                'se_w_xy': float(math.hypot(bias.w_x_se, bias.w_y_se) / math.sqrt(2.0))}
         return cls(sigma_a=float(sigma_a), sigma_w=float(sigma_w), se_a=bias.a_fwd_se,
                    se_w=bias.w_z_se, algorithm=algorithm, min_speed=min_speed,
-                   sigma_a_left=float(sigma_a), se_a_left=bias.a_left_se)
+                   sigma_a_left=float(sigma_a), se_a_left=bias.a_left_se, **tilt_terms)
 
 
 class OdometryCovariance(NamedTuple):
@@ -218,7 +236,12 @@ class ErrorCovariance:
         p[VX:, :] = 0.0
         p[:VX, VX:] = 0.0
         p[BF, BF], p[BL, BL], p[BW, BW] = model.var_b_fwd, model.var_b_left, model.var_b_w
-        self._sigma = (model.sigma_fwd, model.sigma_left, model.sigma_w)
+        # Levelled afresh: the tilt change starts at 0, its gyro biases from the model.
+        p[ROLL:, :] = 0.0
+        p[:, ROLL:] = 0.0
+        p[BWX, BWX] = p[BWY, BWY] = model.se_w_xy ** 2
+        self._gravity = model.gravity
+        self._sigma = (model.sigma_fwd, model.sigma_left, model.sigma_w, model.sigma_w_xy)
         self._sw2 = model.sigma_w ** 2
         self._hold2 = model.min_speed ** 2
         self._tk2 = model.timing_samples ** 2
@@ -272,6 +295,8 @@ class ErrorCovariance:
             vx = state.v * c - state.v_left * sn
             vy = state.v * sn + state.v_left * c
             self._fill23(h, a_fwd, a_left, c, sn, vx, vy)
+        if self._gravity and self._alg != 2:
+            self._fill_tilt(h, state.yaw_rate, c, sn)
         f, g, p = self._f, self._g, self.p
         fp = np.dot(f, p)
         # cov(state, published rate error m - δb_w) = G·Q[:, w] - F·P[:, b_wz], P before the step.
@@ -310,7 +335,7 @@ class ErrorCovariance:
         ``δr += h·(u·δv + i·v·u·δalpha)`` with the new δv and δalpha.
         """
         f, g = self._f, self._g
-        sf, _, sw = self._sigma
+        sf, _, sw, _ = self._sigma
         vx, vy = v * c, v * sn
         jx, jy = -vy, vx  # i·v·u: the position's sensitivity to the heading error
         hh = h * h
@@ -332,7 +357,7 @@ class ErrorCovariance:
         previous ones), the heading arg V (2), then ``δr += h·δV`` with the new δV.
         """
         f, g = self._f, self._g
-        sf, sl, sw = self._sigma
+        sf, sl, sw, _ = self._sigma
         three = self._alg == 3
         rc, rs = (c, sn) if three else (math.cos(self._yaw), math.sin(self._yaw))
         # i·A, A = (a_fwd + i·a_left)·u: the velocity's sensitivity to the heading error.
@@ -356,6 +381,40 @@ class ErrorCovariance:
         np.multiply(self._fv, h, out=self._fr)
         f[X, X] = f[Y, Y] = 1.0
         np.multiply(self._gv, h, out=self._gr)
+
+    def _fill_tilt(self, h: float, w_z: float, c: float, sn: float) -> None:
+        """
+        Write the tilt rows (``tilt_tracking``, Algorithms 1 and 3) and their pull for one step.
+
+        Rows: ``δroll += h·(n_wx - δb_wx + w_z·δpitch)``, ``δpitch += h·(n_wy - δb_wy -
+        w_z·δroll)``; the levelled specific force errs by ``g·(δpitch, -δroll)`` (base_link)
+        with the new tilt errors, so the velocity gains ``h`` times that (rotated into odom
+        for 3), and the position, through the new velocity, ``h`` times the velocity's.
+        """
+        f, g = self._f, self._g
+        sxy, grav = self._sigma[3], self._gravity
+        hw, hs = h * w_z, h * sxy
+        f[ROLL, BWX], f[ROLL, PITCH], g[ROLL, 3] = -h, hw, hs
+        f[PITCH, BWY], f[PITCH, ROLL], g[PITCH, 4] = -h, -hw, hs
+        # The new tilt rows over the columns (roll, pitch, b_wx, b_wy) and noises (n_wx, n_wy).
+        roll_f, pitch_f = (1.0, hw, -h, 0.0), (-hw, 1.0, 0.0, -h)
+        roll_g, pitch_g = (hs, 0.0), (0.0, hs)
+        hg = h * grav
+        if self._alg == 1:
+            rows = ((VX, tuple(hg * v for v in pitch_f), tuple(hg * v for v in pitch_g)),)
+            pos = ((X, VX, h * c), (Y, VX, h * sn))
+        else:
+            rows = ((VX, tuple(hg * (c * p + sn * r) for p, r in zip(pitch_f, roll_f)),
+                     tuple(hg * (c * p + sn * r) for p, r in zip(pitch_g, roll_g))),
+                    (VY, tuple(hg * (sn * p - c * r) for p, r in zip(pitch_f, roll_f)),
+                     tuple(hg * (sn * p - c * r) for p, r in zip(pitch_g, roll_g))))
+            pos = ((X, VX, h), (Y, VY, h))
+        for row, fv, gv in rows:
+            f[row, ROLL:] = fv
+            g[row, 3:] = gv
+        for row, vrow, k in pos:
+            f[row, ROLL:] = k * f[vrow, ROLL:]
+            g[row, 3:] = k * g[vrow, 3:]
 
 
 def _body_twist(pl: list[list[float]], cw: tuple[float, float, float], vx: float, vy: float,

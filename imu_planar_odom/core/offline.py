@@ -8,6 +8,7 @@ Offline tracking: the pipeline of :mod:`imu_planar_odom.core.tracker` over whole
 
 from __future__ import annotations
 
+from bisect import bisect_left
 from dataclasses import dataclass, field, replace
 from operator import attrgetter
 
@@ -16,6 +17,7 @@ from imu_planar_odom.core.bias import RestBias
 from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.covariance import COVARIANCE_FIELDS, OdometryCovariance
 from imu_planar_odom.core.tracker import Counters, PlanarTracker, Status
+from imu_planar_odom.core.updates import Smoothed
 from imu_planar_odom.core.zero_drift import fit_zero_drift, integrate_fit, ZeroDriftFit
 import numpy as np
 
@@ -36,6 +38,8 @@ class Trajectory:
     :param v_left: (N,) velocity along base_link +y, m/s (Algorithm 3; else 0).
     :param cov: the pose and twist covariance, fields of shape (N,)
         (:class:`~imu_planar_odom.core.covariance.OdometryCovariance`).
+    :param x_smoothed: (N,) m in odom: the Path as last republished (each segment corrected
+        at the stop that ends it); ``y_smoothed`` likewise. Equal to x, y without ``zupt``.
     """
 
     stamp_ns: np.ndarray
@@ -49,6 +53,8 @@ class Trajectory:
     stationary: np.ndarray
     v_left: np.ndarray
     cov: OdometryCovariance
+    x_smoothed: np.ndarray | None = None
+    y_smoothed: np.ndarray | None = None
 
     def __len__(self) -> int:
         """Return the number of rows."""
@@ -111,9 +117,14 @@ def track_arrays(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
     stamps = np.asarray(stamp_ns, dtype=np.int64).tolist()
     samples = np.concatenate([np.asarray(accel, dtype=np.float64),
                               np.asarray(gyro, dtype=np.float64)], axis=1).tolist()
+    row_ns: list[int] = []
+    smooth_x: list[float] = []
+    smooth_y: list[float] = []
     for t, (ax, ay, az, wx, wy, wz) in zip(stamps, samples):
         u = step(t, ax, ay, az, wx, wy, wz)
         status = u.status
+        if u.smoothed is not None:
+            _smooth(u.smoothed, row_ns, smooth_x, smooth_y)
         accepted.append(status not in dropped)
         if status is calibrated:
             biases.append(tracker.bias)
@@ -124,8 +135,26 @@ def track_arrays(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
         if u.state is not None:
             rows.append((t, *state_values(u.state), u.stationary, len(biases) - 1,
                          *cov_values(u.cov)))
-    return OfflineResult(_trajectory(rows), biases, tracker.counters, messages, stops,
-                         tracker.bias, np.array(accepted, dtype=bool))
+            off = tracker.smooth_offset
+            row_ns.append(t)
+            smooth_x.append(u.state.x - off.real)
+            smooth_y.append(u.state.y - off.imag)
+    traj = replace(_trajectory(rows), x_smoothed=np.array(smooth_x, dtype=np.float64),
+                   y_smoothed=np.array(smooth_y, dtype=np.float64))
+    return OfflineResult(traj, biases, tracker.counters, messages, stops, tracker.bias,
+                         np.array(accepted, dtype=bool))
+
+
+def _smooth(smoothed: Smoothed, row_ns: list[int], xs: list[float], ys: list[float]) -> None:
+    """Overwrite the smoothed rows at the corrected segment's stamps (rows in stamp order)."""
+    if not row_ns:
+        return
+    k = bisect_left(row_ns, smoothed.stamp_ns[0])
+    for t, xy in zip(smoothed.stamp_ns, smoothed.xy):
+        while k < len(row_ns) and row_ns[k] < t:
+            k += 1
+        if k < len(row_ns) and row_ns[k] == t:
+            xs[k], ys[k] = xy.real, xy.imag
 
 
 def _trajectory(rows: list[tuple]) -> Trajectory:
@@ -216,6 +245,7 @@ def track_zero_drift(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
     cols['cov'] = OdometryCovariance(*(np.asarray(getattr(tr.cov, f))[at]
                                        for f in COVARIANCE_FIELDS))
     cols['stationary'] = cols['stationary'].astype(bool)
+    cols['x_smoothed'], cols['y_smoothed'] = cols['x'], cols['y']  # fitted whole already
     final = replace(bias, w_z=fit.w_z)
     if fit.segments:
         final = replace(final, a_fwd=fit.segments[-1].a_fwd, a_left=fit.segments[-1].a_left)

@@ -50,6 +50,19 @@ class Counters:
 
 
 @dataclass(frozen=True)
+class Smoothed:
+    """
+    The poses of a segment corrected at the stop that ends it: the Path as republished.
+
+    :param stamp_ns: the segment's integrated samples' stamps, ns.
+    :param xy: their positions (odom x + i·y, m) after the correction.
+    """
+
+    stamp_ns: tuple[int, ...]
+    xy: tuple[complex, ...]
+
+
+@dataclass(frozen=True)
 class Update:
     """
     Result of one :meth:`PlanarTracker.step`.
@@ -64,6 +77,8 @@ class Update:
     :param stop: ``'begin'`` or ``'end'`` when a stop begins or ends at this sample, else
         empty.
     :param gap_s: for GAP, the step not integrated across, s.
+    :param smoothed: at a stop's begin, the segment before it corrected for the drift its
+        velocity revealed (else None).
     """
 
     status: Status
@@ -73,6 +88,7 @@ class Update:
     message: str = ''
     stop: str = ''
     gap_s: float = 0.0
+    smoothed: Smoothed | None = None
 
     @property
     def stationary(self) -> bool:

@@ -16,12 +16,19 @@ from imu_planar_odom.core.algorithms import integrate, PlanarState
 from imu_planar_odom.core.bias import RestBias
 from imu_planar_odom.core.config import TrackerConfig
 from imu_planar_odom.core.frames import axis_map
-from imu_planar_odom.core.stationary import StationaryDetector
+from imu_planar_odom.core.segment import OffsetFit
+from imu_planar_odom.core.stationary import make_detector
 import numpy as np
 
 #: The last still interval counts as the rest at the end when at most this much of the
 #: recording follows it, s (the touch that stops a phone app's recording).
 END_TAIL_S = 1.0
+#: A still interval is a stop when the fitted speed in it stays within this, m/s (a cruise
+#: at constant velocity reads like rest); so is the rest at the end, when what follows it
+#: changes the velocity by no more.
+END_SPEED = 0.1
+#: A still run gives this much of each inner end to the moving segments beside it, s.
+EDGE_S = 0.4
 
 
 @dataclass(frozen=True)
@@ -87,23 +94,27 @@ def still_mask(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray, cfg: T
     """
     Return the samples that lie in a still window of :class:`StationaryDetector`.
 
+    A window is still when its likelihood ratio favours rest (no prior odds: the whole
+    recording is at hand, and the fit below checks each interval's speed).
+
     :param stamp_ns: (N,) int64 strictly increasing stamps, ns (no window bridges a gap over
         ``max_dt``).
     :param accel: (N, 3) m/s², phone frame; ``gyro`` (N, 3) rad/s.
-    :param bias: the biases that correct the means and the yaw rate.
+    :param bias: the rest window's biases and noise.
     """
+    detector = make_detector(cfg, bias)
     fwd, left = _body(accel, cfg)
-    detector = StationaryDetector(cfg)
     firsts, ends = [], []
     prev = None
-    rows = zip(stamp_ns.tolist(), accel.tolist(), gyro[:, 2].tolist(),
-               (fwd - bias.a_fwd).tolist(), (left - bias.a_left).tolist())
-    for k, (t, (ax, ay, az), wz, f, lft) in enumerate(rows):
+    for k, (t, (ax, ay, az), (wx, wy, wz), f, lft) in enumerate(zip(
+            stamp_ns.tolist(), accel.tolist(), gyro.tolist(), (fwd - bias.a_fwd).tolist(),
+            (left - bias.a_left).tolist())):
         if prev is not None and t - prev > cfg.max_dt_ns:
             detector.reset()
         prev = t
-        if detector.add(t, ax, ay, az, wz, f, lft, wz - bias.w_z) is True:
-            firsts.append(detector.first_ns)
+        llr = detector.add(t, ax, ay, az, wx, wy, wz, f, lft)
+        if llr is not None and llr > 0.0:
+            firsts.append(detector.samples[0][0])
             ends.append(k)
     # Every sample of a still window is still: mark [first, end] of each.
     marks = np.zeros(stamp_ns.shape[0] + 1, dtype=np.int64)
@@ -122,16 +133,16 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
 def _core(stamp_ns: np.ndarray, a: int, b: int, cfg: TrackerConfig, first: bool,
           last: bool) -> tuple[int, int]:
     """
-    Return a still run shrunk by half of ``zupt_window`` at each inner end.
+    Return a still run shrunk by :data:`EDGE_S` at each inner end.
 
     The stillness test marks every sample of a still window, so a run's edges may hold the
     gentle end of a deceleration and the gentle onset of the next push: those are left to the
     moving segments, which integrate them. Shrinking by a whole window would also hand them
-    still time under another offset (a track that tilts once moving); half a window measured
-    best on the simulated stop-and-go line and tilted LEGO track. A short run shrinks to its
-    middle sample.
+    still time under another offset (a track that tilts once moving); 0.4 s
+    measured best on the simulated stop-and-go line and the LEGO tracks. A short run shrinks
+    to its middle sample.
     """
-    span = int(round(0.5 * cfg.zupt_window * 1e9))
+    span = int(round(EDGE_S * 1e9))
     a2 = a if first else int(np.searchsorted(stamp_ns, stamp_ns[a] + span))
     b2 = b if last else int(np.searchsorted(stamp_ns, stamp_ns[b] - span, side='right')) - 1
     if a2 > b2:
@@ -145,15 +156,15 @@ def _rests_at_end(stamp_ns: np.ndarray, accel: np.ndarray, last: int, cfg: Track
     Return True when the still run ending at sample ``last`` is the rest at the end.
 
     At most :data:`END_TAIL_S` of the recording may follow it, and what follows must not
-    change the velocity by more than ``zupt_speed`` (the touch that stops the app, not the
-    braking after a cruise that read as still).
+    change the velocity by more than :data:`END_SPEED` (the touch that stops the app, not
+    the braking after a cruise that read as still).
     """
     if stamp_ns[-1] - stamp_ns[last] > END_TAIL_S * 1e9:
         return False
     fwd, left = _body(accel[last:], cfg)
     dt = np.diff(stamp_ns[last:]) * 1e-9
     dv = complex((dt * (fwd[1:] - rest.a_fwd)).sum(), (dt * (left[1:] - rest.a_left)).sum())
-    return abs(dv) <= cfg.zupt_speed
+    return abs(dv) <= END_SPEED
 
 
 def _body(accel: np.ndarray, cfg: TrackerConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -163,22 +174,30 @@ def _body(accel: np.ndarray, cfg: TrackerConfig) -> tuple[np.ndarray, np.ndarray
 
 def _fit_segment(t: np.ndarray, fwd: np.ndarray, left: np.ndarray, w_z: np.ndarray,
                  cfg: TrackerConfig, rest: RestBias, w_bias: float) -> tuple[float, float]:
-    """Return the (a_fwd, a_left) offsets that bring the segment's velocity back to zero."""
+    """
+    Return the (a_fwd, a_left) offsets that bring the segment's velocity back to zero.
+
+    The segment is integrated from rest with the rest window's offsets, and the velocity at
+    its end solved for the offset error (:class:`~imu_planar_odom.core.segment.OffsetFit`,
+    as the live pipeline does at a stop); Algorithm 2 is fitted with the gyro heading (3). A
+    segment that turned round gets the forward offset only.
+    """
     dt_ns = np.diff(t)
     dt = np.where(dt_ns > cfg.max_dt_ns, 0.0, dt_ns * 1e-9)  # as the integration does
-    f, lft = fwd[1:], left[1:]
-    total = float(dt.sum())
-    if total <= 0.0:
+    if float(dt.sum()) <= 0.0:
         return rest.a_fwd, rest.a_left
-    if cfg.algorithm == 1:
-        return float((dt * f).sum() / total), rest.a_left
-    yaw = np.cumsum(dt * (w_z[1:] - w_bias))
-    u = np.exp(1j * yaw)
-    e = complex((dt * u).sum())
-    if abs(e) < 0.2 * total:  # turned round: only the forward offset is well defined
-        return float((dt * f).sum() / total), rest.a_left
-    b = complex((dt * (f + 1j * lft) * u).sum()) / e
-    return b.real, b.imag
+    for number in ((1,) if cfg.algorithm == 1 else (3, 1)):
+        out = integrate(number, dt, fwd[1:] - rest.a_fwd, left[1:] - rest.a_left,
+                        w_z[1:] - w_bias)
+        seg = OffsetFit(number, keep=False)
+        for h, yaw in zip(dt.tolist(), out['yaw'].tolist()):
+            seg.add(h, yaw)
+        delta = seg.offset(float(out['v'][-1]), float(out['v_left'][-1]),
+                           float(out['yaw'][-1]))
+        if delta is not None:
+            left_offset = rest.a_left + delta.imag if number == 3 else rest.a_left
+            return rest.a_fwd + delta.real, left_offset
+    return rest.a_fwd, rest.a_left
 
 
 def fit_zero_drift(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
@@ -227,7 +246,7 @@ def fit_zero_drift(stamp_ns: np.ndarray, accel: np.ndarray, gyro: np.ndarray,
         speed = np.zeros(n)  # |velocity|, m/s, at every sample under the fit
         speed[start:] = np.hypot(rows['v'], rows['v_left'])
         added = [r for r in runs if r not in stops
-                 and float(speed[r[0]:r[1] + 1].max()) <= cfg.zupt_speed]
+                 and float(speed[r[0]:r[1] + 1].max()) <= END_SPEED]
         if not added:
             return fit
         stops = sorted(stops + added)

@@ -3,7 +3,8 @@ Bias files: the biases of a calibration as YAML, so a later run can start from t
 
 See docs/drift_control.md, *Start from known biases*. Frames and units: a_fwd, a_left in m/s²
 along base_link +x, +y (the phone axes named by ``forward_axis``, which the file records and a
-reader checks); w_z in rad/s about +z; the noise levels per phone axis (x, y, z).
+reader checks); w_z in rad/s about +z, w_x and w_y about the phone x and y axes; the noise
+levels per phone axis (x, y, z).
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ from imu_planar_odom.io.signals_and_staging import StagedFiles
 from imu_planar_odom.io.yaml_text import yaml_float
 
 _SCALARS = ('a_fwd', 'a_left', 'w_z', 'a_fwd_se', 'a_left_se', 'w_z_se')
+#: Written since tilt tracking; a file without them reads as 0 ± the w_z standard error.
+_GYRO_XY = ('w_x', 'w_y', 'w_x_se', 'w_y_se')
 _TRIPLES = ('accel_std', 'gyro_std', 'accel_mean', 'accel_lr_std', 'gyro_lr_std')
 
 _COMMENTS = {
@@ -27,6 +30,10 @@ _COMMENTS = {
     'a_fwd_se': 'standard error of a_fwd, m/s²',
     'a_left_se': 'standard error of a_left, m/s²',
     'w_z_se': 'standard error of w_z, rad/s',
+    'w_x': 'gyroscope bias, rad/s about phone +x (tilt tracking)',
+    'w_y': 'gyroscope bias, rad/s about phone +y (tilt tracking)',
+    'w_x_se': 'standard error of w_x, rad/s',
+    'w_y_se': 'standard error of w_y, rad/s',
     'accel_std': 'per-sample accelerometer noise, m/s², phone x, y, z',
     'gyro_std': 'per-sample gyroscope noise, rad/s, phone x, y, z',
     'accel_mean': 'mean specific force at rest, m/s², phone x, y, z',
@@ -52,7 +59,7 @@ def write_bias_file(path: Path, bias: RestBias, forward_axis: str, stamp_ns: int
              '# use_bias_file / --use-bias-file)',
              f'stamp: {stamp_ns * 1e-9:.9f}  # UTC epoch s, {when.isoformat()}',
              f"forward_axis: '{forward_axis}'  # the phone axis base_link +x points along"]
-    for name in _SCALARS:
+    for name in _SCALARS + _GYRO_XY:
         lines.append(f'{name}: {yaml_float(getattr(bias, name))}  # {_COMMENTS[name]}')
     for name in _TRIPLES:
         value = getattr(bias, name)
@@ -114,7 +121,9 @@ def read_bias_file(path: Path, forward_axis: str, max_tilt_deg: float = 5.0) -> 
         return (float(value[0]), float(value[1]), float(value[2]))
 
     values = {name: number(name) for name in _SCALARS}
-    for name in ('a_fwd_se', 'a_left_se', 'w_z_se'):
+    values.update({name: number(name) if name in data else (
+        values['w_z_se'] if name.endswith('_se') else 0.0) for name in _GYRO_XY})
+    for name in ('a_fwd_se', 'a_left_se', 'w_z_se', 'w_x_se', 'w_y_se'):
         if values[name] < 0:
             raise InputError(path, f'{name}: a standard error must be >= 0, got {values[name]}')
     for name in ('accel_std', 'gyro_std', 'accel_lr_std', 'gyro_lr_std'):

@@ -4,16 +4,20 @@ The ``nav_msgs/Path`` kept serialised: publishing it costs a copy, not a convers
 The node publishes it and ``track`` writes it to its bag, with the same thinning rule.
 
 rclpy converts every ``PoseStamped`` of a Path from Python to C at each publish: about 3.4 µs a
-pose, 34 ms for a 10 000-pose Path, 170 ms of CPU per second at the default 5 Hz. The poses of
+pose, 34 ms for a 10 000-pose Path, 170 ms of CPU per second at the default 5 Hz. Most poses of
 the node's Path never change once appended, so :class:`PathBuffer` keeps each one as its CDR
 record (packed once, when it is appended) and :meth:`PathBuffer.serialize` joins header and
 records into the bytes that ``Publisher.publish`` sends as they are (rclpy's ``publish_raw``).
+The poses a stop corrects (the newest ones) are rewritten in place, x and y only
+(:meth:`PathBuffer.move`).
 
 The CDR layout (XCDR1, little endian) and its test: see docs/recordings.md, *Message layouts*.
 """
 
 from __future__ import annotations
 
+from bisect import bisect_left
+from collections.abc import Sequence
 import math
 import struct
 
@@ -54,6 +58,11 @@ class PathBuffer:
         # The first record's padding differs by this many bytes from the others' (0 or 4).
         self._first_shift = pad0 - self._pad
         self._rows = np.zeros((16, self.record_size), dtype=np.uint8)
+        #: The records as little-endian doubles (a view): x and y are columns ``_x``, ``_x + 1``.
+        self._doubles = self._rows.view('<f8')
+        self._x = (12 + size + self._pad) // 8
+        #: The stamps of the poses, ns, in the records' order (ascending as appended).
+        self._stamps = np.zeros(16, dtype=np.int64)
         self._n = 0
         self.last_stamp_ns: int | None = None
         #: How many times the cap thinned the poses (0: never full yet).
@@ -78,9 +87,52 @@ class PathBuffer:
         """Append one pose (stamp ns; x, y m in ``frame_id``; yaw rad about +z)."""
         if self._n == self._rows.shape[0]:
             self._rows = np.concatenate([self._rows, np.zeros_like(self._rows)])
+            self._doubles = self._rows.view('<f8')
+            self._stamps = np.concatenate([self._stamps, np.zeros_like(self._stamps)])
         self._rows[self._n] = np.frombuffer(self.record(stamp_ns, x, y, yaw), dtype=np.uint8)
+        self._stamps[self._n] = stamp_ns
         self._n += 1
         self.last_stamp_ns = int(stamp_ns)
+
+    @property
+    def last_xy(self) -> tuple[float, float] | None:
+        """Return x, y (m) of the newest pose, or None without poses."""
+        if not self._n:
+            return None
+        row = self._doubles[self._n - 1]
+        return float(row[self._x]), float(row[self._x + 1])
+
+    def move(self, stamp_ns: Sequence[int], xy: Sequence[complex]) -> int:
+        """
+        Set x, y of the poses stamped as one of ``stamp_ns`` to its ``xy``; keep their yaw.
+
+        Poses are matched by exact stamp; stamps without a pose are skipped (the Path keeps a
+        thinned subset). Only the poses from the first stamp given on are visited (a binary
+        search finds it): the cost grows with the poses in that range, not with the Path.
+
+        :param stamp_ns: ascending stamps, ns.
+        :param xy: the new positions (x + i·y, m), one per stamp.
+        :returns: the number of poses moved.
+        """
+        n = self._n
+        m = len(stamp_ns)
+        if not n or not m:
+            return 0
+        k = int(np.searchsorted(self._stamps[:n], stamp_ns[0]))
+        doubles = self._doubles
+        x = self._x
+        moved = 0
+        at = 0
+        for j, t in enumerate(self._stamps[k:n].tolist(), k):
+            at = bisect_left(stamp_ns, t, at)
+            if at == m:
+                break
+            if stamp_ns[at] == t:
+                z = xy[at]
+                doubles[j, x] = z.real
+                doubles[j, x + 1] = z.imag
+                moved += 1
+        return moved
 
     def cap(self, max_poses: int) -> None:
         """
@@ -94,6 +146,7 @@ class PathBuffer:
             return
         keep = np.asarray(capped(list(range(n)), max_poses))
         self._rows[:keep.size] = self._rows[keep]
+        self._stamps[:keep.size] = self._stamps[keep]
         self._n = int(keep.size)
         self.caps += 1
 

@@ -17,6 +17,8 @@ import difflib
 from pathlib import Path
 from typing import Any
 
+from imu_planar_odom.core.config import REMOVED
+
 #: Parameters every rclpy node understands.
 RCLPY_NAMES = frozenset({'use_sim_time', 'start_type_description_service'})
 #: Prefixes of parameters rclpy understands.
@@ -127,6 +129,8 @@ def check_overrides(overrides: Iterable[str], declared: Iterable[str], node_name
     if not refused:
         return None, warnings
     first = refused[0]
+    if first in REMOVED:
+        return f'parameter {first!r} was removed: {REMOVED[first]}', warnings
     more = f' (and {len(refused) - 1} more: {", ".join(refused[1:])})' if len(refused) > 1 else ''
     return (f'unknown parameter {first!r} for {node_name}: did you mean '
             f'{closest(first, declared)!r}?{more} (`{node_name} --help` lists them)'), warnings

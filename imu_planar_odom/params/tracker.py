@@ -65,14 +65,21 @@ _CORE_TEXT = {
     'initial_yaw': ('rad', 'heading alpha[0] of base_link in odom, CCW from odom +x'),
     'zupt': ('', 'detect stops: zero the velocity, hold the pose, re-estimate the biases '
                  '(zero-velocity updates, beyond the paper)'),
-    'zupt_window': ('s', 'length of the sliding window a stop must be still over'),
-    'zupt_accel_std_max': ('m/s^2', 'max accelerometer std per axis over the window for a '
-                                    'stop'),
-    'zupt_gyro_max': ('rad/s', 'max |bias-corrected w_z| in the window for a stop'),
-    'zupt_speed': ('m/s', 'a stop needs the estimated speed at or below this (a constant-speed '
-                          'cruise reads like rest)'),
+    'zupt_window': ('s', 'length of the sliding window of the stillness statistic (SHOE)'),
+    'zupt_motion_accel': ('m/s^2', "the accelerometer's spread while moving (a push's or a "
+                                   "ride's vibration): the stop test's model of motion"),
+    'zupt_motion_gyro': ('rad/s', "the gyroscope's spread while moving"),
+    'zupt_stop_time': ('s', 'the cost of a missed stop grows e-fold every this many seconds '
+                            'since the last stop'),
+    'zupt_push_error': ('', 'share of the integrated |specific force| the velocity may be off '
+                            'by once the phone shook (tilt, vibration): widens the velocity '
+                            'prior of the stop test'),
     'zupt_pose_correction': ('', 'when a stop begins, correct the pose once for the drift its '
-                                 'velocity reveals (false: the pose stays strictly continuous)'),
+                                 'velocity reveals (false: the pose stays strictly continuous; '
+                                 'the Path is republished smoothed either way)'),
+    'tilt_tracking': ('', 'follow roll and pitch with the gyro x/y axes and remove the gravity '
+                          'a tilt change puts into the horizontal (Algorithms 1 and 3); '
+                          'levelled again at every stop'),
 }
 
 

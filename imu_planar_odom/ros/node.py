@@ -247,18 +247,33 @@ class TrackerNode(Node):
             self._warn(u)
 
     def _publish_state(self, u: Update) -> None:
-        """Publish Odometry (and tf) for one pose; append it to the path when far enough."""
+        """
+        Publish Odometry (and tf) for one pose; append it to the path when far enough.
+
+        The Path is the one last republished: each pose is the published one less the drift
+        correction the Odometry did not take (``smooth_offset``), and a stop that corrects
+        the segment before it moves that segment's poses and republishes the Path at once.
+        """
         s = u.state
-        self._odom_pub.publish(self._odom.fill(u.stamp_ns, s, u.cov))
+        stamp_ns = u.stamp_ns
+        self._odom_pub.publish(self._odom.fill(stamp_ns, s, u.cov))
         if self._tf is not None:
-            self._send_tf(u.stamp_ns, s)
-        self._path_latest = (u.stamp_ns, s)
+            self._send_tf(stamp_ns, s)
+        smoothed = u.smoothed
+        if smoothed is not None:
+            self._path.move(smoothed.stamp_ns, smoothed.xy)
+            self._path_last = self._path.last_xy
+        off = self._tracker.smooth_offset
+        x, y = (s.x - off.real, s.y - off.imag) if off else (s.x, s.y)
+        self._path_latest = (stamp_ns, x, y, s.yaw)
         self._path_dirty = True
         last = self._path_last
-        if last is None or (s.x - last[0]) ** 2 + (s.y - last[1]) ** 2 >= self._path_min_d2:
-            self._path.append(u.stamp_ns, s.x, s.y, s.yaw)
-            self._path_last = (s.x, s.y)
+        if last is None or (x - last[0]) ** 2 + (y - last[1]) ** 2 >= self._path_min_d2:
+            self._path.append(stamp_ns, x, y, s.yaw)
+            self._path_last = (x, y)
             self._path.cap(self._path_max_poses)
+        if smoothed is not None:
+            self._publish_path()
 
     def _send_tf(self, stamp_ns: int, s: Any) -> None:
         """Broadcast odom -> base_link: the pose the Odometry of ``stamp_ns`` carries."""
@@ -402,15 +417,14 @@ class TrackerNode(Node):
     # -- path and reset --------------------------------------------------------------------
 
     def _publish_path(self) -> None:
-        """Publish the decimated Path if it changed since the last period."""
+        """Publish the decimated Path if it changed since it was last published."""
         if not self._path_dirty:
             return
-        stamp_ns, state = self._path_latest
+        stamp_ns, x, y, yaw = self._path_latest
         path = self._path
         # The path always ends at the current pose, even when it moved less than
         # path_min_distance since the last kept one.
-        extra = (b'' if path.last_stamp_ns == stamp_ns
-                 else path.record(stamp_ns, state.x, state.y, state.yaw))
+        extra = b'' if path.last_stamp_ns == stamp_ns else path.record(stamp_ns, x, y, yaw)
         # Kept serialised (path_buffer): a copy per publish, not a conversion per pose.
         self._path_pub.publish(path.serialize(stamp_ns, extra))
         self._path_dirty = False

@@ -3,7 +3,9 @@ Synthetic planar motion with exact ground truth, and an ideal sampler for tests.
 
 A :class:`Motion` is a body speed v(t) (m/s, along base_link +x) and a yaw rate w(t) (rad/s
 about +z) of the time since the motion starts: speeds as raised-cosine steps
-(:class:`SpeedProfile`), tracks as straights and arcs (:class:`TrackLayout`). :func:`truth_at`
+(:class:`SpeedProfile`), tracks as straights and arcs (:class:`TrackLayout`); optionally a
+lateral speed, the phone's roll and pitch, and a vertical acceleration
+(:mod:`imu_planar_odom.sim.attitude`, :mod:`imu_planar_odom.sim.perturb`). :func:`truth_at`
 integrates its ground truth; :func:`simulate` is the ideal sampler (one clock, constant biases,
 Gaussian noise) that unit tests use, and :mod:`imu_planar_odom.sim.phone` samples the same
 motions the way a phone does. The model: docs/simulator.md, *Scenarios*.
@@ -34,6 +36,16 @@ class Motion:
     :param speed: v(t), m/s; must be 0 at t = 0.
     :param accel: dv/dt, m/s².
     :param yaw_rate: w(t), rad/s about +z.
+    :param lateral_speed: v_left(t), m/s along base_link +y (None: 0).
+    :param lateral_accel: dv_left/dt, m/s² (given with ``lateral_speed``).
+    :param roll: the phone's roll(t), rad, about its y axis (None: level; see
+        :mod:`.attitude`); defined on [0, duration], held outside.
+    :param pitch: the phone's pitch(t), rad, about its x axis.
+    :param roll_rate: d roll/dt, rad/s (given with ``roll`` and ``pitch``).
+    :param pitch_rate: d pitch/dt, rad/s.
+    :param vertical_accel: linear acceleration along the level +z, m/s² (None: 0).
+    :param intervals: ``(t0, t1)`` s of each stretch of motion (None: found from the speeds,
+        :func:`moving_intervals`).
     """
 
     name: str
@@ -41,6 +53,19 @@ class Motion:
     speed: ProfileFn
     accel: ProfileFn
     yaw_rate: ProfileFn
+    lateral_speed: ProfileFn | None = None
+    lateral_accel: ProfileFn | None = None
+    roll: ProfileFn | None = None
+    pitch: ProfileFn | None = None
+    roll_rate: ProfileFn | None = None
+    pitch_rate: ProfileFn | None = None
+    vertical_accel: ProfileFn | None = None
+    intervals: tuple[tuple[float, float], ...] | None = None
+
+    @property
+    def tilted(self) -> bool:
+        """Whether the phone leaves the level plane (roll, pitch or a vertical acceleration)."""
+        return self.roll is not None or self.vertical_accel is not None
 
 
 @dataclass(frozen=True)
@@ -65,7 +90,10 @@ class Truth:
     """
     Ground truth at the sample stamps: x, y (m, odom), yaw (rad), v (m/s), d (m).
 
-    odom is base_link at motion start; heading starts at ``initial_yaw``.
+    odom is base_link at motion start; heading starts at ``initial_yaw``. ``v`` is the body
+    speed along base_link +x, ``d`` the path length. :func:`truth_at` fills the optional
+    arrays too: ``v_left`` (m/s along base_link +y), the phone's ``roll`` and ``pitch`` (rad,
+    :mod:`.attitude`) and ``moving`` (bool: inside one of the motion's intervals).
     """
 
     stamp_ns: np.ndarray
@@ -74,6 +102,10 @@ class Truth:
     yaw: np.ndarray
     v: np.ndarray
     d: np.ndarray
+    v_left: np.ndarray | None = None
+    roll: np.ndarray | None = None
+    pitch: np.ndarray | None = None
+    moving: np.ndarray | None = None
 
 
 def _ramp(t: np.ndarray, t0: float, t1: float) -> np.ndarray:
@@ -309,7 +341,12 @@ def ideal_readings(motion: Motion, t: np.ndarray) -> tuple[np.ndarray, np.ndarra
     v = np.where(moving, motion.speed(tm), 0.0)
     a_fwd = np.where(moving, motion.accel(tm), 0.0)
     w = np.where(moving, motion.yaw_rate(tm), 0.0)
-    return a_fwd, v * w, w
+    if motion.lateral_speed is None:
+        return a_fwd, v * w, w
+    # Body frame turning at w: a_fwd = dv/dt - v_left·w, a_left = dv_left/dt + v·w.
+    v_left = np.where(moving, motion.lateral_speed(tm), 0.0)
+    a_left = np.where(moving, motion.lateral_accel(tm), 0.0)
+    return a_fwd - v_left * w, a_left + v * w, w
 
 
 def simulate(motion: Motion, rate_hz: float = 100.0, rest_s: float = 2.0,
@@ -337,11 +374,11 @@ def simulate(motion: Motion, rate_hz: float = 100.0, rest_s: float = 2.0,
     step_ns = int(round(1e9 / rate_hz))
     stamp_ns = start_ns + np.arange(n, dtype=np.int64) * step_ns
     t = (stamp_ns - start_ns) * 1e-9 - rest_s
-    a_fwd, a_left, w = ideal_readings(motion, t)
-    ax, ay = body_to_phone(a_fwd, a_left, forward_axis)
+    from imu_planar_odom.sim.attitude import ideal_accel, ideal_gyro
+
     rng = np.random.default_rng(seed)
-    accel = np.stack([ax, ay, np.full(n, G)], axis=1) + np.asarray(err.accel_bias)
-    gyro = np.stack([np.zeros(n), np.zeros(n), w], axis=1) + np.asarray(err.gyro_bias)
+    accel = ideal_accel(motion, t, forward_axis) + np.asarray(err.accel_bias)
+    gyro = ideal_gyro(motion, t) + np.asarray(err.gyro_bias)
     accel += rng.normal(0.0, err.accel_noise, (n, 3)) if err.accel_noise > 0 else 0.0
     gyro += rng.normal(0.0, err.gyro_noise, (n, 3)) if err.gyro_noise > 0 else 0.0
     rec = ImuRecording(stamp_ns=stamp_ns, accel=accel, gyro=gyro, source_format='simulated',
@@ -350,13 +387,31 @@ def simulate(motion: Motion, rate_hz: float = 100.0, rest_s: float = 2.0,
                          1.0 / (rate_hz * oversample))
 
 
+def moving_intervals(motion: Motion, grid_s: float = 1e-3) -> tuple[tuple[float, float], ...]:
+    """
+    Return ``motion.intervals``, or the stretches (s) where a speed or the yaw rate is not 0.
+
+    Found on a grid of ``grid_s`` s (each end within one step of the exact one).
+    """
+    if motion.intervals is not None:
+        return motion.intervals
+    fine = np.arange(0.0, motion.duration + grid_s, grid_s)
+    tc = np.clip(fine, 0.0, motion.duration)
+    active = (np.abs(motion.speed(tc)) > 1e-9) | (np.abs(motion.yaw_rate(tc)) > 1e-9)
+    if motion.lateral_speed is not None:
+        active |= np.abs(motion.lateral_speed(tc)) > 1e-9
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], active.astype(np.int8), [0]])))
+    return tuple((float(fine[max(a - 1, 0)]), float(tc[min(b, fine.size - 1)]))
+                 for a, b in zip(edges[::2], edges[1::2]))
+
+
 def truth_at(motion: Motion, stamp_ns: np.ndarray, motion_start_ns: int,
              initial_yaw: float = 0.0, grid_s: float = 2e-4) -> Truth:
     """
     Return the ground truth of ``motion`` at ``stamp_ns`` (any stamps, in any order).
 
     The motion is integrated with the trapezoid rule on a grid of ``grid_s`` s and
-    interpolated linearly at the stamps.
+    interpolated linearly at the stamps; roll and pitch are evaluated at the stamps.
 
     :param motion_start_ns: UTC epoch ns at which the motion starts (before: at rest at the
         origin; after the end: at rest at the end pose).
@@ -371,11 +426,26 @@ def truth_at(motion: Motion, stamp_ns: np.ndarray, motion_start_ns: int,
         return np.concatenate([[0.0], np.cumsum(0.5 * (y[1:] + y[:-1]) * dt)])
 
     yaw = initial_yaw + cumtrapz(w)
-    x = cumtrapz(v * np.cos(yaw))
-    y = cumtrapz(v * np.sin(yaw))
-    d = cumtrapz(np.abs(v))
+    if motion.lateral_speed is None:
+        v_left = np.zeros_like(fine)
+        x = cumtrapz(v * np.cos(yaw))
+        y = cumtrapz(v * np.sin(yaw))
+        d = cumtrapz(np.abs(v))
+    else:  # the world velocity of the body velocity (v, v_left)
+        v_left = motion.lateral_speed(np.clip(fine, 0.0, motion.duration))
+        x = cumtrapz(v * np.cos(yaw) - v_left * np.sin(yaw))
+        y = cumtrapz(v * np.sin(yaw) + v_left * np.cos(yaw))
+        d = cumtrapz(np.hypot(v, v_left))
     t = (np.asarray(stamp_ns, dtype=np.int64) - motion_start_ns) * 1e-9
     tc = np.clip(t, 0.0, fine[-1])
+    ta = np.clip(t, 0.0, motion.duration)
+    moving = np.zeros(t.shape, dtype=bool)
+    for t0, t1 in moving_intervals(motion):
+        moving |= (t > t0) & (t < t1)
     return Truth(stamp_ns=np.asarray(stamp_ns, dtype=np.int64), x=np.interp(tc, fine, x),
                  y=np.interp(tc, fine, y), yaw=np.interp(tc, fine, yaw),
-                 v=np.interp(tc, fine, v), d=np.interp(tc, fine, d))
+                 v=np.interp(tc, fine, v), d=np.interp(tc, fine, d),
+                 v_left=np.interp(tc, fine, v_left),
+                 roll=np.zeros_like(t) if motion.roll is None else motion.roll(ta),
+                 pitch=np.zeros_like(t) if motion.pitch is None else motion.pitch(ta),
+                 moving=moving)

@@ -9,10 +9,12 @@ the gyroscope (L3G4200D) of a :class:`PhoneModel`, each on a clock of its own, u
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
 import math
 
-from imu_planar_odom.sim.motion import body_to_phone, G, ideal_readings, Motion
+from imu_planar_odom.sim.attitude import ideal_accel, ideal_gyro
+from imu_planar_odom.sim.motion import G, Motion
+from imu_planar_odom.sim.perturb import Perturbation
 import numpy as np
 
 #: One milli-g, m/s².
@@ -63,6 +65,16 @@ class Sampling:
     :param forward_axis: the phone axis that points forward (``+y`` in the paper).
     :param start_ns: UTC epoch ns at which the recording starts (the accelerometer's first
         sample comes half a period and 1 ms later).
+    :param tilt_deg: peak tilt of each push, deg (each push draws 0.2 to 1 times it).
+    :param settle_deg: each stop rests up to this away from the first rest tilt, deg.
+    :param rest_tilt_deg: (roll, pitch) at rest before the first motion, deg.
+    :param vibration_accel: vibration while moving, m/s² (RMS of the 0.1 s high-passed
+        specific-force vector).
+    :param vibration_gyro: vibration while moving, rad/s (the same of the angular rate).
+
+    The last five override the scenario's :class:`~.perturb.Perturbation` when not None (the
+    ``handpush`` scenario has tilt and vibration, the others none); their randomness comes
+    from ``seed`` as well, from a generator of its own.
     """
 
     rate_hz: float = 100.0
@@ -74,11 +86,23 @@ class Sampling:
     seed: int = 2026
     forward_axis: str = '+y'
     start_ns: int = 1_700_000_000_000_000_000
+    tilt_deg: float | None = None
+    settle_deg: float | None = None
+    rest_tilt_deg: tuple[float, float] | None = None
+    vibration_accel: float | None = None
+    vibration_gyro: float | None = None
 
     @property
     def motion_start_ns(self) -> int:
         """UTC epoch ns at which the motion starts."""
         return self.start_ns + int(round(self.rest_s * 1e9))
+
+    def perturbation(self, default: Perturbation) -> Perturbation:
+        """Return ``default`` (a scenario's tilt and vibration) with this sampling's overrides."""
+        names = {f.name for f in fields(Perturbation)}
+        given = {f.name: getattr(self, f.name) for f in fields(self)
+                 if f.name in names and getattr(self, f.name) is not None}
+        return replace(default, **given)
 
 
 @dataclass(frozen=True)
@@ -125,7 +149,8 @@ def read_motion(motion: Motion, model: PhoneModel, sampling: Sampling) -> PhoneS
     Return the accelerometer and gyroscope streams a phone records of ``motion``.
 
     The phone rests for ``sampling.rest_s`` s, moves, and rests ``rest_after_s`` s; see the
-    docs/simulator.md for the error model. Deterministic for a given ``sampling.seed``.
+    docs/simulator.md for the error model. Deterministic for a given ``sampling.seed``. Tilt
+    and vibration are the motion's (:func:`~.perturb.perturb`); this reads them.
     """
     if not 0.0 <= sampling.jitter < 0.5 or not 0.0 <= sampling.drop < 0.5:
         raise ValueError(f'jitter and drop must lie in [0, 0.5), got {sampling.jitter:g} and '
@@ -143,15 +168,10 @@ def read_motion(motion: Motion, model: PhoneModel, sampling: Sampling) -> PhoneS
     def since_motion(stamp_ns: np.ndarray) -> np.ndarray:
         return (stamp_ns - sampling.motion_start_ns) * 1e-9
 
-    t_a = since_motion(accel_ns)
-    a_fwd, a_left, _ = ideal_readings(motion, t_a)
-    a_fwd = a_fwd + np.where(t_a >= 0.0, sampling.tilt_shift_g * G, 0.0)
-    ax, ay = body_to_phone(a_fwd, a_left, sampling.forward_axis)
-    accel = np.stack([ax, ay, np.full(t_a.shape, G)], axis=1) + np.asarray(model.accel_bias)
+    accel = ideal_accel(motion, since_motion(accel_ns), sampling.forward_axis,
+                        sampling.tilt_shift_g * G) + np.asarray(model.accel_bias)
     accel += rng.normal(0.0, model.accel_noise, accel.shape)
-    _, _, w = ideal_readings(motion, since_motion(gyro_ns))
-    zeros = np.zeros(w.shape)
-    gyro = np.stack([zeros, zeros, w], axis=1) + np.asarray(model.gyro_bias)
+    gyro = ideal_gyro(motion, since_motion(gyro_ns)) + np.asarray(model.gyro_bias)
     gyro += rng.normal(0.0, model.gyro_noise, gyro.shape)
     return PhoneStreams(accel_ns=accel_ns,
                         accel=_digitise(accel, model.accel_digit, model.accel_range),

@@ -3,20 +3,23 @@ The paper's experiments as named scenarios, each with the fixed biases of its ph
 
 A scenario is a motion (:mod:`.motion`) and a :class:`~.phone.PhoneModel` whose biases are
 fixed (listed in :data:`SCENARIOS` and in ``simulate --help``); the noise, jitter and drops
-come from the seed. :func:`simulate_scenario` merges the two sensor streams onto the
-gyroscope's stamps exactly as ``csv2bag`` merges a phone export, and returns the ground truth
-at those stamps.
+come from the seed. A scenario may tilt and vibrate the phone (:mod:`.perturb`: ``handpush``
+does, the others only when a :class:`~.phone.Sampling` asks). :func:`simulate_scenario` merges
+the two sensor streams onto the gyroscope's stamps exactly as ``csv2bag`` merges a phone
+export, and returns the ground truth at those stamps.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable
 
 from imu_planar_odom.io.phone_csv.merge import build_recording, Stream
 from imu_planar_odom.io.recording import ImuRecording
+from imu_planar_odom.sim.handpush import handpush, HANDPUSH_PERTURBATION
 from imu_planar_odom.sim.motion import (figure8, lego_inner, loop, Motion, stop_and_go,
                                         straight, Truth, truth_at, wheel)
+from imu_planar_odom.sim.perturb import perturb, Perturbation
 from imu_planar_odom.sim.phone import MG, PhoneModel, PhoneStreams, read_motion, Sampling
 
 
@@ -29,12 +32,15 @@ class Scenario:
     :param motion: builds the motion.
     :param accel_bias_mg: a_x, a_y, a_z bias, mg (phone frame; Table 1: within ±20 mg).
     :param gyro_bias: w_x, w_y, w_z bias, rad/s.
+    :param perturbation: its tilt and vibration (none by default; a
+        :class:`~.phone.Sampling` may override them).
     """
 
     description: str
     motion: Callable[[], Motion]
     accel_bias_mg: tuple[float, float, float]
     gyro_bias: tuple[float, float, float]
+    perturbation: Perturbation = field(default_factory=Perturbation)
 
     @property
     def model(self) -> PhoneModel:
@@ -62,6 +68,11 @@ SCENARIOS: dict[str, Scenario] = {
                         '0.35 m/s (6.28 m)', figure8, (-5.0, -3.0, 15.0), _GYRO_BIAS),
     'stopgo': Scenario('5 m straight line in five 1 m pushes (0.5 m/s peak) with four stops '
                        'of 1.5 s', stop_and_go, (2.5, 6.0, -7.0), _GYRO_BIAS),
+    'handpush': Scenario('a phone pushed about a table by hand, without turning: 0.5 m '
+                         'forward, 0.3 m sideways, 0.5 m back, a slow 0.4 m ramp (peak '
+                         '0.09 m/s^2), a 0.4 m out-and-back, 0.2 m sideways, stops of '
+                         '1.5-1.8 s; tilt 0.3-1.5 deg per push, vibration while moving',
+                         handpush, (-3.0, 4.5, -11.0), _GYRO_BIAS, HANDPUSH_PERTURBATION),
 }
 
 
@@ -74,11 +85,13 @@ class SimulatedRun:
     :param recording: both merged onto the gyroscope's stamps (what ``csv2bag`` makes).
     :param truth: the ground truth at the recording's stamps: every gyroscope sample but those
         the merge drops in a hole of the accelerometer (``drop``).
+    :param motion: the motion read, with its tilt and vibration.
     """
 
     streams: PhoneStreams
     recording: ImuRecording
     truth: Truth
+    motion: Motion | None = None
 
 
 def merge_streams(streams: PhoneStreams, label: str) -> ImuRecording:
@@ -97,8 +110,23 @@ def simulate_scenario(name: str, sampling: Sampling | None = None) -> SimulatedR
     """
     sampling = sampling or Sampling()
     scenario = SCENARIOS[name]
-    motion = scenario.motion()
+    motion = scenario_motion(name, sampling)
     streams = read_motion(motion, scenario.model, sampling)
     recording = merge_streams(streams, f'simulate {name}')
     truth = truth_at(motion, recording.stamp_ns, sampling.motion_start_ns)
-    return SimulatedRun(streams, recording, truth)
+    return SimulatedRun(streams, recording, truth, motion)
+
+
+def scenario_motion(name: str, sampling: Sampling | None = None) -> Motion:
+    """
+    Return the motion of scenario ``name`` with its tilt and vibration under ``sampling``.
+
+    The scenario's :class:`~.perturb.Perturbation`, overridden by the sampling's fields,
+    drawn from ``sampling.seed``; without tilt and vibration, the scenario's plain motion.
+
+    :raises KeyError: unknown scenario.
+    """
+    sampling = sampling or Sampling()
+    scenario = SCENARIOS[name]
+    return perturb(scenario.motion(), sampling.perturbation(scenario.perturbation),
+                   sampling.seed, sampling.forward_axis)
