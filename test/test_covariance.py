@@ -114,8 +114,8 @@ def _dense(model: NoiseModel, dt: np.ndarray, a_fwd: np.ndarray, a_left: np.ndar
     Propagate the linearised error state densely: P <- F·P·Fᵀ + G·Q·Gᵀ per sample.
 
     State (x, y, yaw, vx, vy, b_f, b_l, b_w): Algorithm 1 keeps its speed error in vx,
-    Algorithms 2 and 3 the world velocity error. ``joint0`` is the initial 12x12 covariance;
-    with tilt tracking (Algorithms 1, 3) the tilt rows 8-11 (roll, pitch, b_wx, b_wy) join.
+    Algorithms 2 and 3 the world velocity error. ``joint0`` is the initial covariance,
+    8x8, or 12x12 with tilt tracking (Algorithms 1, 3): the rows 8-11 roll, pitch, b_wx, b_wy.
 
     :returns: per sample (pose 3x3, twist 3x3 over v, v_left, yaw rate in base_link), and the
         final covariance.
@@ -123,17 +123,18 @@ def _dense(model: NoiseModel, dt: np.ndarray, a_fwd: np.ndarray, a_left: np.ndar
     alg = model.algorithm
     algo = ALGORITHMS[alg](start)
     p = joint0.copy()
-    q = np.diag([model.sigma_fwd ** 2, model.sigma_left ** 2, model.sigma_w ** 2,
-                 model.sigma_w_xy ** 2, model.sigma_w_xy ** 2])
     tilt = model.gravity > 0.0 and alg != 2
+    n, n_noise = (12, 5) if tilt else (8, 3)
+    q = np.diag([model.sigma_fwd ** 2, model.sigma_left ** 2, model.sigma_w ** 2,
+                 model.sigma_w_xy ** 2, model.sigma_w_xy ** 2][:n_noise])
     out = []
     prev_yaw = (start or PlanarState()).yaw
     for h, af, al, w in zip(dt, a_fwd, a_left, w_z):
         s = algo.step(h, af, al, w)
         c, sn = math.cos(s.yaw), math.sin(s.yaw)
         rot = np.array([[c, -sn], [sn, c]])
-        f = np.eye(12)
-        g = np.zeros((12, 5))
+        f = np.eye(n)
+        g = np.zeros((n, n_noise))
         if tilt:
             # Tilt change errors (roll 8, pitch 9) from the x/y gyro errors (10, 11), turned by
             # the yaw rate; the levelled force errs by g·(δpitch, -δroll), with the new ones.
@@ -196,7 +197,7 @@ def _dense(model: NoiseModel, dt: np.ndarray, a_fwd: np.ndarray, a_left: np.ndar
                               [cross_w[3], 0.0, var_w]])
         else:
             vel = np.array([s.v * c - s.v_left * sn, s.v * sn + s.v_left * c])
-            lin = np.zeros((2, 12))
+            lin = np.zeros((2, n))
             lin[:, 3:5] = rot.T
             lin[:, 2] = -rot.T @ (J @ vel)
             body = lin @ p @ lin.T
@@ -216,16 +217,19 @@ def _dense_zupt(model: NoiseModel, p: np.ndarray, new_biases: bool) -> np.ndarra
         p[5:, :] = 0.0
         p[:, 5:] = 0.0
         p[5, 5], p[6, 6], p[7, 7] = model.var_b_fwd, model.var_b_left, model.var_b_w
-        p[10, 10] = p[11, 11] = model.se_w_xy ** 2
+        if p.shape[0] > 8:
+            p[10, 10] = p[11, 11] = model.se_w_xy ** 2
     return p
 
 
 def _joint0(model: NoiseModel, pose: np.ndarray | None = None,
             cross: np.ndarray | None = None) -> np.ndarray:
-    """Return the initial 12x12 covariance: carried pose, exact velocity, the biases'."""
-    p = np.zeros((12, 12))
+    """Return the initial covariance (12x12 with tilt rows): carried pose, exact velocity."""
+    tilt = model.gravity > 0.0 and model.algorithm != 2
+    p = np.zeros((12, 12) if tilt else (8, 8))
     p[5, 5], p[6, 6], p[7, 7] = model.var_b_fwd, model.var_b_left, model.var_b_w
-    p[10, 10] = p[11, 11] = model.se_w_xy ** 2
+    if tilt:
+        p[10, 10] = p[11, 11] = model.se_w_xy ** 2
     if pose is not None:
         p[:3, :3] = pose
     if cross is not None:

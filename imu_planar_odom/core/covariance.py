@@ -192,8 +192,8 @@ class ErrorCovariance:
     """
     The error-state covariance P of one pipeline: one :meth:`step` per integrated sample.
 
-    :attr:`p` is the 8x8 covariance over :data:`STATE`; :attr:`current` the published form
-    after the last call.
+    :attr:`p` is the covariance over :data:`STATE` (its first 8 rows without tilt tracking);
+    :attr:`current` the published form after the last call.
     """
 
     def __init__(self, model: NoiseModel, start: PlanarState | None = None) -> None:
@@ -204,15 +204,18 @@ class ErrorCovariance:
         """
         if model.algorithm not in (1, 2, 3):
             raise ValueError(f'algorithm must be 1, 2 or 3, got {model.algorithm!r}')
-        self._f = np.eye(len(STATE))
+        # The tilt rows and their noises exist with tilt tracking only (Algorithms 1, 3).
+        self._tilt = bool(model.gravity) and model.algorithm != 2
+        n, k = (len(STATE), len(NOISE)) if self._tilt else (ROLL, 3)
+        self._f = np.eye(n)
         self._f_t = self._f.T
         #: G·√Q: G is kept scaled by the noise, so that G·Q·Gᵀ is one product.
-        self._g = np.zeros((len(STATE), len(NOISE)))
+        self._g = np.zeros((n, k))
         self._g_t = self._g.T
         # Views of the rows that δr += h·δV composes: velocity rows in, position rows out.
         self._fv, self._fr = self._f[VX:VY + 1], self._f[X:Y + 1]
         self._gv, self._gr = self._g[VX:VY + 1], self._g[X:Y + 1]
-        self.p = np.zeros((len(STATE), len(STATE)))
+        self.p = np.zeros((n, n))
         self._alg = model.algorithm
         self._yaw = 0.0
         self.restart(model, start or PlanarState())
@@ -236,10 +239,12 @@ class ErrorCovariance:
         p[VX:, :] = 0.0
         p[:VX, VX:] = 0.0
         p[BF, BF], p[BL, BL], p[BW, BW] = model.var_b_fwd, model.var_b_left, model.var_b_w
-        # Levelled afresh: the tilt change starts at 0, its gyro biases from the model.
-        p[ROLL:, :] = 0.0
-        p[:, ROLL:] = 0.0
-        p[BWX, BWX] = p[BWY, BWY] = model.se_w_xy ** 2
+        if self._tilt != (bool(model.gravity) and model.algorithm != 2):
+            raise ValueError('a restart cannot switch tilt tracking on or off')
+        if self._tilt:  # levelled afresh: the tilt change starts at 0
+            p[ROLL:, :] = 0.0
+            p[:, ROLL:] = 0.0
+            p[BWX, BWX] = p[BWY, BWY] = model.se_w_xy ** 2
         self._gravity = model.gravity
         self._sigma = (model.sigma_fwd, model.sigma_left, model.sigma_w, model.sigma_w_xy)
         self._sw2 = model.sigma_w ** 2
@@ -295,7 +300,7 @@ class ErrorCovariance:
             vx = state.v * c - state.v_left * sn
             vy = state.v * sn + state.v_left * c
             self._fill23(h, a_fwd, a_left, c, sn, vx, vy)
-        if self._gravity and self._alg != 2:
+        if self._tilt:
             self._fill_tilt(h, state.yaw_rate, c, sn)
         f, g, p = self._f, self._g, self.p
         fp = np.dot(f, p)
