@@ -16,7 +16,7 @@ from hypothesis import given, settings, strategies as st
 from imu_planar_odom.cli.track import main as track_main
 from imu_planar_odom.core.config import check_value, REMOVED, TrackerConfig
 from imu_planar_odom.core.offline import track_arrays
-from imu_planar_odom.core.stationary import StationaryDetector
+from imu_planar_odom.core.stationary import make_detector, StationaryDetector
 from imu_planar_odom.params.guard import check_overrides
 from imu_planar_odom.sim.motion import moving_intervals
 from imu_planar_odom.sim.phone import Sampling
@@ -110,11 +110,7 @@ def test_a_smooth_cruise_reads_still_but_the_velocity_refuses_the_stop() -> None
     result = track_arrays(rec.stamp_ns, rec.accel, rec.gyro, LEVEL)
     bias = result.biases[0]
     # The stillness test alone: the cruise (constant 0.5 m/s, no vibration) reads still.
-    detector = StationaryDetector(LEVEL, math.sqrt(sum(v * v for v in bias.accel_mean)),
-                                  math.sqrt(sum(v * v for v in bias.accel_std) / 3.0),
-                                  math.sqrt(sum(v * v for v in bias.gyro_std) / 3.0),
-                                  bias.accel_mean)
-    detector.set_gyro_bias(bias.w_x, bias.w_y, bias.w_z)
+    detector = make_detector(LEVEL, bias)
     cruise = ((rec.stamp_ns > motion_start + int(1.5e9))
               & (rec.stamp_ns < motion_start + int(3.5e9)))
     still = []

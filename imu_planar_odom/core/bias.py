@@ -76,6 +76,11 @@ class RestBias:
     w_y_se: float = 0.0
 
     @property
+    def gravity(self) -> float:
+        """|g| at rest, m/s²: the norm of :attr:`accel_mean`."""
+        return math.sqrt(sum(v * v for v in self.accel_mean))
+
+    @property
     def a_fwd_std(self) -> float:
         """Per-sample noise of a_fwd, m/s² (the phone axis named by ``forward_axis``)."""
         return float(math.hypot(*self.accel_std[:2]) / math.sqrt(2.0))

@@ -116,7 +116,7 @@ class NoiseModel:
         if tilt:
             g_std = lr_g if lr_g is not None else bias.gyro_std
             tilt_terms = {
-                'gravity': math.sqrt(sum(v * v for v in bias.accel_mean)),
+                'gravity': bias.gravity,
                 'sigma_w_xy': float(math.hypot(g_std[0], g_std[1]) / math.sqrt(2.0)),
                 'se_w_xy': float(math.hypot(bias.w_x_se, bias.w_y_se) / math.sqrt(2.0))}
         return cls(sigma_a=float(sigma_a), sigma_w=float(sigma_w), se_a=bias.a_fwd_se,

@@ -38,7 +38,6 @@ class OffsetFit:
         self.algorithm = algorithm
         self.keep = keep
         self.t = 0.0
-        self.v2 = 0.0
         self.e = 0j
         self.et = 0j
         self.s = 0j
@@ -57,7 +56,6 @@ class OffsetFit:
         :param yaw: the heading after it, rad.
         """
         self.t += dt
-        self.v2 += dt * dt
         t = self.t
         if self.algorithm == 1:
             # Velocity errors along the heading: δ·τ and ramp slope·Σdt·τ.
@@ -103,11 +101,6 @@ class OffsetFit:
             return None
         vel = complex(v, v_left) * complex(math.cos(yaw), math.sin(yaw))
         return (vel - slope * self.et) / e
-
-    def variance_factor(self) -> float:
-        """Return var(δ)/σ² for white noise σ per sample: Σdt²/T² (1) or Σdt²/|e|² (2, 3)."""
-        d = abs(self.e)
-        return self.v2 / (d * d) if d > 0.0 else math.inf
 
     def end_shift(self, delta: complex, ramp: complex = 0j) -> complex:
         """Return the position error (odom x + i·y, m) the errors caused by the segment's end."""

@@ -113,6 +113,11 @@ class StationaryDetector:
         #: whatever its mean).
         self.quiet = False
 
+    @property
+    def accel_var(self) -> float:
+        """Return σ_a², (m/s²)²: the rest noise the statistic uses (floored)."""
+        return self._sa_var
+
     def __len__(self) -> int:
         """Return the number of samples in the window."""
         return len(self._win)
@@ -221,7 +226,7 @@ def make_detector(cfg: TrackerConfig, bias: RestBias) -> StationaryDetector:
     """Return the stillness detector for the noise and gravity of ``bias`` (its gyro biases)."""
     sa = math.sqrt(sum(v * v for v in bias.accel_std) / 3.0)
     sw = math.sqrt(sum(v * v for v in bias.gyro_std) / 3.0)
-    detector = StationaryDetector(cfg, math.sqrt(sum(v * v for v in bias.accel_mean)), sa, sw,
+    detector = StationaryDetector(cfg, bias.gravity, sa, sw,
                                   bias.accel_mean)
     detector.set_gyro_bias(bias.w_x, bias.w_y, bias.w_z)
     return detector

@@ -24,10 +24,9 @@ from imu_planar_odom.core.covariance import ErrorCovariance, NoiseModel, Odometr
 from imu_planar_odom.core.errors import FaceDownError
 from imu_planar_odom.core.frames import axis_map
 from imu_planar_odom.core.segment import OffsetFit
-from imu_planar_odom.core.stationary import (ACCEL_NOISE_FLOOR, aged, BIAS_RANDOM_WALK,
-                                             BiasEstimate, GYRO_RANDOM_WALK, make_detector,
-                                             SPIKE_FLOOR, SPIKE_SIGMAS, StationaryDetector,
-                                             StillAverage)
+from imu_planar_odom.core.stationary import (aged, BIAS_RANDOM_WALK, BiasEstimate,
+                                             GYRO_RANDOM_WALK, make_detector, SPIKE_FLOOR,
+                                             SPIKE_SIGMAS, StationaryDetector, StillAverage)
 from imu_planar_odom.core.stop_test import StopOdds, velocity_rows
 from imu_planar_odom.core.tilt import TiltChange
 from imu_planar_odom.core.updates import Counters, Smoothed, Status, Update
@@ -266,7 +265,7 @@ class PlanarTracker:
         self._segment_y = array('d')
 
     def _begin_stop(self, u: Update) -> Update:
-        """Zero the velocity at a stop; use it to correct the accelerometer biases."""
+        """Zero the velocity at a stop; correct the segment before it for the drift it shows."""
         c = self.counters
         c.stops += 1
         s = u.state
@@ -471,8 +470,7 @@ class PlanarTracker:
         cfg = self.cfg
         self.bias = bias
         self.counters.calibrations += 1
-        self._tiltc = (TiltChange(math.sqrt(sum(v * v for v in bias.accel_mean)))
-                       if self._tilt else None)
+        self._tiltc = TiltChange(bias.gravity) if self._tilt else None
         start = PlanarState(yaw=cfg.initial_yaw)
         self.state = start
         self._start_segment(start, fresh=True)
@@ -484,8 +482,7 @@ class PlanarTracker:
                 BiasEstimate(bias.w_x, bias.w_x_se ** 2, GYRO_RANDOM_WALK, stamp_ns),
                 BiasEstimate(bias.w_y, bias.w_y_se ** 2, GYRO_RANDOM_WALK, stamp_ns)]
             self._detector = make_detector(cfg, bias)
-            self._odds = StopOdds(cfg, max(sum(v * v for v in bias.accel_std) / 3.0,
-                                           ACCEL_NOISE_FLOOR ** 2))
+            self._odds = StopOdds(cfg, self._detector.accel_var)
             self._odds.restart(stamp_ns)
             self._spike = max(SPIKE_SIGMAS * bias.a_fwd_std, SPIKE_FLOOR)
             self._reference = (bias.a_fwd, bias.a_left)
