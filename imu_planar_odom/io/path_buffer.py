@@ -64,7 +64,6 @@ class PathBuffer:
         #: The stamps of the poses, ns, in the records' order (ascending as appended).
         self._stamps = np.zeros(16, dtype=np.int64)
         self._n = 0
-        self.last_stamp_ns: int | None = None
         #: How many times the cap thinned the poses (0: never full yet).
         self.caps = 0
 
@@ -75,7 +74,6 @@ class PathBuffer:
     def clear(self) -> None:
         """Forget every pose."""
         self._n = 0
-        self.last_stamp_ns = None
 
     def record(self, stamp_ns: int, x: float, y: float, yaw: float) -> bytes:
         """Return the CDR record of one pose (stamp ns; x, y m; yaw rad about +z)."""
@@ -92,7 +90,11 @@ class PathBuffer:
         self._rows[self._n] = np.frombuffer(self.record(stamp_ns, x, y, yaw), dtype=np.uint8)
         self._stamps[self._n] = stamp_ns
         self._n += 1
-        self.last_stamp_ns = int(stamp_ns)
+
+    @property
+    def last_stamp_ns(self) -> int | None:
+        """Return the newest pose's stamp, ns, or None without poses."""
+        return int(self._stamps[self._n - 1]) if self._n else None
 
     @property
     def last_xy(self) -> tuple[float, float] | None:
